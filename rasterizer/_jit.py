@@ -1,0 +1,20 @@
+"""The one Numba configuration every kernel in the project is compiled with.
+
+``cache=True`` keeps compiled kernels on disk between processes; ``nogil=True`` lets
+several Python threads render at once; ``error_model="numpy"`` makes float division by
+zero give inf/nan instead of raising (kernels assume validated input, so no checks are
+paid for). ``fastmath`` stays off: the fast renderer must reproduce the reference
+renderer's coverage and depth tests bit for bit, which needs IEEE evaluation order.
+"""
+
+import numba
+
+__all__ = ["kernel", "parallel_kernel"]
+
+_OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
+
+#: Decorator for serial kernels and for helpers called from other kernels.
+kernel = numba.njit(**_OPTIONS)
+
+#: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads).
+parallel_kernel = numba.njit(parallel=True, **_OPTIONS)

@@ -1,0 +1,107 @@
+"""Checks shared by every validating constructor.
+
+Each function takes the value and the name of the field it came from (for example
+``"Material.shininess"``) and returns a normalised copy, or raises ``TypeError`` /
+``ValueError`` whose message names that field and the bad value. Kernels never check
+anything: whatever reaches them has passed through here.
+"""
+
+import numbers
+
+import numpy as np
+
+__all__ = [
+    "as_rgb", "as_finite_array", "as_scalar", "as_choice", "as_bool", "as_vec3",
+    "as_matrix4", "as_image_size", "MAX_IMAGE_SIZE",
+]
+
+#: Largest width or height accepted (a 16384x16384 colour image is 768 MiB).
+MAX_IMAGE_SIZE = 16384
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def as_scalar(value, name, *, minimum=None, maximum=None, strict_minimum=False):
+    """A finite real number as float, optionally bounded."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name}: must be a number, got {_short(value)}")
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{name}: must be finite, got {value}")
+    if minimum is not None:
+        if strict_minimum and value <= minimum:
+            raise ValueError(f"{name}: must be > {minimum:g}, got {value:g}")
+        if not strict_minimum and value < minimum:
+            raise ValueError(f"{name}: must be >= {minimum:g}, got {value:g}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name}: must be <= {maximum:g}, got {value:g}")
+    return value
+
+
+def as_finite_array(value, name, shape, dtype=np.float64):
+    """An array of the given shape (``-1`` for any length) with only finite values."""
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: must be numeric array-like, got {_short(value)}") from None
+    if arr.ndim != len(shape) or any(s != -1 and s != a for s, a in zip(shape, arr.shape)):
+        want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + ")"
+        raise ValueError(f"{name}: must have shape {want}, got shape {arr.shape}")
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(
+            f"{name}: must be finite, got {arr[tuple(bad)]} at index {tuple(int(b) for b in bad)}")
+    return arr
+
+
+def as_vec3(value, name):
+    """A finite 3-vector as float64."""
+    return as_finite_array(value, name, (3,))
+
+
+def as_rgb(value, name, *, minimum=0.0, maximum=None):
+    """A scalar (grey) or an RGB triple of non-negative reals, as float64 (3,)."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        value = [value] * 3
+    rgb = as_finite_array(value, name, (3,))
+    if minimum is not None and np.any(rgb < minimum):
+        raise ValueError(f"{name}: every channel must be >= {minimum:g}, got {rgb.tolist()}")
+    if maximum is not None and np.any(rgb > maximum):
+        raise ValueError(f"{name}: every channel must be <= {maximum:g}, got {rgb.tolist()}")
+    return rgb
+
+
+def as_choice(value, name, choices):
+    """One of a fixed set of strings."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(
+            f"{name}: must be one of {', '.join(map(repr, choices))}, got {_short(value)}")
+    return value
+
+
+def as_bool(value, name):
+    """A real bool (not 0/1, not a string)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: must be True or False, got {_short(value)}")
+    return bool(value)
+
+
+def as_matrix4(value, name):
+    """A finite, invertible 4x4 affine or projective matrix as float64."""
+    m = as_finite_array(value, name, (4, 4))
+    if abs(np.linalg.det(m)) < 1e-300:
+        raise ValueError(f"{name}: must be invertible, got a singular matrix")
+    return m.copy()
+
+
+def as_image_size(width, height):
+    """Validate an output size: positive integers no larger than MAX_IMAGE_SIZE."""
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            raise TypeError(f"{name}: must be an integer, got {_short(v)}")
+        if v < 1 or v > MAX_IMAGE_SIZE:
+            raise ValueError(f"{name}: must be between 1 and {MAX_IMAGE_SIZE}, got {v}")
+    return int(width), int(height)

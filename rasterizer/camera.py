@@ -1,0 +1,163 @@
+"""Cameras: where the eye is and how the world projects onto the image.
+
+Internally everything is OpenGL: the camera looks down its -Z axis with +X right and +Y up;
+the view matrix is gluLookAt's and the projection gluPerspective's (vertical field of view,
+aspect = width/height). OpenCV-convention calibrations (+Z forward, +Y down, world-to-camera
+``R, t``, principal point with the centre of the top-left pixel at (0, 0)) convert with
+:func:`opencv_to_opengl_pose` / :func:`opengl_to_opencv_pose` and
+:meth:`Camera.from_intrinsics`.
+"""
+
+import math
+
+import numpy as np
+
+from rasterizer._validate import as_finite_array, as_matrix4, as_scalar, as_vec3
+
+__all__ = ["Camera", "opencv_to_opengl_pose", "opengl_to_opencv_pose"]
+
+# OpenCV camera axes (x right, y down, z forward) -> OpenGL camera axes (x right, y up, z back).
+_CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def opencv_to_opengl_pose(R, t):
+    """Convert an OpenCV world-to-camera rotation and translation to an OpenGL pose.
+
+    Parameters
+    ----------
+    R : (3, 3) array_like
+        World-to-camera rotation (OpenCV: x_cam = R @ x_world + t).
+    t : (3,) array_like
+        World-to-camera translation.
+
+    Returns
+    -------
+    pose : (4, 4) float64
+        Camera-to-world matrix of the same camera in the OpenGL convention (-Z forward, +Y up).
+    """
+    R = as_finite_array(R, "R", (3, 3))
+    t = as_vec3(t, "t")
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError("R: must be a rotation matrix (orthonormal, det +1)")
+    cv_cam_to_world = np.eye(4)
+    cv_cam_to_world[:3, :3] = R.T
+    cv_cam_to_world[:3, 3] = -R.T @ t
+    return cv_cam_to_world @ _CV_TO_GL
+
+
+def opengl_to_opencv_pose(pose):
+    """Inverse of :func:`opencv_to_opengl_pose`: OpenGL camera-to-world -> OpenCV (R, t)."""
+    pose = as_matrix4(pose, "pose")
+    cv_cam_to_world = pose @ _CV_TO_GL
+    R = cv_cam_to_world[:3, :3].T
+    t = -R @ cv_cam_to_world[:3, 3]
+    return R, t
+
+
+class Camera:
+    """A perspective camera. Build one with :meth:`look_at` or :meth:`from_intrinsics`.
+
+    Attributes
+    ----------
+    pose : (4, 4) float64
+        Camera-to-world matrix (OpenGL axes).
+    view : (4, 4) float64
+        World-to-camera matrix, the inverse of ``pose``.
+    near, far : float
+        Clipping distances along the view axis, world units, ``0 < near < far``.
+    """
+
+    __slots__ = ("pose", "view", "near", "far", "fov_y_deg", "intrinsics")
+
+    def __init__(self, pose, near=0.01, far=1000.0, fov_y_deg=45.0, intrinsics=None):
+        self.pose = as_matrix4(pose, "Camera.pose")
+        if not np.allclose(self.pose[3], [0, 0, 0, 1]):
+            raise ValueError(f"Camera.pose: last row must be [0, 0, 0, 1], got {self.pose[3].tolist()}")
+        rot = self.pose[:3, :3]
+        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
+            raise ValueError("Camera.pose: the rotation part must be orthonormal (no scale or shear)")
+        self.view = np.linalg.inv(self.pose)
+        self.near = as_scalar(near, "Camera.near", minimum=0.0, strict_minimum=True)
+        self.far = as_scalar(far, "Camera.far")
+        if self.far <= self.near:
+            raise ValueError(f"Camera.far: must be > near ({self.near:g}), got {self.far:g}")
+        if intrinsics is None:
+            self.fov_y_deg = as_scalar(fov_y_deg, "Camera.fov_y_deg", minimum=0.0,
+                                       strict_minimum=True, maximum=179.0)
+        else:
+            self.fov_y_deg = None
+            fx, fy, cx, cy = (as_scalar(v, f"Camera.{n}")
+                              for v, n in zip(intrinsics, ("fx", "fy", "cx", "cy")))
+            for name, v in (("fx", fx), ("fy", fy)):
+                if v <= 0:
+                    raise ValueError(f"Camera.{name}: must be > 0, got {v:g}")
+            intrinsics = (fx, fy, cx, cy)
+        self.intrinsics = intrinsics
+
+    @classmethod
+    def look_at(cls, eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y_deg=45.0,
+                near=0.01, far=1000.0):
+        """A camera at ``eye`` looking at ``target`` (gluLookAt), vertical fov in degrees."""
+        eye = as_vec3(eye, "Camera.eye")
+        target = as_vec3(target, "Camera.target")
+        up = as_vec3(up, "Camera.up")
+        forward = target - eye
+        dist = np.linalg.norm(forward)
+        if dist == 0.0:
+            raise ValueError(f"Camera.target: must differ from eye, both are {eye.tolist()}")
+        forward = forward / dist
+        side = np.cross(forward, up)
+        if np.linalg.norm(side) < 1e-9 * max(1.0, np.linalg.norm(up)):
+            raise ValueError(f"Camera.up: must not be parallel to the view direction, "
+                             f"got up={up.tolist()}")
+        side /= np.linalg.norm(side)
+        true_up = np.cross(side, forward)
+        pose = np.eye(4)
+        pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = side, true_up, -forward, eye
+        return cls(pose, near=near, far=far, fov_y_deg=fov_y_deg)
+
+    @classmethod
+    def from_intrinsics(cls, fx, fy, cx, cy, pose=None, near=0.01, far=1000.0):
+        """A camera from pinhole intrinsics in pixels (OpenCV convention).
+
+        ``cx, cy`` are measured from the centre of the top-left pixel, so a centred principal
+        point of a W x H image is ``((W - 1)/2, (H - 1)/2)``; ``cy`` counts down from the top
+        row. ``pose`` is the 4x4 camera-to-world matrix in the OpenGL convention (use
+        :func:`opencv_to_opengl_pose` for an OpenCV ``R, t``); identity by default.
+        """
+        pose = np.eye(4) if pose is None else pose
+        return cls(pose, near=near, far=far, intrinsics=(fx, fy, cx, cy))
+
+    @property
+    def eye(self):
+        """(3,) float64 world-space position of the camera."""
+        return self.pose[:3, 3].copy()
+
+    def projection(self, width, height):
+        """(4, 4) float64 OpenGL projection matrix for a ``width`` x ``height`` image."""
+        n, f = self.near, self.far
+        P = np.zeros((4, 4))
+        if self.intrinsics is None:
+            t = 1.0 / math.tan(math.radians(self.fov_y_deg) / 2.0)
+            P[0, 0] = t * height / width
+            P[1, 1] = t
+        else:
+            fx, fy, cx, cy = self.intrinsics
+            # Window x = fx*X/Z + cx + 0.5 (pixel centres at +0.5), likewise y from the top.
+            P[0, 0] = 2.0 * fx / width
+            P[0, 2] = 1.0 - 2.0 * (cx + 0.5) / width
+            P[1, 1] = 2.0 * fy / height
+            P[1, 2] = 2.0 * (cy + 0.5) / height - 1.0
+        P[2, 2] = (f + n) / (n - f)
+        P[2, 3] = 2.0 * f * n / (n - f)
+        P[3, 2] = -1.0
+        return P
+
+    def view_projection(self, width, height):
+        """(4, 4) float64 ``projection @ view``: world to clip space."""
+        return self.projection(width, height) @ self.view
+
+    def __repr__(self):
+        kind = (f"fov_y_deg={self.fov_y_deg:g}" if self.intrinsics is None
+                else "fx={:g}, fy={:g}, cx={:g}, cy={:g}".format(*self.intrinsics))
+        return f"Camera(eye={self.eye.tolist()}, {kind}, near={self.near:g}, far={self.far:g})"
