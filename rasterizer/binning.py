@@ -1,0 +1,85 @@
+"""Stage 4, binning: sort screen triangles into the screen tiles their bounding boxes touch.
+
+No atomics: the pieces are split into consecutive chunks; each chunk counts its pieces per
+tile, an exclusive prefix sum over (tile, chunk) gives every chunk its own write cursor in
+every tile's list, and each chunk then scatters its pieces. A tile's list therefore holds
+piece indices in submission order, whatever the number of threads (deterministic depth
+ties). Bins hold indices only; the per-piece data stays where setup wrote it.
+"""
+
+import numba
+import numpy as np
+
+from rasterizer._jit import parallel_kernel
+
+__all__ = ["bin_pieces", "count_bins", "fill_bins", "TILE_SIZE"]
+
+#: Tile edge in pixels (llvmpipe's choice too); a tile's depth and id buffers (48 KiB) stay
+#: in L2 cache.
+TILE_SIZE = 64
+
+
+@parallel_kernel
+def count_bins(area, bbox, chunk_len, out_counts, tile_size, tiles_x):
+    """out_counts[c, tile] = number of pieces of chunk c whose bounding box meets tile.
+
+    Parameters
+    ----------
+    area : (T,) int64
+        0 marks a piece that draws nothing.
+    bbox : (T, 4) int32
+        Inclusive pixel bounds (col0, col1, row0, row1).
+    chunk_len : int
+    out_counts : (C, n_tiles) int64, zeroed
+    tile_size, tiles_x : int
+    """
+    n = area.shape[0]
+    for c in numba.prange(out_counts.shape[0]):
+        for t in range(c * chunk_len, min(n, (c + 1) * chunk_len)):
+            if area[t] == 0:
+                continue
+            for ty in range(bbox[t, 2] // tile_size, bbox[t, 3] // tile_size + 1):
+                for tx in range(bbox[t, 0] // tile_size, bbox[t, 1] // tile_size + 1):
+                    out_counts[c, ty * tiles_x + tx] += 1
+
+
+@parallel_kernel
+def fill_bins(area, bbox, chunk_len, cursor, out_bins, tile_size, tiles_x):
+    """Scatter piece indices into the bins; ``cursor[c, tile]`` is chunk c's next slot in
+    ``out_bins`` for that tile (advanced in place)."""
+    n = area.shape[0]
+    for c in numba.prange(cursor.shape[0]):
+        for t in range(c * chunk_len, min(n, (c + 1) * chunk_len)):
+            if area[t] == 0:
+                continue
+            for ty in range(bbox[t, 2] // tile_size, bbox[t, 3] // tile_size + 1):
+                for tx in range(bbox[t, 0] // tile_size, bbox[t, 1] // tile_size + 1):
+                    tile = ty * tiles_x + tx
+                    out_bins[cursor[c, tile]] = t
+                    cursor[c, tile] += 1
+
+
+def bin_pieces(area, bbox, tiles_x, tiles_y, tile_size=TILE_SIZE):
+    """Bin pieces into tiles.
+
+    Returns
+    -------
+    tile_start : (n_tiles + 1,) int64
+        Tile k's pieces are ``bins[tile_start[k]:tile_start[k + 1]]``.
+    bins : (N,) int32
+        Piece indices, in submission order within each tile.
+    """
+    n_tiles = tiles_x * tiles_y
+    n = len(area)
+    n_chunks = max(1, min(64, n // 8192))
+    chunk_len = -(-n // n_chunks) if n else 1
+    counts = np.zeros((n_chunks, n_tiles), np.int64)
+    count_bins(area, bbox, chunk_len, counts, tile_size, tiles_x)
+    per_tile_chunk = counts.T.ravel()                 # (tile, chunk) order
+    starts = np.zeros(len(per_tile_chunk) + 1, np.int64)
+    np.cumsum(per_tile_chunk, out=starts[1:])
+    cursor = np.ascontiguousarray(starts[:-1].reshape(n_tiles, n_chunks).T)
+    tile_start = starts[::n_chunks].copy()
+    bins = np.empty(int(starts[-1]), np.int32)
+    fill_bins(area, bbox, chunk_len, cursor, bins, tile_size, tiles_x)
+    return tile_start, bins

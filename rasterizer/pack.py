@@ -1,0 +1,116 @@
+"""Pack a validated Scene into the flat arrays the kernels read.
+
+All objects are concatenated: vertex and face arrays use global indices, and per-object
+data (transforms, materials, modes, texture location) is indexed by the object id. Packing
+depends only on the scene, not on the camera or image size, so many views of one scene
+can reuse one ``PackedScene``.
+"""
+
+import numpy as np
+
+from shading.illumination import MATERIAL_WIDTH, pack_material
+from shading.lights import pack_lights
+from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES
+
+__all__ = ["PackedScene", "pack_scene"]
+
+
+class PackedScene:
+    """Struct of arrays for one scene (shapes: V vertices, F faces, O objects, L lights).
+
+    Attributes
+    ----------
+    vertices, normals : (V, 3) float32      model space; unit normals
+    uv : (V, 2) float32                     zeros where a mesh has none
+    vertex_colors : (V, 3) float32          ones where a mesh has none
+    vertex_object : (V,) int32
+    faces : (F, 3) int32                    global vertex indices
+    face_object, face_local : (F,) int32    owning object; index within its mesh
+    face_colors : (F, 3) float32            ones where a mesh has none
+    models : (O, 4, 4) float64              model-to-world
+    normal_matrices : (O, 3, 3) float64     inverse-transpose of the linear part
+    materials : (O, 10) float64             rows of shading.illumination.pack_material
+    shading, illumination, cull, two_sided : (O,) int32 codes
+    tex_offset : (O,) int64; tex_width, tex_height : (O,) int32   0 = no texture
+    texels : (N, 3) float32                 all textures, row-major, back to back
+    light_kinds : (L,) int32; light_vectors, light_rgb : (L, 3) float64
+    ambient, background : (3,) float64
+    """
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+    @property
+    def n_faces(self):
+        return len(self.faces)
+
+    def uses(self, mode):
+        """Whether any object uses the named shading mode."""
+        return bool(np.any(self.shading == SHADING_MODES[mode]))
+
+
+def pack_scene(scene):
+    """Concatenate the objects of a validated :class:`~rasterizer.scene.Scene`."""
+    objs = scene.objects
+    n_obj = len(objs)
+    verts, norms, uvs, vcols, vobj = [], [], [], [], []
+    faces, fobj, flocal, fcols = [], [], [], []
+    models = np.zeros((n_obj, 4, 4))
+    normal_mats = np.zeros((n_obj, 3, 3))
+    materials = np.zeros((n_obj, MATERIAL_WIDTH))
+    tex_offset = np.zeros(n_obj, np.int64)
+    tex_w = np.zeros(n_obj, np.int32)
+    tex_h = np.zeros(n_obj, np.int32)
+    texels = [np.zeros((1, 3), np.float32)]
+    n_texels = 1
+    base = 0
+    for o, obj in enumerate(objs):
+        m = obj.mesh
+        nv, nf = len(m.vertices), len(m.faces)
+        verts.append(m.vertices)
+        norms.append(m.normals)
+        uvs.append(m.uv if m.uv is not None else np.zeros((nv, 2), np.float32))
+        vcols.append(m.vertex_colors if m.vertex_colors is not None
+                     else np.ones((nv, 3), np.float32))
+        vobj.append(np.full(nv, o, np.int32))
+        faces.append(m.faces + np.int32(base))
+        fobj.append(np.full(nf, o, np.int32))
+        flocal.append(np.arange(nf, dtype=np.int32))
+        fcols.append(m.face_colors if m.face_colors is not None
+                     else np.ones((nf, 3), np.float32))
+        models[o] = obj.transform
+        normal_mats[o] = obj.normal_matrix
+        materials[o] = pack_material(obj.material)
+        tex = obj.material.texture
+        if tex is not None:
+            th, tw = tex.image.shape[:2]
+            tex_offset[o], tex_w[o], tex_h[o] = n_texels, tw, th
+            texels.append(tex.image.reshape(-1, 3))
+            n_texels += tw * th
+        base += nv
+
+    def cat(parts, shape, dtype):
+        return (np.ascontiguousarray(np.concatenate(parts), dtype=dtype) if parts
+                else np.zeros(shape, dtype))
+
+    kinds, vectors, rgb = pack_lights(scene.lights)
+    return PackedScene(
+        vertices=cat(verts, (0, 3), np.float32),
+        normals=cat(norms, (0, 3), np.float32),
+        uv=cat(uvs, (0, 2), np.float32),
+        vertex_colors=cat(vcols, (0, 3), np.float32),
+        vertex_object=cat(vobj, (0,), np.int32),
+        faces=cat(faces, (0, 3), np.int32),
+        face_object=cat(fobj, (0,), np.int32),
+        face_local=cat(flocal, (0,), np.int32),
+        face_colors=cat(fcols, (0, 3), np.float32),
+        models=models, normal_matrices=normal_mats, materials=materials,
+        shading=np.array([SHADING_MODES[o.shading] for o in objs], np.int32),
+        illumination=np.array([ILLUMINATION_MODELS[o.illumination] for o in objs], np.int32),
+        cull=np.array([CULL_MODES[o.cull] for o in objs], np.int32),
+        two_sided=np.array([int(o.two_sided) for o in objs], np.int32),
+        tex_offset=tex_offset, tex_width=tex_w, tex_height=tex_h,
+        texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
+        light_kinds=kinds, light_vectors=vectors, light_rgb=rgb,
+        ambient=scene.ambient.copy(), background=scene.background.copy(),
+    )

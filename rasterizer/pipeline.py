@@ -1,0 +1,160 @@
+"""The fast renderer: the only module that knows the order of the stages.
+
+    pack (Python, once per scene)      rasterizer.pack
+    1 vertices   transform, normals, Gouraud lighting       rasterizer.vertex_stage
+    2 clipping   near/far/guard band, inside setup          rasterizer.clipping
+    3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
+    4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
+    5 raster     per tile: edges, depth, deferred shading   rasterizer.tile_raster
+                                                            (shading.surface, .illumination)
+
+Python validates and allocates; every stage is a Numba kernel taking inputs, then
+preallocated ``out_`` arrays, then scalars.
+"""
+
+import time
+
+import numba
+import numpy as np
+
+from rasterizer._validate import as_image_size
+from rasterizer.binning import TILE_SIZE, bin_pieces
+from rasterizer.camera import Camera
+from rasterizer.conventions import guard_factors
+from rasterizer.frame import OUTPUTS, Frame, check_outputs
+from rasterizer.pack import PackedScene, pack_scene
+from rasterizer.scene import Scene
+from rasterizer.tile_raster import raster_tiles
+from rasterizer.triangle_setup import count_pieces, light_faces, setup_pieces
+from rasterizer.vertex_stage import light_vertices, transform_vertices
+
+__all__ = ["render", "render_packed", "pack_scene"]
+
+
+def render(scene, width, height, outputs=OUTPUTS):
+    """Render ``scene`` at ``width`` x ``height`` with the fast renderer.
+
+    Parameters
+    ----------
+    scene : Scene
+    width, height : int
+        Image size in pixels, 1..16384.
+    outputs : sequence of str or comma-separated str
+        Buffers to fill besides colour, from ``OUTPUTS`` (all by default; ask for fewer to
+        save memory and time on large images).
+
+    Returns
+    -------
+    Frame
+        Identical ids, and colours within 1/255, to ``rasterizer.reference.render``.
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene: must be a Scene, got {type(scene).__name__}")
+    return render_packed(pack_scene(scene), scene.camera, width, height, outputs)
+
+
+def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
+    """Render an already packed scene from ``camera`` (see :func:`render`).
+
+    ``timings``, if a dict, receives the seconds spent in each stage.
+    """
+    if not isinstance(packed, PackedScene):
+        raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera: must be a Camera, got {type(camera).__name__}")
+    width, height = as_image_size(width, height)
+    outputs = check_outputs(outputs)
+    clock = _Clock(timings)
+    p = packed
+    view_proj = camera.view_projection(width, height)
+    eye = camera.eye
+    n_vert, n_face = len(p.vertices), len(p.faces)
+
+    # 1. vertices
+    world = np.empty((n_vert, 3), np.float32)
+    clip = np.empty((n_vert, 4), np.float64)
+    normal = np.empty((n_vert, 3), np.float32)
+    if n_vert:
+        transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
+                           p.normal_matrices, view_proj, world, clip, normal)
+    lights = (p.light_kinds, p.light_vectors, p.light_rgb, p.ambient, eye)
+    per_object = (p.shading, p.two_sided, p.illumination, p.materials)
+    if p.uses("gouraud"):
+        vert_a = np.zeros((n_vert, 3), np.float32)
+        vert_s = np.zeros((n_vert, 3), np.float32)
+        light_vertices(world, normal, p.vertex_object, *per_object, *lights, vert_a, vert_s)
+    else:
+        vert_a = vert_s = np.zeros((1, 3), np.float32)
+    clock.lap("vertex")
+
+    # 2 + 3. clipping and triangle setup
+    gx, gy = guard_factors(width, height)
+    counts = np.empty(n_face, np.int64)
+    if n_face:
+        count_pieces(p.faces, clip, gx, gy, counts)
+    offsets = np.zeros(n_face + 1, np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    n_pieces = int(offsets[-1])
+    clock.lap("clip")
+    sx = np.empty((n_pieces, 3), np.int64)
+    sy = np.empty((n_pieces, 3), np.int64)
+    sz = np.empty((n_pieces, 3), np.float64)
+    sinvw = np.empty((n_pieces, 3), np.float64)
+    sbary = np.empty((n_pieces, 3, 3), np.float32)
+    sarea = np.empty(n_pieces, np.int64)
+    sbbox = np.empty((n_pieces, 4), np.int32)
+    sface = np.empty(n_pieces, np.int32)
+    if n_pieces:
+        setup_pieces(p.faces, clip, p.face_object, p.cull, offsets, gx, gy, width, height,
+                     sx, sy, sz, sinvw, sbary, sarea, sbbox, sface)
+    if p.uses("flat"):
+        face_a = np.zeros((n_face, 3), np.float32)
+        face_s = np.zeros((n_face, 3), np.float32)
+        face_n = np.zeros((n_face, 3), np.float32)
+        light_faces(p.faces, world, p.face_object, *per_object, *lights, face_a, face_s, face_n)
+    else:
+        face_a = face_s = face_n = np.zeros((1, 3), np.float32)
+    clock.lap("setup")
+
+    # 4. binning
+    tiles_x = -(-width // TILE_SIZE)
+    tiles_y = -(-height // TILE_SIZE)
+    tile_start, bins = bin_pieces(sarea, sbbox, tiles_x, tiles_y, TILE_SIZE)
+    clock.lap("binning")
+
+    # 5. rasterization and shading, tile by tile
+    color = np.empty((height, width, 3), np.uint8)
+    want = {k: k in outputs for k in OUTPUTS}
+    depth = np.empty((height, width) if want["depth"] else (1, 1), np.float32)
+    nbuf = np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32)
+    obj_id = np.empty((height, width) if want["object_id"] else (1, 1), np.int32)
+    face_id = np.empty((height, width) if want["face_id"] else (1, 1), np.int32)
+    background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
+    with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
+        raster_tiles(tile_start, bins, sx, sy, sz, sinvw, sbary, sarea, sbbox, sface,
+                     p.faces, p.face_object, p.face_local, world, normal, p.uv,
+                     p.vertex_colors, p.face_colors, vert_a, vert_s, face_a, face_s, face_n,
+                     p.shading, p.illumination, p.two_sided, p.materials, p.tex_offset,
+                     p.tex_width, p.tex_height, p.texels, *lights, background,
+                     color, depth, nbuf, obj_id, face_id, TILE_SIZE, tiles_x,
+                     want["depth"], want["normal"], want["object_id"], want["face_id"])
+    clock.lap("raster")
+    return Frame(color,
+                 depth=depth if want["depth"] else None,
+                 normal=nbuf if want["normal"] else None,
+                 object_id=obj_id if want["object_id"] else None,
+                 face_id=face_id if want["face_id"] else None)
+
+
+class _Clock:
+    """Accumulates per-stage wall time into a dict when one is given."""
+
+    def __init__(self, timings):
+        self.timings = timings
+        self.last = time.perf_counter()
+
+    def lap(self, stage):
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
+            self.last = now

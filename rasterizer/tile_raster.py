@@ -1,0 +1,173 @@
+"""Stage 5, tile rasterization: one thread per screen tile, tiles handed out one at a time.
+
+Per tile: clear a tile-local depth buffer and visibility buffer (which piece owns each
+pixel), walk the tile's bin in submission order stepping the three integer edge functions
+across each piece's bounding box (top-left rule as a -1 bias on edges that are not top or
+left), depth-test with strict "<" (earlier piece wins ties), then shade each visible pixel
+exactly once (deferred shading) and write the tile out. Coverage and depth use the same
+integer and float64 arithmetic as ``rasterizer.reference.rasterize_triangle``.
+
+Fill rule: https://learn.microsoft.com/windows/win32/direct3d11/d3d10-graphics-programming-guide-rasterizer-stage-rules
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from rasterizer._jit import kernel, parallel_kernel
+from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from shading.surface import shade_surface
+
+__all__ = ["raster_tiles"]
+
+
+@kernel
+def _top_left_bias(dx, dy):
+    """0 for a top or left edge (pixel centres on it are inside), else -1."""
+    return 0 if (dy < 0 or (dy == 0 and dx > 0)) else -1
+
+
+@kernel
+def _to_byte(c):
+    """round(255 * clamp(c, 0, 1)) as uint8."""
+    c = min(max(c, 0.0), 1.0)
+    return np.uint8(math.floor(c * 255.0 + 0.5))
+
+
+@kernel
+def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, vis):
+    """Depth-test piece t over its bounding box within tile [x0, x1] x [y0, y1]."""
+    cj0 = max(pbbox[t, 0], x0)
+    cj1 = min(pbbox[t, 1], x1)
+    ci0 = max(pbbox[t, 2], y0)
+    ci1 = min(pbbox[t, 3], y1)
+    if cj0 > cj1 or ci0 > ci1:
+        return
+    X0, X1, X2 = px[t, 0], px[t, 1], px[t, 2]
+    Y0, Y1, Y2 = py[t, 0], py[t, 1], py[t, 2]
+    z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+    inv_area = 1.0 / np.float64(parea[t])
+    # e_k = A_k * (x - Xa) + B_k * (y - Ya) for edge k (opposite vertex k), exact in int64.
+    a0, b0 = Y1 - Y2, X2 - X1
+    a1, b1 = Y2 - Y0, X0 - X2
+    a2, b2 = Y0 - Y1, X1 - X0
+    bias0 = _top_left_bias(b0, -a0)
+    bias1 = _top_left_bias(b1, -a1)
+    bias2 = _top_left_bias(b2, -a2)
+    sx = np.int64(cj0) * SUBPIXEL + HALF_SUBPIXEL
+    sy = np.int64(ci0) * SUBPIXEL + HALF_SUBPIXEL
+    r0 = a0 * (sx - X1) + b0 * (sy - Y1)
+    r1 = a1 * (sx - X2) + b1 * (sy - Y2)
+    r2 = a2 * (sx - X0) + b2 * (sy - Y0)
+    step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
+    step_y0, step_y1, step_y2 = b0 * SUBPIXEL, b1 * SUBPIXEL, b2 * SUBPIXEL
+    for i in range(ci0, ci1 + 1):
+        e0, e1, e2 = r0, r1, r2
+        row = (i - y0) * tile_size - x0
+        for j in range(cj0, cj1 + 1):
+            if ((e0 + bias0) | (e1 + bias1) | (e2 + bias2)) >= 0:
+                z = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
+                if z < zbuf[row + j]:
+                    zbuf[row + j] = z
+                    vis[row + j] = t
+            e0 += step_x0
+            e1 += step_x1
+            e2 += step_x2
+        r0 += step_y0
+        r1 += step_y1
+        r2 += step_y2
+
+
+@parallel_kernel
+def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface,
+                 faces, face_object, face_local, world, normal, uv, vertex_colors, face_colors,
+                 vert_a, vert_s, face_a, face_s, face_n, shading, illumination, two_sided,
+                 materials, tex_offset, tex_width, tex_height, texels,
+                 light_kinds, light_vectors, light_rgb, ambient, eye, background,
+                 out_color, out_depth, out_normal, out_object, out_face,
+                 tile_size, tiles_x, want_depth, want_normal, want_object, want_face):
+    """Rasterize and shade every tile.
+
+    Parameters
+    ----------
+    tile_start, bins : from ``rasterizer.binning.bin_pieces``
+    px, py, pz, pinvw, pbary, parea, pbbox, pface : pieces from triangle setup
+    faces ... texels : packed scene and per-vertex/per-face shading inputs
+        (see ``shading.surface.shade_surface``)
+    light_kinds, light_vectors, light_rgb, ambient, eye : lights, world space
+    background : (3,) uint8
+    out_color : (H, W, 3) uint8
+    out_depth : (H, W) float32
+        Camera-space distance along the view axis; 0 where empty.
+    out_normal : (H, W, 3) float32
+    out_object, out_face : (H, W) int32
+        -1 where empty.
+    tile_size, tiles_x : int
+    want_depth, want_normal, want_object, want_face : bool
+        Whether to write that buffer (an unused buffer may be a (1, 1[, 3]) placeholder).
+    """
+    height, width = out_color.shape[0], out_color.shape[1]
+    n_tiles = tile_start.shape[0] - 1
+    for tile in numba.prange(n_tiles):
+        x0 = (tile % tiles_x) * tile_size
+        y0 = (tile // tiles_x) * tile_size
+        x1 = min(x0 + tile_size, width) - 1
+        y1 = min(y0 + tile_size, height) - 1
+        zbuf = np.full(tile_size * tile_size, np.inf)
+        vis = np.full(tile_size * tile_size, -1, np.int32)
+        for k in range(tile_start[tile], tile_start[tile + 1]):
+            _raster_piece(bins[k], px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size,
+                          zbuf, vis)
+
+        for i in range(y0, y1 + 1):
+            for j in range(x0, x1 + 1):
+                t = vis[(i - y0) * tile_size + (j - x0)]
+                if t < 0:
+                    out_color[i, j, 0] = background[0]
+                    out_color[i, j, 1] = background[1]
+                    out_color[i, j, 2] = background[2]
+                    if want_depth:
+                        out_depth[i, j] = 0.0
+                    if want_normal:
+                        out_normal[i, j, 0] = 0.0
+                        out_normal[i, j, 1] = 0.0
+                        out_normal[i, j, 2] = 0.0
+                    if want_object:
+                        out_object[i, j] = -1
+                    if want_face:
+                        out_face[i, j] = -1
+                    continue
+                # Perspective-correct barycentrics: screen weights e_k/area, each divided
+                # by its vertex's w, renormalised; then mapped into the source face.
+                sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
+                sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
+                X0, X1, X2 = px[t, 0], px[t, 1], px[t, 2]
+                Y0, Y1, Y2 = py[t, 0], py[t, 1], py[t, 2]
+                inv_area = 1.0 / np.float64(parea[t])
+                q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * inv_area * pinvw[t, 0]
+                q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * inv_area * pinvw[t, 1]
+                q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * inv_area * pinvw[t, 2]
+                s = q0 + q1 + q2
+                c0 = (q0 * pbary[t, 0, 0] + q1 * pbary[t, 1, 0] + q2 * pbary[t, 2, 0]) / s
+                c1 = (q0 * pbary[t, 0, 1] + q1 * pbary[t, 1, 1] + q2 * pbary[t, 2, 1]) / s
+                c2 = (q0 * pbary[t, 0, 2] + q1 * pbary[t, 1, 2] + q2 * pbary[t, 2, 2]) / s
+                f = pface[t]
+                r, g, b, nx, ny, nz = shade_surface(
+                    f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,
+                    face_colors, vert_a, vert_s, face_a, face_s, face_n, shading,
+                    illumination, two_sided, materials, tex_offset, tex_width, tex_height,
+                    texels, light_kinds, light_vectors, light_rgb, ambient, eye)
+                out_color[i, j, 0] = _to_byte(r)
+                out_color[i, j, 1] = _to_byte(g)
+                out_color[i, j, 2] = _to_byte(b)
+                if want_depth:
+                    out_depth[i, j] = 1.0 / s
+                if want_normal:
+                    out_normal[i, j, 0] = nx
+                    out_normal[i, j, 1] = ny
+                    out_normal[i, j, 2] = nz
+                if want_object:
+                    out_object[i, j] = face_object[f]
+                if want_face:
+                    out_face[i, j] = face_local[f]

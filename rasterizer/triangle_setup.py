@@ -1,0 +1,207 @@
+"""Stage 3, triangle setup: everything a triangle needs for rasterization, built once.
+
+Each source face becomes 0..7 screen triangles ("pieces": 1 when it needs no clipping).
+For each piece: project and snap the vertices to the 1/256-pixel grid, compute the integer
+signed area (zero: dropped; culling by its sign), reorder so the area is positive, and
+store the bounding box, z/w and 1/w per vertex and the vertices' barycentrics in the
+source face. Flat-shaded faces get their lighting computed here, once per face.
+
+Two passes so the output can be written in parallel in submission order: count the pieces
+of every face, prefix-sum, then write. Formulas mirror ``rasterizer.reference``
+(``snap``, ``rasterize_triangle``) bit for bit.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from rasterizer._jit import kernel, parallel_kernel
+from rasterizer.clipping import CROSSING, INSIDE, MAX_CLIPPED, classify, clip_triangle
+from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from shading.illumination import face_toward, illuminate
+from shading.materials import SHADING_MODES
+
+__all__ = ["count_pieces", "setup_pieces", "light_faces", "CHUNK"]
+
+FLAT = SHADING_MODES["flat"]
+#: Faces per parallel work item: amortises the per-item scratch buffers.
+CHUNK = 4096
+
+
+@parallel_kernel
+def count_pieces(faces, clip, gx, gy, out_count):
+    """Number of screen triangles each face becomes after clipping.
+
+    Parameters
+    ----------
+    faces : (F, 3) int32
+    clip : (V, 4) float64
+    gx, gy : float
+        Guard-band factors.
+    out_count : (F,) int64
+    """
+    n_faces = faces.shape[0]
+    n_chunks = (n_faces + CHUNK - 1) // CHUNK
+    for chunk in numba.prange(n_chunks):
+        poly = np.empty((MAX_CLIPPED, 7))
+        scratch = np.empty((MAX_CLIPPED, 7))
+        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            kind = classify(clip, a, b, c, gx, gy)
+            if kind == INSIDE:
+                out_count[f] = 1
+            elif kind == CROSSING:
+                n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
+                out_count[f] = n - 2 if n >= 3 else 0
+            else:
+                out_count[f] = 0
+
+
+@kernel
+def _snap(poly, k, width, height):
+    """Project row k of poly (x, y, z, w, ...) and snap: (X, Y, z_ndc, 1/w)."""
+    inv_w = 1.0 / poly[k, 3]
+    X = np.int64(math.floor((poly[k, 0] * inv_w + 1.0) * (width * (SUBPIXEL / 2)) + 0.5))
+    Y = np.int64(math.floor((1.0 - poly[k, 1] * inv_w) * (height * (SUBPIXEL / 2)) + 0.5))
+    return X, Y, poly[k, 2] * inv_w, inv_w
+
+
+@kernel
+def _emit(poly, k0, k1, k2, t, cull_back, width, height,
+          out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox):
+    """Set up piece t from rows k0, k1, k2 of poly; an invisible piece gets area 0."""
+    X0, Y0, z0, w0 = _snap(poly, k0, width, height)
+    X1, Y1, z1, w1 = _snap(poly, k1, width, height)
+    X2, Y2, z2, w2 = _snap(poly, k2, width, height)
+    area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+    # y points down, so area < 0 is counter-clockwise on screen: front-facing.
+    if area == 0 or (cull_back and area > 0):
+        out_area[t] = 0
+        return
+    if area < 0:
+        k1, k2 = k2, k1
+        X1, Y1, z1, w1, X2, Y2, z2, w2 = X2, Y2, z2, w2, X1, Y1, z1, w1
+        area = -area
+    j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
+    j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL) // SUBPIXEL)
+    i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
+    i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL) // SUBPIXEL)
+    if j0 > j1 or i0 > i1:
+        out_area[t] = 0
+        return
+    out_area[t] = area
+    out_x[t, 0], out_x[t, 1], out_x[t, 2] = X0, X1, X2
+    out_y[t, 0], out_y[t, 1], out_y[t, 2] = Y0, Y1, Y2
+    out_z[t, 0], out_z[t, 1], out_z[t, 2] = z0, z1, z2
+    out_invw[t, 0], out_invw[t, 1], out_invw[t, 2] = w0, w1, w2
+    for i in range(3):
+        out_bary[t, 0, i] = poly[k0, 4 + i]
+        out_bary[t, 1, i] = poly[k1, 4 + i]
+        out_bary[t, 2, i] = poly[k2, 4 + i]
+    out_bbox[t, 0], out_bbox[t, 1], out_bbox[t, 2], out_bbox[t, 3] = j0, j1, i0, i1
+
+
+@parallel_kernel
+def setup_pieces(faces, clip, face_object, cull, offsets, gx, gy, width, height,
+                 out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox, out_face):
+    """Write the screen triangles of every face at ``offsets[f]`` onward.
+
+    Parameters
+    ----------
+    faces : (F, 3) int32
+    clip : (V, 4) float64
+    face_object : (F,) int32
+    cull : (O,) int32
+        1 = cull back faces.
+    offsets : (F + 1,) int64
+        Exclusive prefix sum of :func:`count_pieces`; T = offsets[-1] pieces in all.
+    gx, gy : float
+    width, height : int
+    out_x, out_y : (T, 3) int64
+        Snapped window coordinates, 1/256 pixel, y down; ordered so the area is > 0.
+    out_z, out_invw : (T, 3) float64
+        z/w (NDC depth) and 1/w per vertex.
+    out_bary : (T, 3, 3) float32
+        Barycentrics of each piece vertex in its source face.
+    out_area : (T,) int64
+        Twice the snapped area in 1/256^2 pixel units; 0 marks a piece that draws nothing.
+    out_bbox : (T, 4) int32
+        Inclusive pixel bounds (col0, col1, row0, row1), clamped to the image.
+    out_face : (T,) int32
+        Global source face index.
+    """
+    n_faces = faces.shape[0]
+    n_chunks = (n_faces + CHUNK - 1) // CHUNK
+    for chunk in numba.prange(n_chunks):
+        poly = np.empty((MAX_CLIPPED, 7))
+        scratch = np.empty((MAX_CLIPPED, 7))
+        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
+            t = offsets[f]
+            count = offsets[f + 1] - t
+            if count == 0:
+                continue
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            if classify(clip, a, b, c, gx, gy) == INSIDE:
+                for k in range(3):
+                    v = (a, b, c)[k]
+                    for i in range(4):
+                        poly[k, i] = clip[v, i]
+                    for i in range(3):
+                        poly[k, 4 + i] = 1.0 if i == k else 0.0
+            else:
+                clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
+            cull_back = cull[face_object[f]] == 1
+            for k in range(count):   # fan (0, k+1, k+2)
+                out_face[t + k] = f
+                _emit(poly, 0, k + 1, k + 2, t + k, cull_back, width, height,
+                      out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox)
+
+
+@parallel_kernel
+def light_faces(faces, world, face_object, shading, two_sided, illumination, materials,
+                light_kinds, light_vectors, light_rgb, ambient, eye,
+                out_a, out_s, out_normal):
+    """Flat shading: the geometric normal (world space, winding order) and A, S at the
+    centroid of every face of a flat-shaded object; other faces are left untouched.
+
+    Parameters
+    ----------
+    faces : (F, 3) int32
+    world : (V, 3) float32
+    face_object : (F,) int32
+    shading, two_sided, illumination : (O,) int32
+    materials : (O, 10) float64
+    light_kinds, light_vectors, light_rgb, ambient, eye : packed lights and eye position
+    out_a, out_s, out_normal : (F, 3) float32
+    """
+    for f in numba.prange(faces.shape[0]):
+        o = face_object[f]
+        if shading[o] != FLAT:
+            continue
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux = np.float64(world[b, 0]) - world[a, 0]
+        uy = np.float64(world[b, 1]) - world[a, 1]
+        uz = np.float64(world[b, 2]) - world[a, 2]
+        vx = np.float64(world[c, 0]) - world[a, 0]
+        vy = np.float64(world[c, 1]) - world[a, 1]
+        vz = np.float64(world[c, 2]) - world[a, 2]
+        nx = uy * vz - uz * vy
+        ny = uz * vx - ux * vz
+        nz = ux * vy - uy * vx
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            nx /= length
+            ny /= length
+            nz /= length
+        px = (np.float64(world[a, 0]) + world[b, 0] + world[c, 0]) / 3.0
+        py = (np.float64(world[a, 1]) + world[b, 1] + world[c, 1]) / 3.0
+        pz = (np.float64(world[a, 2]) + world[b, 2] + world[c, 2]) / 3.0
+        if two_sided[o]:
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
+        ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
+                                            light_kinds, light_vectors, light_rgb, ambient,
+                                            materials[o], illumination[o])
+        out_a[f, 0], out_a[f, 1], out_a[f, 2] = ar, ag, ab
+        out_s[f, 0], out_s[f, 1], out_s[f, 2] = sr, sg, sb
+        out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = nx, ny, nz

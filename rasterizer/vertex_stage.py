@@ -1,0 +1,107 @@
+"""Stage 1, vertices: model -> world -> clip transforms, world normals, and per-vertex
+lighting for Gouraud objects. Parallel over vertices.
+
+The transforms are written term by term in float64 exactly as in
+``rasterizer.reference.transform_points``, so clip coordinates agree bit for bit.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from rasterizer._jit import parallel_kernel
+from shading.illumination import face_toward, illuminate
+from shading.materials import SHADING_MODES
+
+__all__ = ["transform_vertices", "light_vertices"]
+
+GOURAUD = SHADING_MODES["gouraud"]
+
+
+@parallel_kernel
+def transform_vertices(vertices, normals, vertex_object, models, normal_matrices, view_proj,
+                       out_world, out_clip, out_normal):
+    """Transform every vertex.
+
+    Parameters
+    ----------
+    vertices, normals : (V, 3) float32
+        Model-space positions and unit normals.
+    vertex_object : (V,) int32
+    models : (O, 4, 4) float64
+    normal_matrices : (O, 3, 3) float64
+    view_proj : (4, 4) float64
+        World to clip space (OpenGL).
+    out_world : (V, 3) float32
+        World positions (for shading).
+    out_clip : (V, 4) float64
+        Clip coordinates (for clipping and setup).
+    out_normal : (V, 3) float32
+        Unit world normals (0 if the input normal was 0).
+    """
+    for i in numba.prange(vertices.shape[0]):
+        m = models[vertex_object[i]]
+        x = np.float64(vertices[i, 0])
+        y = np.float64(vertices[i, 1])
+        z = np.float64(vertices[i, 2])
+        wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
+        wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
+        wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+        out_world[i, 0] = wx
+        out_world[i, 1] = wy
+        out_world[i, 2] = wz
+        for r in range(4):
+            out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
+                              + view_proj[r, 2] * wz + view_proj[r, 3])
+        nm = normal_matrices[vertex_object[i]]
+        nx = np.float64(normals[i, 0])
+        ny = np.float64(normals[i, 1])
+        nz = np.float64(normals[i, 2])
+        tx = nm[0, 0] * nx + nm[0, 1] * ny + nm[0, 2] * nz
+        ty = nm[1, 0] * nx + nm[1, 1] * ny + nm[1, 2] * nz
+        tz = nm[2, 0] * nx + nm[2, 1] * ny + nm[2, 2] * nz
+        length = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if length > 0.0:
+            tx /= length
+            ty /= length
+            tz /= length
+        out_normal[i, 0] = tx
+        out_normal[i, 1] = ty
+        out_normal[i, 2] = tz
+
+
+@parallel_kernel
+def light_vertices(world, normal, vertex_object, shading, two_sided, illumination, materials,
+                   light_kinds, light_vectors, light_rgb, ambient, eye, out_a, out_s):
+    """Gouraud lighting: A (ambient + diffuse) and S (specular) at every vertex of a
+    Gouraud-shaded object; other vertices are left untouched.
+
+    Parameters
+    ----------
+    world, normal : (V, 3) float32
+        From :func:`transform_vertices`.
+    vertex_object : (V,) int32
+    shading, two_sided, illumination : (O,) int32
+    materials : (O, 10) float64
+    light_kinds, light_vectors, light_rgb, ambient : packed lights (see shading.illumination)
+    eye : (3,) float64
+    out_a, out_s : (V, 3) float32
+    """
+    for i in numba.prange(world.shape[0]):
+        o = vertex_object[i]
+        if shading[o] != GOURAUD:
+            continue
+        px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
+        nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
+        if two_sided[o]:
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
+        ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
+                                            light_kinds, light_vectors, light_rgb, ambient,
+                                            materials[o], illumination[o])
+        out_a[i, 0] = ar
+        out_a[i, 1] = ag
+        out_a[i, 2] = ab
+        out_s[i, 0] = sr
+        out_s[i, 1] = sg
+        out_s[i, 2] = sb
