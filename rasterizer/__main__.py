@@ -1,0 +1,5 @@
+import sys
+
+from rasterizer.cli import main
+
+sys.exit(main())
