@@ -1,0 +1,290 @@
+"""The fast renderer against the reference renderer, plus determinism and robustness.
+
+Agreement required: object_id and face_id identical; colour within 1/255 per channel on
+at least 99.99% of covered pixels and within 2/255 everywhere; depth within 1e-5
+relative; normals within 1e-4.
+"""
+
+import numba
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import rasterizer as rz
+from conftest import mesh_path, screen_scene
+from rasterizer import reference
+from rasterizer.pipeline import pack_scene, render_packed
+
+
+def assert_matches_reference(scene, width, height):
+    fast = rz.render(scene, width, height)
+    ref = reference.render(scene, width, height)
+    np.testing.assert_array_equal(fast.object_id, ref.object_id)
+    np.testing.assert_array_equal(fast.face_id, ref.face_id)
+    covered = ref.object_id >= 0
+    diff = np.abs(fast.color.astype(int) - ref.color.astype(int)).max(axis=2)
+    assert diff.max() <= 2, f"colour differs by {diff.max()}/255"
+    if covered.any():
+        assert (diff[covered] <= 1).mean() >= 0.9999
+    np.testing.assert_allclose(fast.depth, ref.depth, rtol=1e-5, atol=0)
+    np.testing.assert_allclose(fast.normal, ref.normal, atol=1e-4)
+    return fast
+
+
+def fit_camera(points, direction=(1.0, 0.6, 1.4), fov=40.0):
+    """A camera looking at the bounding sphere of (N, 3) world points from ``direction``."""
+    pts = np.asarray(points, float)
+    centre = (pts.min(0) + pts.max(0)) / 2
+    radius = np.linalg.norm(pts - centre, axis=1).max()
+    d = np.asarray(direction) / np.linalg.norm(direction)
+    dist = radius / np.sin(np.radians(fov / 2)) * 1.05
+    return rz.Camera.look_at(centre + d * dist, centre, fov_y_deg=fov,
+                             near=dist * 0.05, far=dist * 3)
+
+
+def two_lights():
+    return [rz.PointLight((4, 5, 6), (1.0, 0.8, 0.6)), rz.DirectionalLight((-1, -0.2, -0.4), 0.5)]
+
+
+# ----------------------------------------------------------------------------- agreement
+
+def test_default_scene_matches_reference():
+    assert_matches_reference(rz.default_scene(), 160, 120)
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong", "unlit"])
+@pytest.mark.parametrize("illumination", ["phong", "blinn-phong"])
+def test_primitives_every_mode_match_reference(shading, illumination):
+    mat = rz.Material(diffuse=(0.7, 0.5, 0.3), specular=0.5, shininess=30)
+    objs = []
+    for k, tm in enumerate([trimesh.creation.icosphere(3), trimesh.creation.torus(1.0, 0.3),
+                            trimesh.creation.box((1, 1, 1))]):
+        m = np.eye(4)
+        m[:3, 3] = (k * 1.6 - 1.6, 0.2 * k, -0.5 * k)
+        objs.append(rz.Object(tm, mat, m, shading=shading, illumination=illumination,
+                              two_sided=k == 1, cull="back" if k == 2 else "none"))
+    cam = fit_camera(np.concatenate([o.mesh.vertices + o.transform[:3, 3] for o in objs]))
+    assert_matches_reference(rz.Scene(cam, two_lights(), 0.15, objs, (0.2, 0.3, 0.4)), 96, 72)
+
+
+def test_textures_and_vertex_and_face_colours_match_reference():
+    rng = np.random.default_rng(3)
+    grid = trimesh.creation.box((2, 2, 2))
+    tex = rng.uniform(0, 1, (16, 24, 3))
+    sphere = trimesh.creation.uv_sphere(1.0, count=[16, 16])
+    uv = np.column_stack([np.arctan2(sphere.vertices[:, 1], sphere.vertices[:, 0]) / (2 * np.pi),
+                          sphere.vertices[:, 2] * 0.5 + 0.5]) * 3.0
+    textured = rz.Object(rz.Mesh(sphere.vertices, sphere.faces, uv=uv),
+                         rz.Material(diffuse=0.9, specular=0.3, texture=tex), shading="phong")
+    vcol = rz.Object(rz.Mesh(grid.vertices, grid.faces,
+                             vertex_colors=rng.integers(0, 255, (8, 3), dtype=np.uint8)),
+                     shading="gouraud")
+    vcol.transform[:3, 3] = (2.5, 0, 0)
+    fcol = rz.Object(rz.Mesh(grid.vertices, grid.faces, face_colors=rng.uniform(0, 1, (12, 3))),
+                     shading="flat")
+    fcol.transform[:3, 3] = (-2.5, 0, 0)
+    cam = rz.Camera.look_at((1, 3, 7), (0, 0, 0), fov_y_deg=50)
+    assert_matches_reference(rz.Scene(cam, two_lights(), 0.1, [textured, vcol, fcol]), 120, 64)
+
+
+@pytest.mark.parametrize("name,shading", [("suzanne.obj", "flat"), ("teddy.obj", "gouraud"),
+                                          ("teapot.obj", "phong"),
+                                          ("african_head/african_head.obj", "phong")])
+def test_shared_meshes_match_reference(name, shading):
+    obj = rz.Object(trimesh.load(mesh_path(name), force="mesh"), shading=shading,
+                    illumination="blinn-phong", two_sided=True)
+    obj.material.specular[:] = 0.4
+    scene = rz.Scene(fit_camera(obj.mesh.vertices), two_lights(), 0.1, [obj])
+    assert_matches_reference(scene, 128, 128)
+
+
+def test_bunny_matches_reference():
+    obj = rz.Object(trimesh.load(mesh_path("bunny.obj"), force="mesh"), shading="phong")
+    assert_matches_reference(rz.Scene(fit_camera(obj.mesh.vertices), two_lights(), 0.1, [obj]), 96, 96)
+
+
+def test_clipping_cases_match_reference():
+    # Camera inside a box, a plane through the near plane, geometry beyond the far plane.
+    box = rz.Object(trimesh.creation.box((4, 4, 4)), shading="phong", two_sided=True)
+    floor = rz.Object(rz.Mesh([(-1e3, -1, 1e3), (1e3, -1, 1e3), (1e3, -1, -1e3), (-1e3, -1, -1e3)],
+                              [[0, 1, 2], [0, 2, 3]]), shading="gouraud")
+    cam = rz.Camera.look_at((0.5, 0.1, 0.3), (2, -0.5, -1), fov_y_deg=110, near=0.02, far=3.0)
+    assert_matches_reference(rz.Scene(cam, [rz.PointLight((0, 1.5, 0), 0.9)], 0.1,
+                                      [floor, box]), 80, 60)
+
+
+finite = st.floats(-3, 3, allow_nan=False, allow_infinity=False, width=32)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(verts=st.lists(st.tuples(finite, finite, st.floats(-6, 1.5, width=32)), min_size=3,
+                      max_size=30),
+       n_faces=st.integers(1, 25), seed=st.integers(0, 2**31 - 1),
+       shading=st.sampled_from(["flat", "gouraud", "phong", "unlit"]),
+       cull=st.sampled_from(["none", "back"]))
+def test_random_triangle_soups_match_reference(verts, n_faces, seed, shading, cull):
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(0, len(verts), (n_faces, 3))
+    obj = rz.Object(rz.Mesh(verts, faces), rz.Material(0.8, 0.4, 12), shading=shading,
+                    cull=cull, two_sided=bool(seed % 2))
+    cam = rz.Camera.look_at((0, 0, 2), (0, 0, -1), fov_y_deg=70, near=0.1, far=8)
+    assert_matches_reference(rz.Scene(cam, two_lights(), 0.1, [obj]), 33, 27)
+
+
+# ----------------------------------------------------------------------------- determinism
+
+def test_bit_identical_across_runs_and_thread_counts():
+    scene = rz.default_scene()
+    obj = rz.Object(trimesh.creation.icosphere(5, 0.3), shading="phong")   # many tiny pieces
+    scene.objects.append(obj)
+    first = rz.render(scene, 200, 150)
+    assert rz.render(scene, 200, 150) == first
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        single = rz.render(scene, 200, 150)
+    finally:
+        numba.set_num_threads(before)
+    assert single == first
+
+
+# ----------------------------------------------------------------------------- watertight
+
+@pytest.mark.parametrize("seed", range(4))
+def test_closed_convex_mesh_has_no_cracks(seed):
+    # Every pixel centre strictly inside the convex silhouette must be covered.
+    rng = np.random.default_rng(seed)
+    sphere = trimesh.creation.icosphere(4, 1.0)
+    sphere.vertices *= rng.uniform(0.6, 1.4, 3)                       # an ellipsoid
+    rot = trimesh.transformations.random_rotation_matrix(rng.random(3))
+    obj = rz.Object(sphere, transform=rot, shading="unlit")
+    cam = rz.Camera.look_at(rng.normal(size=3) * 2 + (0, 0, 4), (0, 0, 0), fov_y_deg=50)
+    W, H = 200, 160
+    frame = rz.render(rz.Scene(cam, objects=[obj]), W, H)
+    clip = (np.c_[(sphere.vertices @ rot[:3, :3].T), np.ones(len(sphere.vertices))]
+            @ cam.view_projection(W, H).T)
+    win = np.c_[(clip[:, 0] / clip[:, 3] + 1) * W / 2, (1 - clip[:, 1] / clip[:, 3]) * H / 2]
+    hull = win[_hull(win)]
+    jj, ii = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    inside = np.ones((H, W), bool)
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        edge = b - a
+        dist = (edge[0] * (ii - a[1]) - edge[1] * (jj - a[0])) / np.linalg.norm(edge)
+        inside &= dist > 0.75           # at least 3/4 px inside every hull edge
+    assert inside.sum() > 1000
+    assert np.all(frame.object_id[inside] == 0)
+
+
+def _hull(points):
+    """Indices of the 2D convex hull, counter-clockwise in (x, y) (monotone chain)."""
+    order = np.lexsort((points[:, 1], points[:, 0]))
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for idx in order:
+        while len(lower) >= 2 and cross(points[lower[-2]], points[lower[-1]], points[idx]) <= 0:
+            lower.pop()
+        lower.append(idx)
+    for idx in order[::-1]:
+        while len(upper) >= 2 and cross(points[upper[-2]], points[upper[-1]], points[idx]) <= 0:
+            upper.pop()
+        upper.append(idx)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+# ----------------------------------------------------------------------------- robustness
+
+def test_zero_triangles_render_the_background():
+    scene = rz.Scene(rz.Camera.look_at((0, 0, 5)), background=(1.0, 0.5, 0.0),
+                     objects=[rz.Object(rz.Mesh(np.zeros((0, 3)), np.zeros((0, 3), int)))])
+    for render in (rz.render, reference.render):
+        frame = render(scene, 7, 5)
+        assert np.all(frame.color == [255, 128, 0])
+        assert np.all(frame.object_id == -1) and np.all(frame.depth == 0)
+    frame = rz.render(rz.Scene(rz.Camera.look_at((0, 0, 5))), 7, 5)
+    assert np.all(frame.face_id == -1)
+
+
+def test_one_triangle_covering_the_whole_screen():
+    scene = screen_scene([[(-50, -50), (300, -50), (-50, 300)]], 100, 100)
+    frame = assert_matches_reference(scene, 100, 100)
+    assert np.all(frame.object_id == 0)
+
+
+def test_a_million_subpixel_triangles_tile_exactly():
+    # 1000 x 500 quads of 0.5 x 0.5 px (10^6 triangles), offset by a quarter cell so no
+    # pixel centre lies on an edge: each centre falls in a known cell and triangle.
+    nx, ny, cell, off = 1000, 500, 0.5, 0.125
+    xs = np.arange(nx + 1) * cell + off
+    ys = np.arange(ny + 1) * cell + off
+    gx, gy = np.meshgrid(xs, ys)
+    W, H = 501, 251
+    from conftest import screen_camera, window_to_world
+    verts = window_to_world(np.c_[gx.ravel(), gy.ravel()], W, H)
+    idx = np.arange((ny + 1) * (nx + 1)).reshape(ny + 1, nx + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.empty((2 * nx * ny, 3), np.int64)
+    faces[0::2] = np.c_[a, b, c]                 # upper-right half of each cell
+    faces[1::2] = np.c_[a, c, d]                 # lower-left half
+    obj = rz.Object(rz.Mesh(verts, faces, normals=np.tile([0, 0, 1.0], (len(verts), 1))),
+                    shading="unlit")
+    frame = rz.render(rz.Scene(screen_camera(W, H), objects=[obj]), W, H,
+                      outputs=("face_id",))
+    jj, ii = np.meshgrid(np.arange(W), np.arange(H))
+    cx, cy = jj + 0.5 - off, ii + 0.5 - off        # centre relative to the grid origin
+    inside = (cx < nx * cell) & (cy < ny * cell)
+    col, row = (cx // cell).astype(int), (cy // cell).astype(int)
+    fx, fy = cx / cell - col, cy / cell - row
+    want = 2 * (row * nx + col) + (fy > fx)      # below the diagonal a-c: second triangle
+    np.testing.assert_array_equal(frame.face_id[inside], want[inside])
+    assert np.all(frame.face_id[~inside] == -1)
+
+
+def test_degenerate_triangles_draw_nothing():
+    verts = [(0, 0, 0), (1, 1, 0), (2, 2, 0), (0, 0, 0)]
+    obj = rz.Object(rz.Mesh(verts, [[0, 1, 2], [0, 3, 3], [1, 1, 1]],
+                            normals=[(0, 0, 1)] * 4))
+    frame = assert_matches_reference(rz.Scene(rz.Camera.look_at((0, 0, 5)), objects=[obj]), 32, 32)
+    assert np.all(frame.object_id == -1)
+
+
+def test_camera_inside_a_closed_mesh():
+    obj = rz.Object(trimesh.creation.icosphere(3, 2.0), shading="phong", two_sided=True)
+    cam = rz.Camera.look_at((0.2, 0.1, 0.3), (1, 0, -1), fov_y_deg=90, near=0.01)
+    frame = assert_matches_reference(rz.Scene(cam, [rz.PointLight((0, 0, 0), 1.0)], 0.1, [obj]),
+                                     48, 48)
+    assert np.all(frame.object_id == 0)
+
+
+def test_16384_square_with_a_small_mesh():
+    obj = rz.Object(trimesh.creation.icosphere(2, 1.0), shading="flat")
+    scene = rz.Scene(rz.Camera.look_at((0, 0, 4), fov_y_deg=40), [rz.PointLight((2, 2, 4))],
+                     objects=[obj])
+    frame = rz.render(scene, 16384, 16384, outputs=("object_id",))
+    assert frame.depth is None and frame.normal is None
+    assert frame.color.shape == (16384, 16384, 3)
+    covered = frame.object_id == 0
+    # the unit sphere at distance 4 with fov 40: apparent radius asin(1/4) -> in pixels
+    r = np.tan(np.arcsin(0.25)) / np.tan(np.radians(20)) * 8192
+    area = covered.sum()
+    assert 0.97 * np.pi * r * r < area < np.pi * r * r
+    del frame
+
+
+def test_too_large_image_is_refused():
+    with pytest.raises(ValueError, match="width: must be between 1 and 16384, got 16385"):
+        rz.render(rz.default_scene(), 16385, 10)
+
+
+def test_packed_scene_renders_many_views():
+    scene = rz.default_scene()
+    packed = pack_scene(scene)
+    for eye in [(0, 2, 5), (3, 1, 3)]:
+        cam = rz.Camera.look_at(eye, (0, 0.5, 0), fov_y_deg=40)
+        scene.camera = cam
+        assert render_packed(packed, cam, 64, 48) == rz.render(scene, 64, 48)
