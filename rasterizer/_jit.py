@@ -9,12 +9,17 @@ renderer's coverage and depth tests bit for bit, which needs IEEE evaluation ord
 
 import numba
 
-__all__ = ["kernel", "parallel_kernel"]
+__all__ = ["kernel", "parallel_kernel", "inline_kernel"]
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 
 #: Decorator for serial kernels and for helpers called from other kernels.
 kernel = numba.njit(**_OPTIONS)
+
+#: Decorator for per-pixel helpers with many array arguments (the same options, inlined
+#: into the caller at Numba IR level): an out-of-line call would pay a reference-count
+#: increment and decrement per array per call, which costs more than the shading itself.
+inline_kernel = numba.njit(inline="always", **_OPTIONS)
 
 #: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads).
 parallel_kernel = numba.njit(parallel=True, **_OPTIONS)

@@ -10,7 +10,9 @@ import numpy as np
 
 from shading.illumination import MATERIAL_WIDTH, pack_material
 from shading.lights import pack_lights
-from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES
+from shading.materials import (CULL_MODES, FACE_COLORS, ILLUMINATION_MODELS, MODE_COLORS,
+                               MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
+                               MODE_WIDTH, SHADING_MODES, VERTEX_COLORS)
 
 __all__ = ["PackedScene", "pack_scene"]
 
@@ -30,10 +32,12 @@ class PackedScene:
     models : (O, 4, 4) float64              model-to-world
     normal_matrices : (O, 3, 3) float64     inverse-transpose of the linear part
     materials : (O, 10) float64             rows of shading.illumination.pack_material
-    shading, illumination, cull, two_sided : (O,) int32 codes
+    modes : (O, 5) int32                    columns MODE_SHADING, MODE_ILLUMINATION,
+                                            MODE_TWO_SIDED, MODE_CULL, MODE_COLORS
+                                            (shading.materials)
     tex_offset : (O,) int64; tex_width, tex_height : (O,) int32   0 = no texture
     texels : (N, 3) float32                 all textures, row-major, back to back
-    light_kinds : (L,) int32; light_vectors, light_rgb : (L, 3) float64
+    lights : (L, 7) float64                 rows of shading.lights.pack_lights
     ambient, background : (3,) float64
     """
 
@@ -46,7 +50,7 @@ class PackedScene:
 
     def uses(self, mode):
         """Whether any object uses the named shading mode."""
-        return bool(np.any(self.shading == SHADING_MODES[mode]))
+        return bool(np.any(self.modes[:, MODE_SHADING] == SHADING_MODES[mode]))
 
 
 def pack_scene(scene):
@@ -58,6 +62,7 @@ def pack_scene(scene):
     models = np.zeros((n_obj, 4, 4))
     normal_mats = np.zeros((n_obj, 3, 3))
     materials = np.zeros((n_obj, MATERIAL_WIDTH))
+    modes = np.zeros((n_obj, MODE_WIDTH), np.int32)
     tex_offset = np.zeros(n_obj, np.int64)
     tex_w = np.zeros(n_obj, np.int32)
     tex_h = np.zeros(n_obj, np.int32)
@@ -81,6 +86,12 @@ def pack_scene(scene):
         models[o] = obj.transform
         normal_mats[o] = obj.normal_matrix
         materials[o] = pack_material(obj.material)
+        modes[o, MODE_SHADING] = SHADING_MODES[obj.shading]
+        modes[o, MODE_ILLUMINATION] = ILLUMINATION_MODELS[obj.illumination]
+        modes[o, MODE_TWO_SIDED] = obj.two_sided
+        modes[o, MODE_CULL] = CULL_MODES[obj.cull]
+        modes[o, MODE_COLORS] = ((VERTEX_COLORS if m.vertex_colors is not None else 0)
+                                 | (FACE_COLORS if m.face_colors is not None else 0))
         tex = obj.material.texture
         if tex is not None:
             th, tw = tex.image.shape[:2]
@@ -93,7 +104,6 @@ def pack_scene(scene):
         return (np.ascontiguousarray(np.concatenate(parts), dtype=dtype) if parts
                 else np.zeros(shape, dtype))
 
-    kinds, vectors, rgb = pack_lights(scene.lights)
     return PackedScene(
         vertices=cat(verts, (0, 3), np.float32),
         normals=cat(norms, (0, 3), np.float32),
@@ -104,13 +114,9 @@ def pack_scene(scene):
         face_object=cat(fobj, (0,), np.int32),
         face_local=cat(flocal, (0,), np.int32),
         face_colors=cat(fcols, (0, 3), np.float32),
-        models=models, normal_matrices=normal_mats, materials=materials,
-        shading=np.array([SHADING_MODES[o.shading] for o in objs], np.int32),
-        illumination=np.array([ILLUMINATION_MODELS[o.illumination] for o in objs], np.int32),
-        cull=np.array([CULL_MODES[o.cull] for o in objs], np.int32),
-        two_sided=np.array([int(o.two_sided) for o in objs], np.int32),
+        models=models, normal_matrices=normal_mats, materials=materials, modes=modes,
         tex_offset=tex_offset, tex_width=tex_w, tex_height=tex_h,
         texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
-        light_kinds=kinds, light_vectors=vectors, light_rgb=rgb,
+        lights=pack_lights(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
     )

@@ -77,12 +77,12 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     if n_vert:
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
-    lights = (p.light_kinds, p.light_vectors, p.light_rgb, p.ambient, eye)
-    per_object = (p.shading, p.two_sided, p.illumination, p.materials)
+
     if p.uses("gouraud"):
         vert_a = np.zeros((n_vert, 3), np.float32)
         vert_s = np.zeros((n_vert, 3), np.float32)
-        light_vertices(world, normal, p.vertex_object, *per_object, *lights, vert_a, vert_s)
+        light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
+                       p.ambient, eye, vert_a, vert_s)
     else:
         vert_a = vert_s = np.zeros((1, 3), np.float32)
     clock.lap("vertex")
@@ -105,13 +105,14 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     sbbox = np.empty((n_pieces, 4), np.int32)
     sface = np.empty(n_pieces, np.int32)
     if n_pieces:
-        setup_pieces(p.faces, clip, p.face_object, p.cull, offsets, gx, gy, width, height,
+        setup_pieces(p.faces, clip, p.face_object, p.modes, offsets, gx, gy, width, height,
                      sx, sy, sz, sinvw, sbary, sarea, sbbox, sface)
     if p.uses("flat"):
         face_a = np.zeros((n_face, 3), np.float32)
         face_s = np.zeros((n_face, 3), np.float32)
         face_n = np.zeros((n_face, 3), np.float32)
-        light_faces(p.faces, world, p.face_object, *per_object, *lights, face_a, face_s, face_n)
+        light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
+                    eye, face_a, face_s, face_n)
     else:
         face_a = face_s = face_n = np.zeros((1, 3), np.float32)
     clock.lap("setup")
@@ -134,8 +135,8 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
         raster_tiles(tile_start, bins, sx, sy, sz, sinvw, sbary, sarea, sbbox, sface,
                      p.faces, p.face_object, p.face_local, world, normal, p.uv,
                      p.vertex_colors, p.face_colors, vert_a, vert_s, face_a, face_s, face_n,
-                     p.shading, p.illumination, p.two_sided, p.materials, p.tex_offset,
-                     p.tex_width, p.tex_height, p.texels, *lights, background,
+                     p.modes, p.materials, p.tex_offset, p.tex_width, p.tex_height, p.texels,
+                     p.lights, p.ambient, eye, background,
                      color, depth, nbuf, obj_id, face_id, TILE_SIZE, tiles_x,
                      want["depth"], want["normal"], want["object_id"], want["face_id"])
     clock.lap("raster")

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from rasterizer._jit import kernel, parallel_kernel
+from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from shading.surface import shade_surface
 
@@ -79,12 +79,29 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
         r2 += step_y2
 
 
+@inline_kernel
+def _write_background(i, j, background, out_color, out_depth, out_normal, out_object, out_face,
+                      want_depth, want_normal, want_object, want_face):
+    out_color[i, j, 0] = background[0]
+    out_color[i, j, 1] = background[1]
+    out_color[i, j, 2] = background[2]
+    if want_depth:
+        out_depth[i, j] = 0.0
+    if want_normal:
+        out_normal[i, j, 0] = 0.0
+        out_normal[i, j, 1] = 0.0
+        out_normal[i, j, 2] = 0.0
+    if want_object:
+        out_object[i, j] = -1
+    if want_face:
+        out_face[i, j] = -1
+
+
 @parallel_kernel
 def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface,
                  faces, face_object, face_local, world, normal, uv, vertex_colors, face_colors,
-                 vert_a, vert_s, face_a, face_s, face_n, shading, illumination, two_sided,
-                 materials, tex_offset, tex_width, tex_height, texels,
-                 light_kinds, light_vectors, light_rgb, ambient, eye, background,
+                 vert_a, vert_s, face_a, face_s, face_n, modes, materials,
+                 tex_offset, tex_width, tex_height, texels, lights, ambient, eye, background,
                  out_color, out_depth, out_normal, out_object, out_face,
                  tile_size, tiles_x, want_depth, want_normal, want_object, want_face):
     """Rasterize and shade every tile.
@@ -95,7 +112,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
     px, py, pz, pinvw, pbary, parea, pbbox, pface : pieces from triangle setup
     faces ... texels : packed scene and per-vertex/per-face shading inputs
         (see ``shading.surface.shade_surface``)
-    light_kinds, light_vectors, light_rgb, ambient, eye : lights, world space
+    lights, ambient, eye : packed lights, ambient intensity, eye; world space
     background : (3,) uint8
     out_color : (H, W, 3) uint8
     out_depth : (H, W) float32
@@ -114,6 +131,22 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
         y0 = (tile // tiles_x) * tile_size
         x1 = min(x0 + tile_size, width) - 1
         y1 = min(y0 + tile_size, height) - 1
+        # Only the part of the tile that some piece's bounding box touches needs a depth
+        # and visibility buffer; the rest is background.
+        ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
+        for k in range(tile_start[tile], tile_start[tile + 1]):
+            t = bins[k]
+            ux0 = min(ux0, max(pbbox[t, 0], x0))
+            ux1 = max(ux1, min(pbbox[t, 1], x1))
+            uy0 = min(uy0, max(pbbox[t, 2], y0))
+            uy1 = max(uy1, min(pbbox[t, 3], y1))
+        if ux0 > ux1:
+            for i in range(y0, y1 + 1):
+                for j in range(x0, x1 + 1):
+                    _write_background(i, j, background, out_color, out_depth, out_normal,
+                                      out_object, out_face, want_depth, want_normal,
+                                      want_object, want_face)
+            continue
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
         for k in range(tile_start[tile], tile_start[tile + 1]):
@@ -122,47 +155,39 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
 
         for i in range(y0, y1 + 1):
             for j in range(x0, x1 + 1):
-                t = vis[(i - y0) * tile_size + (j - x0)]
+                t = -1
+                if uy0 <= i <= uy1 and ux0 <= j <= ux1:
+                    t = vis[(i - y0) * tile_size + (j - x0)]
                 if t < 0:
-                    out_color[i, j, 0] = background[0]
-                    out_color[i, j, 1] = background[1]
-                    out_color[i, j, 2] = background[2]
-                    if want_depth:
-                        out_depth[i, j] = 0.0
-                    if want_normal:
-                        out_normal[i, j, 0] = 0.0
-                        out_normal[i, j, 1] = 0.0
-                        out_normal[i, j, 2] = 0.0
-                    if want_object:
-                        out_object[i, j] = -1
-                    if want_face:
-                        out_face[i, j] = -1
+                    _write_background(i, j, background, out_color, out_depth, out_normal,
+                                      out_object, out_face, want_depth, want_normal,
+                                      want_object, want_face)
                     continue
                 # Perspective-correct barycentrics: screen weights e_k/area, each divided
-                # by its vertex's w, renormalised; then mapped into the source face.
+                # by its vertex's w, renormalised (1/area cancels), then mapped into the
+                # source face. Depth w = 1 / sum(l_k / w_k) = area / sum(e_k / w_k).
                 sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
                 sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
                 X0, X1, X2 = px[t, 0], px[t, 1], px[t, 2]
                 Y0, Y1, Y2 = py[t, 0], py[t, 1], py[t, 2]
-                inv_area = 1.0 / np.float64(parea[t])
-                q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * inv_area * pinvw[t, 0]
-                q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * inv_area * pinvw[t, 1]
-                q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * inv_area * pinvw[t, 2]
-                s = q0 + q1 + q2
-                c0 = (q0 * pbary[t, 0, 0] + q1 * pbary[t, 1, 0] + q2 * pbary[t, 2, 0]) / s
-                c1 = (q0 * pbary[t, 0, 1] + q1 * pbary[t, 1, 1] + q2 * pbary[t, 2, 1]) / s
-                c2 = (q0 * pbary[t, 0, 2] + q1 * pbary[t, 1, 2] + q2 * pbary[t, 2, 2]) / s
+                q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * pinvw[t, 0]
+                q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
+                q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]
+                inv_s = 1.0 / (q0 + q1 + q2)
+                c0 = (q0 * pbary[t, 0, 0] + q1 * pbary[t, 1, 0] + q2 * pbary[t, 2, 0]) * inv_s
+                c1 = (q0 * pbary[t, 0, 1] + q1 * pbary[t, 1, 1] + q2 * pbary[t, 2, 1]) * inv_s
+                c2 = (q0 * pbary[t, 0, 2] + q1 * pbary[t, 1, 2] + q2 * pbary[t, 2, 2]) * inv_s
                 f = pface[t]
                 r, g, b, nx, ny, nz = shade_surface(
                     f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,
-                    face_colors, vert_a, vert_s, face_a, face_s, face_n, shading,
-                    illumination, two_sided, materials, tex_offset, tex_width, tex_height,
-                    texels, light_kinds, light_vectors, light_rgb, ambient, eye)
+                    face_colors, vert_a, vert_s, face_a, face_s, face_n, modes, materials,
+                    tex_offset, tex_width, tex_height, texels, lights, ambient, eye,
+                    want_normal)
                 out_color[i, j, 0] = _to_byte(r)
                 out_color[i, j, 1] = _to_byte(g)
                 out_color[i, j, 2] = _to_byte(b)
                 if want_depth:
-                    out_depth[i, j] = 1.0 / s
+                    out_depth[i, j] = np.float64(parea[t]) * inv_s
                 if want_normal:
                     out_normal[i, j, 0] = nx
                     out_normal[i, j, 1] = ny

@@ -20,7 +20,8 @@ from rasterizer._jit import kernel, parallel_kernel
 from rasterizer.clipping import CROSSING, INSIDE, MAX_CLIPPED, classify, clip_triangle
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from shading.illumination import face_toward, illuminate
-from shading.materials import SHADING_MODES
+from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
+                               SHADING_MODES)
 
 __all__ = ["count_pieces", "setup_pieces", "light_faces", "CHUNK"]
 
@@ -103,7 +104,7 @@ def _emit(poly, k0, k1, k2, t, cull_back, width, height,
 
 
 @parallel_kernel
-def setup_pieces(faces, clip, face_object, cull, offsets, gx, gy, width, height,
+def setup_pieces(faces, clip, face_object, modes, offsets, gx, gy, width, height,
                  out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox, out_face):
     """Write the screen triangles of every face at ``offsets[f]`` onward.
 
@@ -112,8 +113,8 @@ def setup_pieces(faces, clip, face_object, cull, offsets, gx, gy, width, height,
     faces : (F, 3) int32
     clip : (V, 4) float64
     face_object : (F,) int32
-    cull : (O,) int32
-        1 = cull back faces.
+    modes : (O, 5) int32
+        Per-object codes; column ``MODE_CULL`` is 1 to cull back faces.
     offsets : (F + 1,) int64
         Exclusive prefix sum of :func:`count_pieces`; T = offsets[-1] pieces in all.
     gx, gy : float
@@ -151,7 +152,7 @@ def setup_pieces(faces, clip, face_object, cull, offsets, gx, gy, width, height,
                         poly[k, 4 + i] = 1.0 if i == k else 0.0
             else:
                 clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
-            cull_back = cull[face_object[f]] == 1
+            cull_back = modes[face_object[f], MODE_CULL] == 1
             for k in range(count):   # fan (0, k+1, k+2)
                 out_face[t + k] = f
                 _emit(poly, 0, k + 1, k + 2, t + k, cull_back, width, height,
@@ -159,8 +160,7 @@ def setup_pieces(faces, clip, face_object, cull, offsets, gx, gy, width, height,
 
 
 @parallel_kernel
-def light_faces(faces, world, face_object, shading, two_sided, illumination, materials,
-                light_kinds, light_vectors, light_rgb, ambient, eye,
+def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye,
                 out_a, out_s, out_normal):
     """Flat shading: the geometric normal (world space, winding order) and A, S at the
     centroid of every face of a flat-shaded object; other faces are left untouched.
@@ -170,14 +170,15 @@ def light_faces(faces, world, face_object, shading, two_sided, illumination, mat
     faces : (F, 3) int32
     world : (V, 3) float32
     face_object : (F,) int32
-    shading, two_sided, illumination : (O,) int32
+    modes : (O, 5) int32
+        Per-object codes (columns ``shading.materials.MODE_*``).
     materials : (O, 10) float64
-    light_kinds, light_vectors, light_rgb, ambient, eye : packed lights and eye position
+    lights, ambient, eye : packed lights, ambient intensity and eye position
     out_a, out_s, out_normal : (F, 3) float32
     """
     for f in numba.prange(faces.shape[0]):
         o = face_object[f]
-        if shading[o] != FLAT:
+        if modes[o, MODE_SHADING] != FLAT:
             continue
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
         ux = np.float64(world[b, 0]) - world[a, 0]
@@ -197,11 +198,11 @@ def light_faces(faces, world, face_object, shading, two_sided, illumination, mat
         px = (np.float64(world[a, 0]) + world[b, 0] + world[c, 0]) / 3.0
         py = (np.float64(world[a, 1]) + world[b, 1] + world[c, 1]) / 3.0
         pz = (np.float64(world[a, 2]) + world[b, 2] + world[c, 2]) / 3.0
-        if two_sided[o]:
+        if modes[o, MODE_TWO_SIDED]:
             nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
         ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
-                                            light_kinds, light_vectors, light_rgb, ambient,
-                                            materials[o], illumination[o])
+                                            lights, ambient, materials, o,
+                                            modes[o, MODE_ILLUMINATION])
         out_a[f, 0], out_a[f, 1], out_a[f, 2] = ar, ag, ab
         out_s[f, 0], out_s[f, 1], out_s[f, 2] = sr, sg, sb
         out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = nx, ny, nz

@@ -12,7 +12,7 @@ import numpy as np
 
 from rasterizer._jit import parallel_kernel
 from shading.illumination import face_toward, illuminate
-from shading.materials import SHADING_MODES
+from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
 __all__ = ["transform_vertices", "light_vertices"]
 
@@ -72,8 +72,8 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
 
 
 @parallel_kernel
-def light_vertices(world, normal, vertex_object, shading, two_sided, illumination, materials,
-                   light_kinds, light_vectors, light_rgb, ambient, eye, out_a, out_s):
+def light_vertices(world, normal, vertex_object, modes, materials, lights, ambient, eye,
+                   out_a, out_s):
     """Gouraud lighting: A (ambient + diffuse) and S (specular) at every vertex of a
     Gouraud-shaded object; other vertices are left untouched.
 
@@ -82,23 +82,25 @@ def light_vertices(world, normal, vertex_object, shading, two_sided, illuminatio
     world, normal : (V, 3) float32
         From :func:`transform_vertices`.
     vertex_object : (V,) int32
-    shading, two_sided, illumination : (O,) int32
+    modes : (O, 5) int32
+        Per-object codes (columns ``shading.materials.MODE_*``).
     materials : (O, 10) float64
-    light_kinds, light_vectors, light_rgb, ambient : packed lights (see shading.illumination)
-    eye : (3,) float64
+    lights : (L, 7) float64
+        Packed lights (``shading.lights.pack_lights``).
+    ambient, eye : (3,) float64
     out_a, out_s : (V, 3) float32
     """
     for i in numba.prange(world.shape[0]):
         o = vertex_object[i]
-        if shading[o] != GOURAUD:
+        if modes[o, MODE_SHADING] != GOURAUD:
             continue
         px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
         nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
-        if two_sided[o]:
+        if modes[o, MODE_TWO_SIDED]:
             nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
         ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
-                                            light_kinds, light_vectors, light_rgb, ambient,
-                                            materials[o], illumination[o])
+                                            lights, ambient, materials, o,
+                                            modes[o, MODE_ILLUMINATION])
         out_a[i, 0] = ar
         out_a[i, 1] = ag
         out_a[i, 2] = ab

@@ -16,11 +16,12 @@ import math
 
 import numpy as np
 
-from rasterizer._jit import kernel
+from rasterizer._jit import inline_kernel
 from shading.lights import POINT
 from shading.materials import ILLUMINATION_MODELS
 
-__all__ = ["illuminate", "face_toward", "pack_material", "MATERIAL_WIDTH", "BLINN_PHONG"]
+__all__ = ["illuminate", "specular_power", "face_toward", "pack_material", "MATERIAL_WIDTH",
+           "BLINN_PHONG"]
 
 BLINN_PHONG = ILLUMINATION_MODELS["blinn-phong"]
 #: Columns of a packed material row: kd rgb, ka rgb, ks rgb, shininess.
@@ -33,7 +34,7 @@ def pack_material(material):
                            [material.shininess]]).astype(np.float64)
 
 
-@kernel
+@inline_kernel
 def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez):
     """The normal flipped toward the eye where ``n.v < 0`` (two-sided lighting)."""
     if nx * (ex - px) + ny * (ey - py) + nz * (ez - pz) < 0.0:
@@ -41,9 +42,26 @@ def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez):
     return nx, ny, nz
 
 
-@kernel
-def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
-               light_kinds, light_vectors, light_rgb, ambient, material, model):
+@inline_kernel
+def specular_power(c, alpha):
+    """``max(0, c) ** alpha``; by repeated squaring when alpha is a whole number up to
+    1024 (the usual case, and 3-10x cheaper than ``pow``; equal to it within rounding)."""
+    if c <= 0.0:
+        return 1.0 if alpha == 0.0 else 0.0
+    n = int(alpha)
+    if n != alpha or n > 1024:
+        return c ** alpha
+    result = 1.0
+    while n > 0:
+        if n & 1:
+            result *= c
+        c *= c
+        n >>= 1
+    return result
+
+
+@inline_kernel
+def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o, model):
     """Evaluate A (ambient + diffuse) and S (specular) at one surface point.
 
     Parameters
@@ -54,14 +72,15 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
         Unit world-space normal (already flipped for two-sided lighting).
     ex, ey, ez : float
         World-space eye position.
-    light_kinds : (L,) int32
-    light_vectors : (L, 3) float64
-        Position (point) or unit vector to the light (directional).
-    light_rgb : (L, 3) float64
+    lights : (L, 7) float64
+        Rows of :func:`shading.lights.pack_lights`: kind, position (point) or unit vector
+        to the light (directional), RGB intensity.
     ambient : (3,) float64
         Scene ambient intensity ``Ia``.
-    material : (10,) float64
-        A row of :func:`pack_material`.
+    materials : (O, 10) float64
+        Rows of :func:`pack_material`.
+    o : int
+        Which row (the object).
     model : int
         Illumination model code (``ILLUMINATION_MODELS``).
 
@@ -70,9 +89,9 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
     ar, ag, ab, sr, sg, sb : float
         Unclamped A and S.
     """
-    ar = material[3] * ambient[0]
-    ag = material[4] * ambient[1]
-    ab = material[5] * ambient[2]
+    ar = materials[o, 3] * ambient[0]
+    ag = materials[o, 4] * ambient[1]
+    ab = materials[o, 5] * ambient[2]
     sr = 0.0
     sg = 0.0
     sb = 0.0
@@ -84,12 +103,12 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
         vx /= vlen
         vy /= vlen
         vz /= vlen
-    alpha = material[9]
-    for li in range(light_kinds.shape[0]):
-        if light_kinds[li] == POINT:
-            sx = light_vectors[li, 0] - px
-            sy = light_vectors[li, 1] - py
-            sz = light_vectors[li, 2] - pz
+    alpha = materials[o, 9]
+    for li in range(lights.shape[0]):
+        if lights[li, 0] == POINT:
+            sx = lights[li, 1] - px
+            sy = lights[li, 2] - py
+            sz = lights[li, 3] - pz
             slen = math.sqrt(sx * sx + sy * sy + sz * sz)
             if slen == 0.0:
                 continue
@@ -97,15 +116,15 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
             sy /= slen
             sz /= slen
         else:
-            sx = light_vectors[li, 0]
-            sy = light_vectors[li, 1]
-            sz = light_vectors[li, 2]
+            sx = lights[li, 1]
+            sy = lights[li, 2]
+            sz = lights[li, 3]
         sn = sx * nx + sy * ny + sz * nz
         if sn <= 0.0:
             continue
-        ar += material[0] * light_rgb[li, 0] * sn
-        ag += material[1] * light_rgb[li, 1] * sn
-        ab += material[2] * light_rgb[li, 2] * sn
+        ar += materials[o, 0] * lights[li, 4] * sn
+        ag += materials[o, 1] * lights[li, 5] * sn
+        ab += materials[o, 2] * lights[li, 6] * sn
         if model == BLINN_PHONG:
             hx = sx + vx
             hy = sy + vy
@@ -119,8 +138,8 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez,
             ry = 2.0 * sn * ny - sy
             rz = 2.0 * sn * nz - sz
             c = rx * vx + ry * vy + rz * vz
-        spec = max(0.0, c) ** alpha
-        sr += material[6] * light_rgb[li, 0] * spec
-        sg += material[7] * light_rgb[li, 1] * spec
-        sb += material[8] * light_rgb[li, 2] * spec
+        spec = specular_power(c, alpha)
+        sr += materials[o, 6] * lights[li, 4] * spec
+        sg += materials[o, 7] * lights[li, 5] * spec
+        sb += materials[o, 8] * lights[li, 6] * spec
     return ar, ag, ab, sr, sg, sb

@@ -5,7 +5,10 @@ import numpy as np
 
 from rasterizer._validate import as_rgb, as_vec3
 
-__all__ = ["PointLight", "DirectionalLight", "POINT", "DIRECTIONAL", "pack_lights"]
+__all__ = ["PointLight", "DirectionalLight", "POINT", "DIRECTIONAL", "LIGHT_WIDTH", "pack_lights"]
+
+#: Columns of a packed light row: kind, vector (3), RGB intensity (3).
+LIGHT_WIDTH = 7
 
 #: Light type codes used inside the kernels.
 POINT = 0
@@ -45,26 +48,17 @@ class DirectionalLight:
 
 
 def pack_lights(lights):
-    """Pack lights for the kernels.
+    """Pack lights for the kernels: one (L, 7) float64 row per light.
 
-    Returns
-    -------
-    kinds : (L,) int32
-        ``POINT`` or ``DIRECTIONAL``.
-    vectors : (L, 3) float64
-        Point lights: world position. Directional lights: the unit vector *to* the light,
-        ``-direction``.
-    intensities : (L, 3) float64
-        RGB intensity ``Il``.
+    Column 0 is the kind (``POINT`` or ``DIRECTIONAL``); columns 1-3 the world position of
+    a point light, or the unit vector *to* a directional light (``-direction``); columns
+    4-6 the RGB intensity ``Il``.
     """
-    n = len(lights)
-    kinds = np.empty(n, np.int32)
-    vectors = np.empty((n, 3), np.float64)
-    intensities = np.empty((n, 3), np.float64)
+    packed = np.empty((len(lights), LIGHT_WIDTH), np.float64)
     for i, light in enumerate(lights):
         if isinstance(light, PointLight):
-            kinds[i], vectors[i] = POINT, light.position
+            packed[i, 0], packed[i, 1:4] = POINT, light.position
         else:
-            kinds[i], vectors[i] = DIRECTIONAL, -light.direction
-        intensities[i] = light.intensity
-    return kinds, vectors, intensities
+            packed[i, 0], packed[i, 1:4] = DIRECTIONAL, -light.direction
+        packed[i, 4:7] = light.intensity
+    return packed

@@ -10,7 +10,9 @@ import numpy as np
 from rasterizer._validate import as_rgb, as_scalar
 from shading.textures import Texture
 
-__all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES"]
+__all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES", "MODE_SHADING",
+           "MODE_ILLUMINATION", "MODE_TWO_SIDED", "MODE_CULL", "MODE_COLORS", "MODE_WIDTH",
+           "VERTEX_COLORS", "FACE_COLORS"]
 
 #: Shading mode name -> integer code used inside the kernels.
 SHADING_MODES = {"unlit": 0, "flat": 1, "gouraud": 2, "phong": 3}
@@ -18,6 +20,13 @@ SHADING_MODES = {"unlit": 0, "flat": 1, "gouraud": 2, "phong": 3}
 ILLUMINATION_MODELS = {"phong": 0, "blinn-phong": 1}
 #: Face culling name -> integer code.
 CULL_MODES = {"none": 0, "back": 1}
+
+#: Columns of the per-object (O, MODE_WIDTH) int32 "modes" array the kernels read.
+MODE_SHADING, MODE_ILLUMINATION, MODE_TWO_SIDED, MODE_CULL, MODE_COLORS = range(5)
+MODE_WIDTH = 5
+#: Bits of the MODE_COLORS column.
+VERTEX_COLORS = 1
+FACE_COLORS = 2
 
 
 class Material:

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from rasterizer._jit import kernel
+from rasterizer._jit import inline_kernel
 
 __all__ = ["Texture", "sample_bilinear"]
 
@@ -71,7 +71,7 @@ class Texture:
         return f"Texture({self.image.shape[1]}x{self.image.shape[0]}{where})"
 
 
-@kernel
+@inline_kernel
 def sample_bilinear(texels, offset, width, height, u, v):
     """Bilinear, repeat-wrapped sample of one texture stored in a flat texel array.
 
