@@ -25,7 +25,7 @@ from rasterizer.frame import OUTPUTS, Frame, check_outputs
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.tile_raster import raster_tiles
-from rasterizer.triangle_setup import count_pieces, light_faces, setup_pieces
+from rasterizer.triangle_setup import count_pieces, light_faces, setup_pieces, snap_vertices
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 
 __all__ = ["render", "render_packed", "pack_scene"]
@@ -96,8 +96,8 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     np.cumsum(counts, out=offsets[1:])
     n_pieces = int(offsets[-1])
     clock.lap("clip")
-    sx = np.empty((n_pieces, 3), np.int64)
-    sy = np.empty((n_pieces, 3), np.int64)
+    sx = np.empty((n_pieces, 3), np.int32)
+    sy = np.empty((n_pieces, 3), np.int32)
     sz = np.empty((n_pieces, 3), np.float64)
     sinvw = np.empty((n_pieces, 3), np.float64)
     sbary = np.empty((n_pieces, 3, 3), np.float32)
@@ -105,8 +105,11 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     sbbox = np.empty((n_pieces, 4), np.int32)
     sface = np.empty(n_pieces, np.int32)
     if n_pieces:
-        setup_pieces(p.faces, clip, p.face_object, p.modes, offsets, gx, gy, width, height,
-                     sx, sy, sz, sinvw, sbary, sarea, sbbox, sface)
+        snapped = np.empty((n_vert, 2), np.int64)
+        zw = np.empty((n_vert, 2), np.float64)
+        snap_vertices(clip, width, height, snapped, zw)
+        setup_pieces(p.faces, clip, snapped, zw, p.face_object, p.modes, offsets, gx, gy,
+                     width, height, sx, sy, sz, sinvw, sbary, sarea, sbbox, sface)
     if p.uses("flat"):
         face_a = np.zeros((n_face, 3), np.float32)
         face_s = np.zeros((n_face, 3), np.float32)

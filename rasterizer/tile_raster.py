@@ -32,7 +32,7 @@ def _top_left_bias(dx, dy):
 def _to_byte(c):
     """round(255 * clamp(c, 0, 1)) as uint8."""
     c = min(max(c, 0.0), 1.0)
-    return np.uint8(math.floor(c * 255.0 + 0.5))
+    return np.uint8(np.int32(c * 255.0 + 0.5))    # non-negative: truncation is floor
 
 
 @kernel
@@ -44,8 +44,8 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
     ci1 = min(pbbox[t, 3], y1)
     if cj0 > cj1 or ci0 > ci1:
         return
-    X0, X1, X2 = px[t, 0], px[t, 1], px[t, 2]
-    Y0, Y1, Y2 = py[t, 0], py[t, 1], py[t, 2]
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
     z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
     inv_area = 1.0 / np.float64(parea[t])
     # e_k = A_k * (x - Xa) + B_k * (y - Ya) for edge k (opposite vertex k), exact in int64.
@@ -109,6 +109,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
     Parameters
     ----------
     tile_start, bins : from ``rasterizer.binning.bin_pieces``
+    px, py : (T, 3) int32 snapped coordinates (widened to int64 for edge functions)
     px, py, pz, pinvw, pbary, parea, pbbox, pface : pieces from triangle setup
     faces ... texels : packed scene and per-vertex/per-face shading inputs
         (see ``shading.surface.shade_surface``)
@@ -154,10 +155,23 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
                           zbuf, vis)
 
         for i in range(y0, y1 + 1):
-            for j in range(x0, x1 + 1):
-                t = -1
-                if uy0 <= i <= uy1 and ux0 <= j <= ux1:
-                    t = vis[(i - y0) * tile_size + (j - x0)]
+            if i < uy0 or i > uy1:
+                for j in range(x0, x1 + 1):
+                    _write_background(i, j, background, out_color, out_depth, out_normal,
+                                      out_object, out_face, want_depth, want_normal,
+                                      want_object, want_face)
+                continue
+            for j in range(x0, ux0):
+                _write_background(i, j, background, out_color, out_depth, out_normal,
+                                  out_object, out_face, want_depth, want_normal,
+                                  want_object, want_face)
+            for j in range(ux1 + 1, x1 + 1):
+                _write_background(i, j, background, out_color, out_depth, out_normal,
+                                  out_object, out_face, want_depth, want_normal,
+                                  want_object, want_face)
+            row = (i - y0) * tile_size - x0
+            for j in range(ux0, ux1 + 1):
+                t = vis[row + j]
                 if t < 0:
                     _write_background(i, j, background, out_color, out_depth, out_normal,
                                       out_object, out_face, want_depth, want_normal,
@@ -168,8 +182,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
                 # source face. Depth w = 1 / sum(l_k / w_k) = area / sum(e_k / w_k).
                 sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
                 sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
-                X0, X1, X2 = px[t, 0], px[t, 1], px[t, 2]
-                Y0, Y1, Y2 = py[t, 0], py[t, 1], py[t, 2]
+                X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+                Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
                 q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * pinvw[t, 0]
                 q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
                 q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]

@@ -23,7 +23,7 @@ from shading.illumination import face_toward, illuminate
 from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                SHADING_MODES)
 
-__all__ = ["count_pieces", "setup_pieces", "light_faces", "CHUNK"]
+__all__ = ["count_pieces", "snap_vertices", "setup_pieces", "light_faces", "snap_vertex", "CHUNK"]
 
 FLAT = SHADING_MODES["flat"]
 #: Faces per parallel work item: amortises the per-item scratch buffers.
@@ -60,21 +60,20 @@ def count_pieces(faces, clip, gx, gy, out_count):
 
 
 @kernel
-def _snap(poly, k, width, height):
-    """Project row k of poly (x, y, z, w, ...) and snap: (X, Y, z_ndc, 1/w)."""
-    inv_w = 1.0 / poly[k, 3]
-    X = np.int64(math.floor((poly[k, 0] * inv_w + 1.0) * (width * (SUBPIXEL / 2)) + 0.5))
-    Y = np.int64(math.floor((1.0 - poly[k, 1] * inv_w) * (height * (SUBPIXEL / 2)) + 0.5))
-    return X, Y, poly[k, 2] * inv_w, inv_w
+def snap_vertex(x, y, z, w, width, height):
+    """Project a clip-space vertex and snap it: (X, Y, z_ndc, 1/w), X and Y in 1/256 pixel
+    from the top-left corner, y down (``rasterizer.reference.snap``)."""
+    inv_w = 1.0 / w
+    X = np.int64(math.floor((x * inv_w + 1.0) * (width * (SUBPIXEL / 2)) + 0.5))
+    Y = np.int64(math.floor((1.0 - y * inv_w) * (height * (SUBPIXEL / 2)) + 0.5))
+    return X, Y, z * inv_w, inv_w
 
 
 @kernel
-def _emit(poly, k0, k1, k2, t, cull_back, width, height,
-          out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox):
-    """Set up piece t from rows k0, k1, k2 of poly; an invisible piece gets area 0."""
-    X0, Y0, z0, w0 = _snap(poly, k0, width, height)
-    X1, Y1, z1, w1 = _snap(poly, k1, width, height)
-    X2, Y2, z2, w2 = _snap(poly, k2, width, height)
+def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, bary, k0, k1, k2, cull_back,
+          width, height, out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox):
+    """Set up piece t from three snapped vertices whose barycentrics in the source face are
+    rows k0, k1, k2 of bary (columns 4..6); an invisible piece gets area 0."""
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
     # y points down, so area < 0 is counter-clockwise on screen: front-facing.
     if area == 0 or (cull_back and area > 0):
@@ -97,14 +96,40 @@ def _emit(poly, k0, k1, k2, t, cull_back, width, height,
     out_z[t, 0], out_z[t, 1], out_z[t, 2] = z0, z1, z2
     out_invw[t, 0], out_invw[t, 1], out_invw[t, 2] = w0, w1, w2
     for i in range(3):
-        out_bary[t, 0, i] = poly[k0, 4 + i]
-        out_bary[t, 1, i] = poly[k1, 4 + i]
-        out_bary[t, 2, i] = poly[k2, 4 + i]
+        out_bary[t, 0, i] = bary[k0, 4 + i]
+        out_bary[t, 1, i] = bary[k1, 4 + i]
+        out_bary[t, 2, i] = bary[k2, 4 + i]
     out_bbox[t, 0], out_bbox[t, 1], out_bbox[t, 2], out_bbox[t, 3] = j0, j1, i0, i1
 
 
 @parallel_kernel
-def setup_pieces(faces, clip, face_object, modes, offsets, gx, gy, width, height,
+def snap_vertices(clip, width, height, out_snapped, out_zw):
+    """Project and snap every vertex once; only used for faces that need no clipping
+    (all their vertices then have w >= near > 0).
+
+    Parameters
+    ----------
+    clip : (V, 4) float64
+    width, height : int
+    out_snapped : (V, 2) int64
+        X, Y in 1/256 pixel (0 where w <= 0).
+    out_zw : (V, 2) float64
+        z/w and 1/w.
+    """
+    for v in numba.prange(clip.shape[0]):
+        if clip[v, 3] > 0.0:
+            X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
+                                      width, height)
+        else:
+            X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
+        out_snapped[v, 0] = X
+        out_snapped[v, 1] = Y
+        out_zw[v, 0] = z
+        out_zw[v, 1] = iw
+
+
+@parallel_kernel
+def setup_pieces(faces, clip, snapped, zw, face_object, modes, offsets, gx, gy, width, height,
                  out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox, out_face):
     """Write the screen triangles of every face at ``offsets[f]`` onward.
 
@@ -112,6 +137,7 @@ def setup_pieces(faces, clip, face_object, modes, offsets, gx, gy, width, height
     ----------
     faces : (F, 3) int32
     clip : (V, 4) float64
+    snapped, zw : from :func:`snap_vertices`
     face_object : (F,) int32
     modes : (O, 5) int32
         Per-object codes; column ``MODE_CULL`` is 1 to cull back faces.
@@ -119,8 +145,9 @@ def setup_pieces(faces, clip, face_object, modes, offsets, gx, gy, width, height
         Exclusive prefix sum of :func:`count_pieces`; T = offsets[-1] pieces in all.
     gx, gy : float
     width, height : int
-    out_x, out_y : (T, 3) int64
-        Snapped window coordinates, 1/256 pixel, y down; ordered so the area is > 0.
+    out_x, out_y : (T, 3) int32
+        Snapped window coordinates, 1/256 pixel, y down; ordered so the area is > 0
+        (|value| < 2^29 thanks to the guard band).
     out_z, out_invw : (T, 3) float64
         z/w (NDC depth) and 1/w per vertex.
     out_bary : (T, 3, 3) float32
@@ -137,25 +164,35 @@ def setup_pieces(faces, clip, face_object, modes, offsets, gx, gy, width, height
     for chunk in numba.prange(n_chunks):
         poly = np.empty((MAX_CLIPPED, 7))
         scratch = np.empty((MAX_CLIPPED, 7))
+        corners = np.zeros((3, 7))          # barycentrics of an unclipped face's corners
+        for k in range(3):
+            corners[k, 4 + k] = 1.0
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
             t = offsets[f]
             count = offsets[f + 1] - t
             if count == 0:
                 continue
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            if classify(clip, a, b, c, gx, gy) == INSIDE:
-                for k in range(3):
-                    v = (a, b, c)[k]
-                    for i in range(4):
-                        poly[k, i] = clip[v, i]
-                    for i in range(3):
-                        poly[k, 4 + i] = 1.0 if i == k else 0.0
-            else:
-                clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
             cull_back = modes[face_object[f], MODE_CULL] == 1
+            if count == 1 and classify(clip, a, b, c, gx, gy) == INSIDE:
+                out_face[t] = f
+                _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
+                      snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
+                      snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
+                      corners, 0, 1, 2, cull_back, width, height,
+                      out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox)
+                continue
+            clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
+            X0, Y0, z0, w0 = snap_vertex(poly[0, 0], poly[0, 1], poly[0, 2], poly[0, 3],
+                                         width, height)
             for k in range(count):   # fan (0, k+1, k+2)
+                X1, Y1, z1, w1 = snap_vertex(poly[k + 1, 0], poly[k + 1, 1], poly[k + 1, 2],
+                                             poly[k + 1, 3], width, height)
+                X2, Y2, z2, w2 = snap_vertex(poly[k + 2, 0], poly[k + 2, 1], poly[k + 2, 2],
+                                             poly[k + 2, 3], width, height)
                 out_face[t + k] = f
-                _emit(poly, 0, k + 1, k + 2, t + k, cull_back, width, height,
+                _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, 0, k + 1,
+                      k + 2, cull_back, width, height,
                       out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox)
 
 

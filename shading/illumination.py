@@ -98,23 +98,25 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
     vx = ex - px
     vy = ey - py
     vz = ez - pz
-    vlen = math.sqrt(vx * vx + vy * vy + vz * vz)
-    if vlen > 0.0:
-        vx /= vlen
-        vy /= vlen
-        vz /= vlen
+    vlen2 = vx * vx + vy * vy + vz * vz
+    if vlen2 > 0.0:
+        inv = 1.0 / math.sqrt(vlen2)
+        vx *= inv
+        vy *= inv
+        vz *= inv
     alpha = materials[o, 9]
     for li in range(lights.shape[0]):
         if lights[li, 0] == POINT:
             sx = lights[li, 1] - px
             sy = lights[li, 2] - py
             sz = lights[li, 3] - pz
-            slen = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if slen == 0.0:
+            slen2 = sx * sx + sy * sy + sz * sz
+            if slen2 == 0.0:
                 continue
-            sx /= slen
-            sy /= slen
-            sz /= slen
+            inv = 1.0 / math.sqrt(slen2)
+            sx *= inv
+            sy *= inv
+            sz *= inv
         else:
             sx = lights[li, 1]
             sy = lights[li, 2]
@@ -129,10 +131,10 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
             hx = sx + vx
             hy = sy + vy
             hz = sz + vz
-            hlen = math.sqrt(hx * hx + hy * hy + hz * hz)
-            if hlen == 0.0:
+            hlen2 = hx * hx + hy * hy + hz * hz
+            if hlen2 == 0.0:
                 continue
-            c = (nx * hx + ny * hy + nz * hz) / hlen
+            c = (nx * hx + ny * hy + nz * hz) / math.sqrt(hlen2)
         else:
             rx = 2.0 * sn * nx - sx
             ry = 2.0 * sn * ny - sy

@@ -111,11 +111,12 @@ def shade_surface(f, b0, b1, b2, faces, face_object, world, normal, uv, vertex_c
     nx = b0 * normal[i0, 0] + b1 * normal[i1, 0] + b2 * normal[i2, 0]
     ny = b0 * normal[i0, 1] + b1 * normal[i1, 1] + b2 * normal[i2, 1]
     nz = b0 * normal[i0, 2] + b1 * normal[i1, 2] + b2 * normal[i2, 2]
-    length = math.sqrt(nx * nx + ny * ny + nz * nz)
-    if length > 0.0:
-        nx /= length
-        ny /= length
-        nz /= length
+    length2 = nx * nx + ny * ny + nz * nz
+    if length2 > 0.0:
+        inv = 1.0 / math.sqrt(length2)
+        nx *= inv
+        ny *= inv
+        nz *= inv
     if modes[o, MODE_TWO_SIDED]:
         nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
     if mode != PHONG:

@@ -1,0 +1,71 @@
+"""Benchmark fixtures, and a closing table of ratios measured in the same run.
+
+Run: ``pytest bench/ --benchmark-only`` (add ``--benchmark-save=NAME`` to keep the JSON).
+Every benchmark registers its median under (group, peer); the summary divides peers of the
+same group: ours/llvmpipe below 1 means we are faster.
+"""
+
+import os
+import tempfile
+
+import pytest
+
+_RESULTS = {}   # group -> {peer: median seconds}
+_NOTES = []     # free-form lines for the summary (compile time, memory)
+
+
+@pytest.fixture
+def note():
+    """note(line): add a line to the closing summary."""
+    return _NOTES.append
+
+
+@pytest.fixture
+def timed(benchmark):
+    """timed(group, peer, fn, rounds) runs fn steady-state and records its median."""
+
+    def run(group, peer, fn, rounds=7, warm=True):
+        if warm:
+            fn()                               # steady state: compiled, caches hot
+        benchmark.group = group
+        benchmark.extra_info["peer"] = peer
+        result = benchmark.pedantic(fn, rounds=rounds, iterations=1, warmup_rounds=0)
+        _RESULTS.setdefault(group, {})[peer] = benchmark.stats.stats.median
+        return result
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def llvmpipe():
+    """The llvmpipe peer class, or a skip when moderngl/EGL is unavailable."""
+    os.environ.setdefault("LP_NUM_THREADS", "2")
+    from bench.llvmpipe import LlvmpipeRenderer, available
+    ok, why = available()
+    if not ok:
+        pytest.skip(f"llvmpipe peer unavailable: {why}")
+    return LlvmpipeRenderer
+
+
+def pytest_terminal_summary(terminalreporter):
+    rows = []
+    for group, peers in sorted(_RESULTS.items()):
+        ours = peers.get("ours")
+        if ours is None:
+            continue
+        gl = peers.get("llvmpipe")
+        ref = peers.get("reference")
+        rows.append(f"| {group} | {ours * 1e3:.1f} | "
+                    + (f"{gl * 1e3:.1f} | {ours / gl:.2f}" if gl else "- | -") + " | "
+                    + (f"{ref / ours:.0f}" if ref else "-") + " |")
+    tr = terminalreporter
+    if _NOTES:
+        tr.write_sep("=", "one-off measurements")
+        for line in _NOTES:
+            tr.write_line(line)
+    if rows:
+        tr.write_sep("=", "ratios (medians, same run)")
+        tr.write_line("| scene | ours ms | llvmpipe ms | ours/llvmpipe | reference/ours |")
+        tr.write_line("| --- | --- | --- | --- | --- |")
+        for row in rows:
+            tr.write_line(row)

@@ -1,0 +1,71 @@
+"""Ours against Mesa llvmpipe and the reference renderer, same scenes, same run.
+
+Both peers steady state: compiled, mesh packed/uploaded; timed work is one full frame
+(ours: colour only, as llvmpipe reads back colour only; llvmpipe: clear + draw + read).
+"""
+
+import numpy as np
+import pytest
+
+from bench.scenes import MESHES, load_mesh, mesh_scene
+from rasterizer import reference
+from rasterizer.pipeline import pack_scene, render_packed
+
+RESOLUTIONS = [(512, 512), (1920, 1080)]
+MODES = ["flat", "gouraud", "phong"]
+
+
+def _mesh_or_skip(name, subdivisions=0):
+    mesh = load_mesh(name, subdivisions)
+    if mesh is None:
+        pytest.skip(f"../shared/meshes/{name}.obj not available")
+    return mesh
+
+
+def _ours(scene, width, height):
+    packed = pack_scene(scene)
+    return lambda: render_packed(packed, scene.camera, width, height, outputs=("color",))
+
+
+@pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("name", MESHES)
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+def test_mesh(timed, request, peer, name, mode, size):
+    width, height = size
+    scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
+    group = f"{name} {mode} {width}x{height}"
+    if peer == "ours":
+        timed(group, peer, _ours(scene, width, height), rounds=9)
+    else:
+        gl = request.getfixturevalue("llvmpipe")(scene, width, height)
+        try:
+            timed(group, peer, gl.render, rounds=9)
+        finally:
+            gl.release()
+
+
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+def test_dragon_1_6m_at_4k(timed, request, peer):
+    mesh = _mesh_or_skip("dragon", subdivisions=2)        # 100k -> 1.6M triangles
+    scene = mesh_scene(mesh, "phong", 3840, 2160)
+    group = f"dragon-1.6M phong 3840x2160"
+    if peer == "ours":
+        timed(group, peer, _ours(scene, 3840, 2160), rounds=3)
+    else:
+        gl = request.getfixturevalue("llvmpipe")(scene, 3840, 2160)
+        try:
+            timed(group, peer, gl.render, rounds=3)
+        finally:
+            gl.release()
+
+
+@pytest.mark.parametrize("peer", ["ours", "reference"])
+def test_bunny_against_reference(timed, peer):
+    scene = mesh_scene(_mesh_or_skip("bunny"), "phong", 512, 512)
+    group = "bunny phong 512x512"
+    if peer == "ours":
+        timed(group, peer, _ours(scene, 512, 512), rounds=9)
+    else:
+        timed(group, peer, lambda: reference.render(scene, 512, 512, outputs=()), rounds=1,
+              warm=False)
