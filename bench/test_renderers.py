@@ -1,7 +1,8 @@
 """Ours against Mesa llvmpipe and the reference renderer, same scenes, same run.
 
-Both peers steady state: compiled, mesh packed/uploaded; timed work is one full frame
-(ours: colour only, as llvmpipe reads back colour only; llvmpipe: clear + draw + read).
+Both peers steady state: compiled, mesh packed/uploaded, scratch memory reused; timed work
+is one full frame into a new colour image (ours: colour only, as llvmpipe reads back colour
+only; llvmpipe: clear + draw + glReadPixels).
 """
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from bench.scenes import MESHES, load_mesh, mesh_scene
 from rasterizer import reference
-from rasterizer.pipeline import pack_scene, render_packed
+from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
 RESOLUTIONS = [(512, 512), (1920, 1080)]
 MODES = ["flat", "gouraud", "phong"]
@@ -23,8 +24,11 @@ def _mesh_or_skip(name, subdivisions=0):
 
 
 def _ours(scene, width, height):
+    """Steady state as a long-lived renderer sees it: packed once, scratch reused."""
     packed = pack_scene(scene)
-    return lambda: render_packed(packed, scene.camera, width, height, outputs=("color",))
+    workspace = Workspace()
+    return lambda: render_packed(packed, scene.camera, width, height, outputs=("color",),
+                                 workspace=workspace)
 
 
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")

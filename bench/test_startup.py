@@ -8,14 +8,15 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from bench.scenes import MESH_DIR
+from bench.scenes import load_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 
 _FIRST_RENDER = """
-import json, time, resource
+import json, time
 t0 = time.perf_counter()
 import rasterizer
 t1 = time.perf_counter()
@@ -26,17 +27,29 @@ print(json.dumps({"import": t1 - t0, "first_render": t2 - t1, "total": t2 - t0})
 """
 
 _PEAK_MEMORY = """
-import json, resource, sys
+import json, sys
+import numpy as np
+
+
+def peak_mb():
+    # VmHWM (peak resident set) starts afresh at exec; ru_maxrss would inherit the
+    # benchmark process's own peak through fork.
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+
 sys.path.insert(0, {root!r})
-from bench.scenes import load_mesh, mesh_scene
 import rasterizer
-mesh = load_mesh("dragon", subdivisions=2)
+from bench.scenes import mesh_scene
+data = np.load({mesh!r})
+mesh = rasterizer.Mesh(data["vertices"], data["faces"], normals=data["normals"])
+del data
 scene = mesh_scene(mesh, "phong", 3840, 2160)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = peak_mb()
 frame = rasterizer.render(scene, 3840, 2160)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({{"triangles": int(len(mesh.faces)), "rss_before_mb": before / 1024,
-                   "peak_rss_mb": peak / 1024}}))
+peak = peak_mb()
+print(json.dumps({{"triangles": int(len(mesh.faces)), "rss_before_mb": before,
+                   "peak_rss_mb": peak}}))
 """
 
 
@@ -59,13 +72,17 @@ def test_compile_cold_then_warm(benchmark, note):
 
 
 def test_peak_memory_dragon_1_6m_4k(benchmark, note):
-    if not (MESH_DIR / "dragon.obj").exists():
+    mesh = load_mesh("dragon", subdivisions=2)
+    if mesh is None:
         pytest.skip("../shared/meshes/dragon.obj not available")
-    with tempfile.TemporaryDirectory() as cache:
-        _run(_FIRST_RENDER, cache)                                  # compile once
-        result = benchmark.pedantic(_run, args=(_PEAK_MEMORY.format(root=str(ROOT)), cache),
-                                    rounds=1, iterations=1)
+    with tempfile.TemporaryDirectory() as tmp:
+        # the child loads plain arrays, so its peak is the renderer's, not trimesh's
+        path = os.path.join(tmp, "dragon.npz")
+        np.savez(path, vertices=mesh.vertices, faces=mesh.faces, normals=mesh.normals)
+        _run(_FIRST_RENDER, tmp)                                    # compile once
+        code = _PEAK_MEMORY.format(root=str(ROOT), mesh=path)
+        result = benchmark.pedantic(_run, args=(code, tmp), rounds=1, iterations=1)
     benchmark.extra_info.update(result)
     note(f"dragon {result['triangles']} triangles at 3840x2160, all outputs: peak RSS "
-         f"{result['peak_rss_mb']:.0f} MB (process, {result['rss_before_mb']:.0f} MB "
-         f"before rendering)")
+         f"{result['peak_rss_mb']:.0f} MB for the whole process "
+         f"({result['rss_before_mb']:.0f} MB before the render call)")

@@ -59,8 +59,8 @@ def fill_bins(area, bbox, chunk_len, cursor, out_bins, tile_size, tiles_x):
                     cursor[c, tile] += 1
 
 
-def bin_pieces(area, bbox, tiles_x, tiles_y, tile_size=TILE_SIZE):
-    """Bin pieces into tiles.
+def bin_pieces(area, bbox, tiles_x, tiles_y, tile_size=TILE_SIZE, workspace=None):
+    """Bin pieces into tiles (``workspace``: optional ``pipeline.Workspace`` for scratch).
 
     Returns
     -------
@@ -73,13 +73,16 @@ def bin_pieces(area, bbox, tiles_x, tiles_y, tile_size=TILE_SIZE):
     n = len(area)
     n_chunks = max(1, min(64, n // 8192))
     chunk_len = -(-n // n_chunks) if n else 1
-    counts = np.zeros((n_chunks, n_tiles), np.int64)
+    counts = (np.zeros((n_chunks, n_tiles), np.int64) if workspace is None
+              else workspace.get("bin_counts", (n_chunks, n_tiles), np.int64))
+    counts[...] = 0
     count_bins(area, bbox, chunk_len, counts, tile_size, tiles_x)
     per_tile_chunk = counts.T.ravel()                 # (tile, chunk) order
     starts = np.zeros(len(per_tile_chunk) + 1, np.int64)
     np.cumsum(per_tile_chunk, out=starts[1:])
     cursor = np.ascontiguousarray(starts[:-1].reshape(n_tiles, n_chunks).T)
     tile_start = starts[::n_chunks].copy()
-    bins = np.empty(int(starts[-1]), np.int32)
+    bins = (np.empty(int(starts[-1]), np.int32) if workspace is None
+            else workspace.get("bins", (int(starts[-1]),), np.int32))
     fill_bins(area, bbox, chunk_len, cursor, bins, tile_size, tiles_x)
     return tile_start, bins

@@ -12,13 +12,10 @@ import numpy as np
 
 from rasterizer._jit import kernel
 
-__all__ = ["classify", "clip_triangle", "MAX_CLIPPED", "OUTSIDE", "INSIDE", "CROSSING"]
+__all__ = ["outcode", "plane_distance", "clip_triangle", "MAX_CLIPPED"]
 
 #: A triangle clipped by six planes has at most 3 + 6 vertices.
 MAX_CLIPPED = 9
-OUTSIDE = 0
-INSIDE = 1
-CROSSING = 2
 
 
 @kernel
@@ -38,19 +35,15 @@ def plane_distance(x, y, z, w, plane, gx, gy):
 
 
 @kernel
-def classify(clip, a, b, c, gx, gy):
-    """OUTSIDE if all three vertices are outside one plane, INSIDE if none is outside any
-    plane, else CROSSING. ``clip`` is (V, 4) float64; a, b, c vertex indices."""
-    crossing = False
+def outcode(x, y, z, w, gx, gy):
+    """Bit p set when the vertex is outside plane p (distance < 0), as in Cohen-Sutherland.
+    A face is wholly outside one plane when the AND of its three outcodes is non-zero,
+    needs no clipping when their OR is zero, and needs clipping otherwise."""
+    code = 0
     for plane in range(6):
-        da = plane_distance(clip[a, 0], clip[a, 1], clip[a, 2], clip[a, 3], plane, gx, gy)
-        db = plane_distance(clip[b, 0], clip[b, 1], clip[b, 2], clip[b, 3], plane, gx, gy)
-        dc = plane_distance(clip[c, 0], clip[c, 1], clip[c, 2], clip[c, 3], plane, gx, gy)
-        if da < 0.0 and db < 0.0 and dc < 0.0:
-            return OUTSIDE
-        if da < 0.0 or db < 0.0 or dc < 0.0:
-            crossing = True
-    return CROSSING if crossing else INSIDE
+        if plane_distance(x, y, z, w, plane, gx, gy) < 0.0:
+            code |= 1 << plane
+    return code
 
 
 @kernel

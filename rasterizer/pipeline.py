@@ -25,10 +25,10 @@ from rasterizer.frame import OUTPUTS, Frame, check_outputs
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.tile_raster import raster_tiles
-from rasterizer.triangle_setup import count_pieces, light_faces, setup_pieces, snap_vertices
+from rasterizer.triangle_setup import count_pieces, light_faces, project_vertices, setup_pieces
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 
-__all__ = ["render", "render_packed", "pack_scene"]
+__all__ = ["render", "render_packed", "pack_scene", "Workspace"]
 
 
 def render(scene, width, height, outputs=OUTPUTS):
@@ -53,10 +53,13 @@ def render(scene, width, height, outputs=OUTPUTS):
     return render_packed(pack_scene(scene), scene.camera, width, height, outputs)
 
 
-def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
+def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
+                  workspace=None):
     """Render an already packed scene from ``camera`` (see :func:`render`).
 
-    ``timings``, if a dict, receives the seconds spent in each stage.
+    ``timings``, if a dict, receives the seconds spent in each stage. ``workspace``, a
+    :class:`Workspace`, keeps the scratch buffers for the next call (the returned Frame's
+    buffers are always new).
     """
     if not isinstance(packed, PackedScene):
         raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
@@ -65,22 +68,23 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
     clock = _Clock(timings)
+    ws = Workspace() if workspace is None else workspace
     p = packed
     view_proj = camera.view_projection(width, height)
     eye = camera.eye
     n_vert, n_face = len(p.vertices), len(p.faces)
 
     # 1. vertices
-    world = np.empty((n_vert, 3), np.float32)
-    clip = np.empty((n_vert, 4), np.float64)
-    normal = np.empty((n_vert, 3), np.float32)
+    world = ws.get("world", (n_vert, 3), np.float32)
+    clip = ws.get("clip", (n_vert, 4), np.float64)
+    normal = ws.get("normal", (n_vert, 3), np.float32)
     if n_vert:
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
 
     if p.uses("gouraud"):
-        vert_a = np.zeros((n_vert, 3), np.float32)
-        vert_s = np.zeros((n_vert, 3), np.float32)
+        vert_a = ws.get("vert_a", (n_vert, 3), np.float32)
+        vert_s = ws.get("vert_s", (n_vert, 3), np.float32)
         light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
                        p.ambient, eye, vert_a, vert_s)
     else:
@@ -89,31 +93,38 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
 
     # 2 + 3. clipping and triangle setup
     gx, gy = guard_factors(width, height)
-    counts = np.empty(n_face, np.int64)
+    outcodes = ws.get("outcodes", (n_vert,), np.uint8)
+    snapped = ws.get("snapped", (n_vert, 2), np.int64)
+    zw = ws.get("zw", (n_vert, 2), np.float64)
+    counts = ws.get("counts", (n_face,), np.int64)
+    clipped = ws.get("clipped", (n_face,), np.int64)
     if n_face:
-        count_pieces(p.faces, clip, gx, gy, counts)
-    offsets = np.zeros(n_face + 1, np.int64)
+        project_vertices(clip, gx, gy, width, height, outcodes, snapped, zw)
+        count_pieces(p.faces, clip, outcodes, gx, gy, counts, clipped)
+    offsets = ws.get("offsets", (n_face + 1,), np.int64)
+    clip_offsets = ws.get("clip_offsets", (n_face + 1,), np.int64)
+    offsets[0] = clip_offsets[0] = 0
     np.cumsum(counts, out=offsets[1:])
-    n_pieces = int(offsets[-1])
+    np.cumsum(clipped, out=clip_offsets[1:])
+    n_pieces, n_clipped = int(offsets[-1]), int(clip_offsets[-1])
     clock.lap("clip")
-    sx = np.empty((n_pieces, 3), np.int32)
-    sy = np.empty((n_pieces, 3), np.int32)
-    sz = np.empty((n_pieces, 3), np.float64)
-    sinvw = np.empty((n_pieces, 3), np.float64)
-    sbary = np.empty((n_pieces, 3, 3), np.float32)
-    sarea = np.empty(n_pieces, np.int64)
-    sbbox = np.empty((n_pieces, 4), np.int32)
-    sface = np.empty(n_pieces, np.int32)
+    sx = ws.get("sx", (n_pieces, 3), np.int32)
+    sy = ws.get("sy", (n_pieces, 3), np.int32)
+    sz = ws.get("sz", (n_pieces, 3), np.float64)
+    sinvw = ws.get("sinvw", (n_pieces, 3), np.float32)
+    sbary_index = ws.get("sbary_index", (n_pieces,), np.int32)
+    sclip_bary = ws.get("sclip_bary", (max(n_clipped, 1), 3, 3), np.float32)
+    sarea = ws.get("sarea", (n_pieces,), np.int64)
+    sbbox = ws.get("sbbox", (n_pieces, 4), np.int32)
+    sface = ws.get("sface", (n_pieces,), np.int32)
     if n_pieces:
-        snapped = np.empty((n_vert, 2), np.int64)
-        zw = np.empty((n_vert, 2), np.float64)
-        snap_vertices(clip, width, height, snapped, zw)
-        setup_pieces(p.faces, clip, snapped, zw, p.face_object, p.modes, offsets, gx, gy,
-                     width, height, sx, sy, sz, sinvw, sbary, sarea, sbbox, sface)
+        setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, p.modes, offsets,
+                     clip_offsets, sx, sy, sz, sinvw, sbary_index, sclip_bary, sarea, sbbox,
+                     sface, gx, gy, width, height)
     if p.uses("flat"):
-        face_a = np.zeros((n_face, 3), np.float32)
-        face_s = np.zeros((n_face, 3), np.float32)
-        face_n = np.zeros((n_face, 3), np.float32)
+        face_a = ws.get("face_a", (n_face, 3), np.float32)
+        face_s = ws.get("face_s", (n_face, 3), np.float32)
+        face_n = ws.get("face_n", (n_face, 3), np.float32)
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
                     eye, face_a, face_s, face_n)
     else:
@@ -123,7 +134,7 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     # 4. binning
     tiles_x = -(-width // TILE_SIZE)
     tiles_y = -(-height // TILE_SIZE)
-    tile_start, bins = bin_pieces(sarea, sbbox, tiles_x, tiles_y, TILE_SIZE)
+    tile_start, bins = bin_pieces(sarea, sbbox, tiles_x, tiles_y, TILE_SIZE, ws)
     clock.lap("binning")
 
     # 5. rasterization and shading, tile by tile
@@ -135,7 +146,8 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
     face_id = np.empty((height, width) if want["face_id"] else (1, 1), np.int32)
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
     with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
-        raster_tiles(tile_start, bins, sx, sy, sz, sinvw, sbary, sarea, sbbox, sface,
+        raster_tiles(tile_start, bins, sx, sy, sz, sinvw, sbary_index, sclip_bary, sarea,
+                     sbbox, sface,
                      p.faces, p.face_object, p.face_local, world, normal, p.uv,
                      p.vertex_colors, p.face_colors, vert_a, vert_s, face_a, face_s, face_n,
                      p.modes, p.materials, p.tex_offset, p.tex_width, p.tex_height, p.texels,
@@ -148,6 +160,25 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None):
                  normal=nbuf if want["normal"] else None,
                  object_id=obj_id if want["object_id"] else None,
                  face_id=face_id if want["face_id"] else None)
+
+
+class Workspace:
+    """Scratch buffers reused across renders (per-vertex, per-piece and bin arrays), so a
+    steady stream of frames does not pay for fresh memory every time. Not thread-safe:
+    give each rendering thread its own."""
+
+    def __init__(self):
+        self._buffers = {}
+
+    def get(self, name, shape, dtype):
+        """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
+        ``name`` and grown when too small."""
+        size = int(np.prod(shape))
+        buf = self._buffers.get(name)
+        if buf is None or buf.dtype != dtype or buf.size < size:
+            buf = np.empty(max(size, 1), dtype)
+            self._buffers[name] = buf
+        return buf[:size].reshape(shape)
 
 
 class _Clock:

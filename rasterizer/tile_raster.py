@@ -17,6 +17,7 @@ import numpy as np
 
 from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.triangle_setup import CORNERS, CORNERS_SWAPPED
 from shading.surface import shade_surface
 
 __all__ = ["raster_tiles"]
@@ -98,7 +99,8 @@ def _write_background(i, j, background, out_color, out_depth, out_normal, out_ob
 
 
 @parallel_kernel
-def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface,
+def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, parea, pbbox,
+                 pface,
                  faces, face_object, face_local, world, normal, uv, vertex_colors, face_colors,
                  vert_a, vert_s, face_a, face_s, face_n, modes, materials,
                  tex_offset, tex_width, tex_height, texels, lights, ambient, eye, background,
@@ -110,7 +112,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
     ----------
     tile_start, bins : from ``rasterizer.binning.bin_pieces``
     px, py : (T, 3) int32 snapped coordinates (widened to int64 for edge functions)
-    px, py, pz, pinvw, pbary, parea, pbbox, pface : pieces from triangle setup
+    px, py, pz, pinvw, pbary_index, pclip_bary, parea, pbbox, pface : pieces from
+        ``rasterizer.triangle_setup.setup_pieces``
     faces ... texels : packed scene and per-vertex/per-face shading inputs
         (see ``shading.surface.shade_surface``)
     lights, ambient, eye : packed lights, ambient intensity, eye; world space
@@ -188,9 +191,16 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary, parea, pbbox, pface
                 q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
                 q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]
                 inv_s = 1.0 / (q0 + q1 + q2)
-                c0 = (q0 * pbary[t, 0, 0] + q1 * pbary[t, 1, 0] + q2 * pbary[t, 2, 0]) * inv_s
-                c1 = (q0 * pbary[t, 0, 1] + q1 * pbary[t, 1, 1] + q2 * pbary[t, 2, 1]) * inv_s
-                c2 = (q0 * pbary[t, 0, 2] + q1 * pbary[t, 1, 2] + q2 * pbary[t, 2, 2]) * inv_s
+                bi = pbary_index[t]
+                if bi == CORNERS:
+                    c0, c1, c2 = q0 * inv_s, q1 * inv_s, q2 * inv_s
+                elif bi == CORNERS_SWAPPED:
+                    c0, c1, c2 = q0 * inv_s, q2 * inv_s, q1 * inv_s
+                else:
+                    m = pclip_bary
+                    c0 = (q0 * m[bi, 0, 0] + q1 * m[bi, 1, 0] + q2 * m[bi, 2, 0]) * inv_s
+                    c1 = (q0 * m[bi, 0, 1] + q1 * m[bi, 1, 1] + q2 * m[bi, 2, 1]) * inv_s
+                    c2 = (q0 * m[bi, 0, 2] + q1 * m[bi, 1, 2] + q2 * m[bi, 2, 2]) * inv_s
                 f = pface[t]
                 r, g, b, nx, ny, nz = shade_surface(
                     f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,

@@ -3,12 +3,15 @@
 Each source face becomes 0..7 screen triangles ("pieces": 1 when it needs no clipping).
 For each piece: project and snap the vertices to the 1/256-pixel grid, compute the integer
 signed area (zero: dropped; culling by its sign), reorder so the area is positive, and
-store the bounding box, z/w and 1/w per vertex and the vertices' barycentrics in the
-source face. Flat-shaded faces get their lighting computed here, once per face.
+store the bounding box and z/w and 1/w per vertex. An unclipped piece's vertices are its
+face's corners (in order, or with the last two swapped); only pieces of clipped faces
+store barycentric coordinates in their face. Flat-shaded faces get their lighting
+computed here, once per face.
 
-Two passes so the output can be written in parallel in submission order: count the pieces
-of every face, prefix-sum, then write. Formulas mirror ``rasterizer.reference``
-(``snap``, ``rasterize_triangle``) bit for bit.
+Vertices are projected, snapped and classified against the clip planes once each
+(outcodes); faces then count their pieces, a prefix sum gives every face its output slot,
+and the pieces are written in parallel in submission order. Formulas mirror
+``rasterizer.reference`` (``snap``, ``rasterize_triangle``) bit for bit.
 """
 
 import math
@@ -17,46 +20,22 @@ import numba
 import numpy as np
 
 from rasterizer._jit import kernel, parallel_kernel
-from rasterizer.clipping import CROSSING, INSIDE, MAX_CLIPPED, classify, clip_triangle
+from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from shading.illumination import face_toward, illuminate
 from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                SHADING_MODES)
 
-__all__ = ["count_pieces", "snap_vertices", "setup_pieces", "light_faces", "snap_vertex", "CHUNK"]
+__all__ = ["project_vertices", "count_pieces", "setup_pieces", "light_faces", "snap_vertex",
+           "CHUNK", "CORNERS", "CORNERS_SWAPPED"]
 
 FLAT = SHADING_MODES["flat"]
 #: Faces per parallel work item: amortises the per-item scratch buffers.
 CHUNK = 4096
-
-
-@parallel_kernel
-def count_pieces(faces, clip, gx, gy, out_count):
-    """Number of screen triangles each face becomes after clipping.
-
-    Parameters
-    ----------
-    faces : (F, 3) int32
-    clip : (V, 4) float64
-    gx, gy : float
-        Guard-band factors.
-    out_count : (F,) int64
-    """
-    n_faces = faces.shape[0]
-    n_chunks = (n_faces + CHUNK - 1) // CHUNK
-    for chunk in numba.prange(n_chunks):
-        poly = np.empty((MAX_CLIPPED, 7))
-        scratch = np.empty((MAX_CLIPPED, 7))
-        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
-            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            kind = classify(clip, a, b, c, gx, gy)
-            if kind == INSIDE:
-                out_count[f] = 1
-            elif kind == CROSSING:
-                n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
-                out_count[f] = n - 2 if n >= 3 else 0
-            else:
-                out_count[f] = 0
+#: ``bary_index`` values of unclipped pieces: vertices are the face's corners 0, 1, 2, or
+#: 0, 2, 1. Non-negative values index the clipped pieces' barycentric matrices.
+CORNERS = -1
+CORNERS_SWAPPED = -2
 
 
 @kernel
@@ -69,17 +48,88 @@ def snap_vertex(x, y, z, w, width, height):
     return X, Y, z * inv_w, inv_w
 
 
+@parallel_kernel
+def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_zw):
+    """Classify every vertex against the clip planes and project and snap the ones inside.
+
+    Parameters
+    ----------
+    clip : (V, 4) float64
+    gx, gy : float
+        Guard-band factors.
+    width, height : int
+    out_outcode : (V,) uint8
+        Bit p set when outside plane p (``rasterizer.clipping.outcode``).
+    out_snapped : (V, 2) int64
+        X, Y in 1/256 pixel (0 for vertices outside).
+    out_zw : (V, 2) float64
+        z/w and 1/w (0 for vertices outside).
+    """
+    for v in numba.prange(clip.shape[0]):
+        code = outcode(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], gx, gy)
+        out_outcode[v] = code
+        if code == 0:
+            X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
+                                      width, height)
+        else:
+            X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
+        out_snapped[v, 0] = X
+        out_snapped[v, 1] = Y
+        out_zw[v, 0] = z
+        out_zw[v, 1] = iw
+
+
+@parallel_kernel
+def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
+    """Number of screen triangles each face becomes after clipping.
+
+    Parameters
+    ----------
+    faces : (F, 3) int32
+    clip : (V, 4) float64
+    outcodes : (V,) uint8
+    gx, gy : float
+    out_count : (F,) int64
+        Pieces of each face.
+    out_clipped : (F,) int64
+        The same for faces that needed clipping, else 0 (their pieces store barycentrics).
+    """
+    n_faces = faces.shape[0]
+    n_chunks = (n_faces + CHUNK - 1) // CHUNK
+    for chunk in numba.prange(n_chunks):
+        poly = np.empty((MAX_CLIPPED, 7))
+        scratch = np.empty((MAX_CLIPPED, 7))
+        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            oa, ob, oc = outcodes[a], outcodes[b], outcodes[c]
+            if oa & ob & oc:
+                out_count[f] = 0          # wholly outside one plane
+                out_clipped[f] = 0
+            elif (oa | ob | oc) == 0:
+                out_count[f] = 1
+                out_clipped[f] = 0
+            else:
+                n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
+                out_count[f] = n - 2 if n >= 3 else 0
+                out_clipped[f] = out_count[f]
+
+
 @kernel
-def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, bary, k0, k1, k2, cull_back,
-          width, height, out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox):
-    """Set up piece t from three snapped vertices whose barycentrics in the source face are
-    rows k0, k1, k2 of bary (columns 4..6); an invisible piece gets area 0."""
+def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_row,
+          cull_back, width, height, out_x, out_y, out_z, out_invw, out_bary_index,
+          out_clip_bary, out_area, out_bbox):
+    """Set up piece t from three snapped vertices; an invisible piece gets area 0.
+
+    For a clipped face (``clip_row >= 0``) the vertices' barycentrics are rows 0, k1, k2
+    of poly (columns 4..6) and go to ``out_clip_bary[clip_row]``.
+    """
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
     # y points down, so area < 0 is counter-clockwise on screen: front-facing.
     if area == 0 or (cull_back and area > 0):
         out_area[t] = 0
         return
-    if area < 0:
+    swapped = area < 0
+    if swapped:
         k1, k2 = k2, k1
         X1, Y1, z1, w1, X2, Y2, z2, w2 = X2, Y2, z2, w2, X1, Y1, z1, w1
         area = -area
@@ -95,78 +145,59 @@ def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, bary, k0, k1, k2, c
     out_y[t, 0], out_y[t, 1], out_y[t, 2] = Y0, Y1, Y2
     out_z[t, 0], out_z[t, 1], out_z[t, 2] = z0, z1, z2
     out_invw[t, 0], out_invw[t, 1], out_invw[t, 2] = w0, w1, w2
-    for i in range(3):
-        out_bary[t, 0, i] = bary[k0, 4 + i]
-        out_bary[t, 1, i] = bary[k1, 4 + i]
-        out_bary[t, 2, i] = bary[k2, 4 + i]
+    if clip_row < 0:
+        out_bary_index[t] = CORNERS_SWAPPED if swapped else CORNERS
+    else:
+        out_bary_index[t] = clip_row
+        for i in range(3):
+            out_clip_bary[clip_row, 0, i] = poly[0, 4 + i]
+            out_clip_bary[clip_row, 1, i] = poly[k1, 4 + i]
+            out_clip_bary[clip_row, 2, i] = poly[k2, 4 + i]
     out_bbox[t, 0], out_bbox[t, 1], out_bbox[t, 2], out_bbox[t, 3] = j0, j1, i0, i1
 
 
 @parallel_kernel
-def snap_vertices(clip, width, height, out_snapped, out_zw):
-    """Project and snap every vertex once; only used for faces that need no clipping
-    (all their vertices then have w >= near > 0).
-
-    Parameters
-    ----------
-    clip : (V, 4) float64
-    width, height : int
-    out_snapped : (V, 2) int64
-        X, Y in 1/256 pixel (0 where w <= 0).
-    out_zw : (V, 2) float64
-        z/w and 1/w.
-    """
-    for v in numba.prange(clip.shape[0]):
-        if clip[v, 3] > 0.0:
-            X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
-                                      width, height)
-        else:
-            X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
-        out_snapped[v, 0] = X
-        out_snapped[v, 1] = Y
-        out_zw[v, 0] = z
-        out_zw[v, 1] = iw
-
-
-@parallel_kernel
-def setup_pieces(faces, clip, snapped, zw, face_object, modes, offsets, gx, gy, width, height,
-                 out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox, out_face):
+def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets,
+                 clip_offsets, out_x, out_y, out_z, out_invw, out_bary_index, out_clip_bary,
+                 out_area, out_bbox, out_face, gx, gy, width, height):
     """Write the screen triangles of every face at ``offsets[f]`` onward.
 
     Parameters
     ----------
     faces : (F, 3) int32
     clip : (V, 4) float64
-    snapped, zw : from :func:`snap_vertices`
+    outcodes, snapped, zw : from :func:`project_vertices`
     face_object : (F,) int32
     modes : (O, 5) int32
         Per-object codes; column ``MODE_CULL`` is 1 to cull back faces.
-    offsets : (F + 1,) int64
-        Exclusive prefix sum of :func:`count_pieces`; T = offsets[-1] pieces in all.
-    gx, gy : float
-    width, height : int
+    offsets, clip_offsets : (F + 1,) int64
+        Exclusive prefix sums of :func:`count_pieces`' two outputs: T = offsets[-1]
+        pieces, C = clip_offsets[-1] of them from clipped faces.
     out_x, out_y : (T, 3) int32
         Snapped window coordinates, 1/256 pixel, y down; ordered so the area is > 0
         (|value| < 2^29 thanks to the guard band).
-    out_z, out_invw : (T, 3) float64
-        z/w (NDC depth) and 1/w per vertex.
-    out_bary : (T, 3, 3) float32
-        Barycentrics of each piece vertex in its source face.
+    out_z : (T, 3) float64
+        z/w (NDC depth) per vertex.
+    out_invw : (T, 3) float32
+        1/w per vertex.
+    out_bary_index : (T,) int32
+        CORNERS, CORNERS_SWAPPED, or a row of out_clip_bary.
+    out_clip_bary : (C, 3, 3) float32
+        Barycentrics of each clipped piece's vertices in its source face.
     out_area : (T,) int64
         Twice the snapped area in 1/256^2 pixel units; 0 marks a piece that draws nothing.
     out_bbox : (T, 4) int32
         Inclusive pixel bounds (col0, col1, row0, row1), clamped to the image.
     out_face : (T,) int32
         Global source face index.
+    gx, gy : float
+    width, height : int
     """
     n_faces = faces.shape[0]
     n_chunks = (n_faces + CHUNK - 1) // CHUNK
     for chunk in numba.prange(n_chunks):
         poly = np.empty((MAX_CLIPPED, 7))
         scratch = np.empty((MAX_CLIPPED, 7))
-        corners = np.zeros((3, 7))          # barycentrics of an unclipped face's corners
-        for k in range(3):
-            corners[k, 4 + k] = 1.0
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
             t = offsets[f]
             count = offsets[f + 1] - t
@@ -174,13 +205,13 @@ def setup_pieces(faces, clip, snapped, zw, face_object, modes, offsets, gx, gy, 
                 continue
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
             cull_back = modes[face_object[f], MODE_CULL] == 1
-            if count == 1 and classify(clip, a, b, c, gx, gy) == INSIDE:
+            if (outcodes[a] | outcodes[b] | outcodes[c]) == 0:
                 out_face[t] = f
                 _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
                       snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
                       snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
-                      corners, 0, 1, 2, cull_back, width, height,
-                      out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox)
+                      poly, 1, 2, -1, cull_back, width, height, out_x, out_y, out_z,
+                      out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
                 continue
             clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
             X0, Y0, z0, w0 = snap_vertex(poly[0, 0], poly[0, 1], poly[0, 2], poly[0, 3],
@@ -191,9 +222,9 @@ def setup_pieces(faces, clip, snapped, zw, face_object, modes, offsets, gx, gy, 
                 X2, Y2, z2, w2 = snap_vertex(poly[k + 2, 0], poly[k + 2, 1], poly[k + 2, 2],
                                              poly[k + 2, 3], width, height)
                 out_face[t + k] = f
-                _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, 0, k + 1,
-                      k + 2, cull_back, width, height,
-                      out_x, out_y, out_z, out_invw, out_bary, out_area, out_bbox)
+                _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k + 1,
+                      k + 2, clip_offsets[f] + k, cull_back, width, height, out_x, out_y,
+                      out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
 
 
 @parallel_kernel
