@@ -18,9 +18,13 @@ import numpy as np
 from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.triangle_setup import CORNERS, CORNERS_SWAPPED
+from shading.materials import MODE_COLORS, MODE_SHADING, SHADING_MODES, VERTEX_COLORS
 from shading.surface import shade_surface
 
 __all__ = ["raster_tiles"]
+
+FLAT = SHADING_MODES["flat"]
+UNLIT = SHADING_MODES["unlit"]
 
 
 @kernel
@@ -78,6 +82,15 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
         r0 += step_y0
         r1 += step_y1
         r2 += step_y2
+
+
+@inline_kernel
+def _constant_colour(o, modes, tex_width):
+    """Whether object o's colour is the same at every pixel of a face: flat or unlit,
+    with neither texture nor vertex colours."""
+    mode = modes[o, MODE_SHADING]
+    return ((mode == FLAT or mode == UNLIT) and tex_width[o] == 0
+            and not (modes[o, MODE_COLORS] & VERTEX_COLORS))
 
 
 @inline_kernel
@@ -173,12 +186,23 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                                   out_object, out_face, want_depth, want_normal,
                                   want_object, want_face)
             row = (i - y0) * tile_size - x0
+            last_t = -1                  # piece of the previous pixel, if its colour is
+            cr = cg = cb = np.uint8(0)   # constant over the piece (then cr, cg, cb)
             for j in range(ux0, ux1 + 1):
                 t = vis[row + j]
                 if t < 0:
                     _write_background(i, j, background, out_color, out_depth, out_normal,
                                       out_object, out_face, want_depth, want_normal,
                                       want_object, want_face)
+                    continue
+                if t == last_t and not (want_depth or want_normal):
+                    out_color[i, j, 0] = cr
+                    out_color[i, j, 1] = cg
+                    out_color[i, j, 2] = cb
+                    if want_object:
+                        out_object[i, j] = face_object[pface[t]]
+                    if want_face:
+                        out_face[i, j] = face_local[pface[t]]
                     continue
                 # Perspective-correct barycentrics: screen weights e_k/area, each divided
                 # by its vertex's w, renormalised (1/area cancels), then mapped into the
@@ -207,9 +231,11 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                     face_colors, vert_a, vert_s, face_a, face_s, face_n, modes, materials,
                     tex_offset, tex_width, tex_height, texels, lights, ambient, eye,
                     want_normal)
-                out_color[i, j, 0] = _to_byte(r)
-                out_color[i, j, 1] = _to_byte(g)
-                out_color[i, j, 2] = _to_byte(b)
+                cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
+                out_color[i, j, 0] = cr
+                out_color[i, j, 1] = cg
+                out_color[i, j, 2] = cb
+                last_t = t if _constant_colour(face_object[f], modes, tex_width) else -1
                 if want_depth:
                     out_depth[i, j] = np.float64(parea[t]) * inv_s
                 if want_normal:
