@@ -94,6 +94,23 @@ def _constant_colour(o, modes, tex_width):
 
 
 @inline_kernel
+def _background_span(i, j0, j1, background_row, out_color, out_depth, out_normal, out_object,
+                     out_face, want_depth, want_normal, want_object, want_face):
+    """Background for pixels j0..j1 of row i (nothing if j1 < j0), by slice copies."""
+    if j1 < j0:
+        return
+    out_color[i, j0:j1 + 1] = background_row[j0:j1 + 1]
+    if want_depth:
+        out_depth[i, j0:j1 + 1] = 0.0
+    if want_normal:
+        out_normal[i, j0:j1 + 1] = 0.0
+    if want_object:
+        out_object[i, j0:j1 + 1] = -1
+    if want_face:
+        out_face[i, j0:j1 + 1] = -1
+
+
+@inline_kernel
 def _write_background(i, j, background, out_color, out_depth, out_normal, out_object, out_face,
                       want_depth, want_normal, want_object, want_face):
     out_color[i, j, 0] = background[0]
@@ -117,6 +134,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                  faces, face_object, face_local, world, normal, uv, vertex_colors, face_colors,
                  vert_a, vert_s, face_a, face_s, face_n, modes, materials,
                  tex_offset, tex_width, tex_height, texels, lights, ambient, eye, background,
+                 background_row,
                  out_color, out_depth, out_normal, out_object, out_face,
                  tile_size, tiles_x, want_depth, want_normal, want_object, want_face):
     """Rasterize and shade every tile.
@@ -131,6 +149,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
         (see ``shading.surface.shade_surface``)
     lights, ambient, eye : packed lights, ambient intensity, eye; world space
     background : (3,) uint8
+    background_row : (W, 3) uint8
+        ``background`` repeated across a row (copied in spans).
     out_color : (H, W, 3) uint8
     out_depth : (H, W) float32
         Camera-space distance along the view axis; 0 where empty.
@@ -159,10 +179,9 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             uy1 = max(uy1, min(pbbox[t, 3], y1))
         if ux0 > ux1:
             for i in range(y0, y1 + 1):
-                for j in range(x0, x1 + 1):
-                    _write_background(i, j, background, out_color, out_depth, out_normal,
-                                      out_object, out_face, want_depth, want_normal,
-                                      want_object, want_face)
+                _background_span(i, x0, x1, background_row, out_color, out_depth, out_normal,
+                                 out_object, out_face, want_depth, want_normal, want_object,
+                                 want_face)
             continue
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
@@ -172,19 +191,16 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
 
         for i in range(y0, y1 + 1):
             if i < uy0 or i > uy1:
-                for j in range(x0, x1 + 1):
-                    _write_background(i, j, background, out_color, out_depth, out_normal,
-                                      out_object, out_face, want_depth, want_normal,
-                                      want_object, want_face)
+                _background_span(i, x0, x1, background_row, out_color, out_depth, out_normal,
+                                 out_object, out_face, want_depth, want_normal, want_object,
+                                 want_face)
                 continue
-            for j in range(x0, ux0):
-                _write_background(i, j, background, out_color, out_depth, out_normal,
-                                  out_object, out_face, want_depth, want_normal,
-                                  want_object, want_face)
-            for j in range(ux1 + 1, x1 + 1):
-                _write_background(i, j, background, out_color, out_depth, out_normal,
-                                  out_object, out_face, want_depth, want_normal,
-                                  want_object, want_face)
+            _background_span(i, x0, ux0 - 1, background_row, out_color, out_depth, out_normal,
+                             out_object, out_face, want_depth, want_normal, want_object,
+                             want_face)
+            _background_span(i, ux1 + 1, x1, background_row, out_color, out_depth, out_normal,
+                             out_object, out_face, want_depth, want_normal, want_object,
+                             want_face)
             row = (i - y0) * tile_size - x0
             last_t = -1                  # piece of the previous pixel, if its colour is
             cr = cg = cb = np.uint8(0)   # constant over the piece (then cr, cg, cb)
