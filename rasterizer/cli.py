@@ -1,49 +1,232 @@
-"""Command line: ``rasterizer render --default -o out.png``.
+"""Command line: render scene files in batches, inspect and validate them.
 
-Only the built-in default scene for now; scene files come with the scene-file format.
-Exit codes: 0 success, 1 render failure, 2 usage error.
+    rasterizer render SCENE... [-o OUT | --out-dir DIR] [--width W --height H]
+                      [--set key.path=value ...] [--outputs color,depth,...] [--quiet]
+    rasterizer render --default [-o default.png]
+    rasterizer info SCENE
+    rasterizer validate SCENE...
+
+Exit codes: 0 success, 1 if any scene failed, 2 for usage errors. A failing scene does
+not stop the others. Outputs are written atomically (see ``rasterizer.writers``).
 """
 
 import argparse
+import os
 import sys
 import time
+from pathlib import Path
 
 __all__ = ["main"]
 
 
 def _parser():
-    parser = argparse.ArgumentParser(prog="rasterizer", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="rasterizer",
+                                     description="Fast CPU rasterizer: render scene files.")
     sub = parser.add_subparsers(dest="command", required=True)
-    render = sub.add_parser("render", help="render a scene to an image")
-    render.add_argument("--default", action="store_true", required=True,
+
+    render = sub.add_parser("render", help="render scene files (or the built-in default scene)")
+    render.add_argument("scenes", nargs="*", metavar="SCENE", help="TOML or JSON scene files")
+    render.add_argument("--default", action="store_true",
                         help="render the built-in default scene (primitives only)")
-    render.add_argument("-o", "--output", default="default.png",
-                        help="output image; format from the extension (default: default.png)")
-    render.add_argument("--width", type=int, default=800)
-    render.add_argument("--height", type=int, default=600)
+    where = render.add_mutually_exclusive_group()
+    where.add_argument("-o", "--output", help="output file (one scene only); the extension "
+                                              "picks the format: .png .jpg .npz .gif")
+    where.add_argument("--out-dir", help="folder for every scene's output")
+    render.add_argument("--width", type=int, help="override render.width")
+    render.add_argument("--height", type=int, help="override render.height")
+    render.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override any key, e.g. objects[0].shading=flat (repeatable)")
+    render.add_argument("--outputs", help="comma-separated buffers: color,depth,normal,"
+                                          "object_id,face_id")
     render.add_argument("--reference", action="store_true",
                         help="use the slow reference renderer instead of the fast one")
-    render.add_argument("--quiet", action="store_true", help="print nothing on success")
+    render.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+    info = sub.add_parser("info", help="print what a scene contains, without rendering")
+    info.add_argument("scene", metavar="SCENE")
+    info.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
+    validate = sub.add_parser("validate", help="check scene files without rendering")
+    validate.add_argument("scenes", nargs="+", metavar="SCENE")
     return parser
 
 
-def main(argv=None):
-    args = _parser().parse_args(argv)
+def _overrides(args):
+    sets = list(args.set)
+    for key in ("width", "height"):
+        value = getattr(args, key, None)
+        if value is not None:
+            sets.append(f"render.{key}={value}")
+    if getattr(args, "outputs", None):
+        names = ", ".join(f'"{s.strip()}"' for s in args.outputs.split(",") if s.strip())
+        sets.append(f"render.outputs=[{names}]")
+    return sets
+
+
+def _numbered(path, k):
+    stem, ext = os.path.splitext(path)
+    return f"{stem}_{k:04d}{ext}"
+
+
+def _render_scene_file(sf, output, use_reference, progress):
+    """Render every frame of a SceneFile and write it; returns the number of frames."""
+    import numpy as np
+
     import rasterizer
     from rasterizer import reference
+    from rasterizer.pipeline import Workspace, pack_scene, render_packed
+    from rasterizer.writers import write_frame, write_gif
+    outputs = sf.outputs
+    render = reference.render if use_reference else rasterizer.render
+    if sf.animation is None:
+        write_frame(render(sf.scene, sf.width, sf.height, outputs=outputs), output, outputs)
+        progress.update(1)
+        return 1
+    gif = output.lower().endswith(".gif")
+    if gif and set(outputs) - {"color"}:
+        raise ValueError(f"render.outputs: a .gif holds colour only, got {outputs}")
+    # Packed once; between frames only the camera and the model matrices change.
+    packed = pack_scene(sf.scene)
+    workspace = Workspace()
+    frames = []
+    for k in range(sf.frame_count):
+        if use_reference:
+            frame = render(sf.scene_at(k), sf.width, sf.height, outputs=outputs)
+        else:
+            for o, m in enumerate(sf.transforms_at(k)):
+                packed.models[o] = m
+                packed.normal_matrices[o] = np.linalg.inv(m[:3, :3]).T
+            frame = render_packed(packed, sf.camera_at(k), sf.width, sf.height, outputs,
+                                  workspace=workspace)
+        if gif:
+            frames.append(frame)
+        else:
+            write_frame(frame, _numbered(output, k), outputs)
+        progress.update(1)
+    if gif:
+        write_gif(frames, output, sf.animation["fps"])
+    return sf.frame_count
+
+
+def _cmd_render(args, parser):
+    import rasterizer
+    from rasterizer import reference, scenefile
+    from rasterizer.writers import write_frame
+    if not args.scenes and not args.default:
+        parser.error("render: give SCENE files or --default")
+    if args.default and args.scenes:
+        parser.error("render: --default takes no SCENE files")
+    if args.output and len(args.scenes) > 1:
+        parser.error("render: -o/--output needs exactly one SCENE; use --out-dir for several")
+    for s in args.set:
+        if "=" not in s:
+            parser.error(f"--set {s!r}: expected key.path=value")
+    quiet = args.quiet
     start = time.perf_counter()
+    failures = n_frames = 0
+
+    if args.default:
+        width, height = args.width or 800, args.height or 600
+        output = args.output or os.path.join(args.out_dir or ".", "default.png")
+        outputs = [s.strip() for s in (args.outputs or "color").split(",") if s.strip()]
+        try:
+            render = reference.render if args.reference else rasterizer.render
+            frame = render(rasterizer.default_scene(), width, height, outputs=outputs)
+            write_frame(frame, output, outputs)
+            n_frames = 1
+        except (ValueError, TypeError, OSError) as exc:
+            print(f"rasterizer: error: {exc}", file=sys.stderr)
+            failures = 1
+        if not quiet:
+            print(f"wrote {output} ({width}x{height}); 1 scene, {n_frames} frames, "
+                  f"{time.perf_counter() - start:.2f} s, {failures} failed")
+        return 1 if failures else 0
+
+    loaded = []
+    for path in args.scenes:
+        try:
+            loaded.append((path, scenefile.load(path, _overrides(args))))
+        except (ValueError, TypeError, OSError) as exc:
+            print(f"rasterizer: error: {exc}", file=sys.stderr)
+            failures += 1
+    total = sum(sf.frame_count for _, sf in loaded)
+    from tqdm import tqdm
+    with tqdm(total=total, unit="frame", file=sys.stderr,
+              disable=quiet or not sys.stderr.isatty()) as progress:
+        for path, sf in loaded:
+            output = args.output or sf.output
+            if args.out_dir:
+                output = os.path.join(args.out_dir, os.path.basename(output))
+            try:
+                n_frames += _render_scene_file(sf, output, args.reference, progress)
+            except (ValueError, TypeError, OSError) as exc:
+                print(f"rasterizer: error: {path}: {exc}", file=sys.stderr)
+                failures += 1
+    if not quiet:
+        print(f"{len(args.scenes)} scenes, {n_frames} frames, "
+              f"{time.perf_counter() - start:.2f} s, {failures} failed")
+    return 1 if failures else 0
+
+
+def _cmd_info(args):
+    from rasterizer import scenefile
     try:
-        scene = rasterizer.default_scene()
-        render = reference.render if args.reference else rasterizer.render
-        frame = render(scene, args.width, args.height)
-        frame.save(args.output)
+        sf = scenefile.load(args.scene, args.set)
     except (ValueError, TypeError, OSError) as exc:
         print(f"rasterizer: error: {exc}", file=sys.stderr)
         return 1
-    if not args.quiet:
-        print(f"wrote {args.output} ({args.width}x{args.height}, "
-              f"{scene.triangle_count} triangles, {time.perf_counter() - start:.2f} s)")
+    s = sf.scene
+    cam = s.camera
+    print(f"{args.scene}: {len(s.objects)} objects, {s.triangle_count} triangles, "
+          f"{len(s.lights)} lights, {sf.frame_count} frame(s)")
+    print(f"  render: {sf.width}x{sf.height} -> {sf.output} ({', '.join(sf.outputs)})")
+    lens = (f"fov_y {cam.fov_y_deg:g} deg" if cam.intrinsics is None
+            else "fx {:g} fy {:g} cx {:g} cy {:g}".format(*cam.intrinsics))
+    print(f"  camera: eye {_fmt(cam.eye)} looking along {_fmt(-cam.pose[:3, 2])}, {lens}, "
+          f"near {cam.near:g}, far {cam.far:g}")
+    for i, light in enumerate(s.lights):
+        print(f"  light {i}: {light!r}")
+    print(f"  ambient: {_fmt(s.ambient)}")
+    for i, (obj, raw) in enumerate(zip(s.objects, sf.data["objects"])):
+        label = obj.name or raw["mesh"]
+        print(f"  object {i}: {label}: {obj.mesh.triangle_count} triangles, "
+              f"{len(obj.mesh.vertices)} vertices, {obj.shading}/{obj.illumination}"
+              f"{', textured' if obj.material.texture is not None else ''}"
+              f"{', two-sided' if obj.two_sided else ''}"
+              f"{', cull back' if obj.cull == 'back' else ''}")
     return 0
+
+
+def _fmt(v):
+    return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
+
+
+def _cmd_validate(args):
+    from rasterizer import scenefile
+    failures = 0
+    for path in args.scenes:
+        try:
+            sf = scenefile.load(path)
+            print(f"ok: {path} ({len(sf.scene.objects)} objects, "
+                  f"{sf.scene.triangle_count} triangles, {sf.frame_count} frame(s))")
+        except (ValueError, TypeError, OSError) as exc:
+            print(f"rasterizer: error: {exc}", file=sys.stderr)
+            failures += 1
+    return 1 if failures else 0
+
+
+def main(argv=None):
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "render":
+            return _cmd_render(args, parser)
+        if args.command == "info":
+            return _cmd_info(args)
+        return _cmd_validate(args)
+    except KeyboardInterrupt:
+        print("rasterizer: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,7 +1,6 @@
 """The result of a render: colour plus the geometry buffers behind it."""
 
 import os
-import tempfile
 
 import numpy as np
 
@@ -50,18 +49,11 @@ class Frame:
         interrupted save never leaves a truncated image.
         """
         import imageio.v3 as iio
+
+        from rasterizer.writers import atomic_write
         path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
         ext = os.path.splitext(path)[1] or ".png"
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(iio.imwrite("<bytes>", self.color, extension=ext))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        atomic_write(path, iio.imwrite("<bytes>", self.color, extension=ext))
 
     def _repr_png_(self):
         import imageio.v3 as iio

@@ -1,0 +1,116 @@
+"""Writing frames to files, atomically: every file is written to a temporary name in its
+target folder and renamed into place, so an interrupted run never leaves a truncated file.
+
+File naming for ``write_frame(frame, "out/name.png", outputs)``:
+
+    color      out/name.png  (or .jpg/.jpeg: the extension picks the format)
+    depth      out/name_depth.png   16-bit, millimetres (world units x 1000), 0 = no surface
+               out/name_depth.npy   float32, world units along the view axis
+    normal     out/name_normal.png  8-bit RGB, (n + 1) / 2
+               out/name_normal.npy  float32 unit vectors
+    object_id  out/name_object_id.png  16-bit, id + 1 (0 = no surface)
+               out/name_object_id.npy  int32, -1 = no surface
+    face_id    out/name_face_id.png / .npy  likewise
+
+``out/name.npz`` instead writes every requested buffer into one NumPy archive.
+"""
+
+import io
+import os
+import tempfile
+
+import numpy as np
+
+__all__ = ["write_frame", "write_gif", "atomic_write", "output_paths"]
+
+_COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
+
+
+def atomic_write(path, data):
+    """Write bytes to ``path`` via a temporary file in the same folder and a rename."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _png(image):
+    import imageio.v3 as iio
+    return iio.imwrite("<bytes>", image, extension=".png")
+
+
+def _npy(array):
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def output_paths(path, outputs):
+    """The files ``write_frame`` creates, in order."""
+    stem, ext = os.path.splitext(os.fspath(path))
+    ext = ext.lower()
+    if ext == ".npz":
+        return [os.fspath(path)]
+    paths = [os.fspath(path)]
+    for name in ("depth", "normal", "object_id", "face_id"):
+        if name in outputs:
+            paths += [f"{stem}_{name}.png", f"{stem}_{name}.npy"]
+    return paths
+
+
+def write_frame(frame, path, outputs=("color",)):
+    """Write the requested buffers of a Frame (see the module docstring for names).
+
+    Returns the list of paths written.
+    """
+    import imageio.v3 as iio
+    path = os.fspath(path)
+    stem, ext = os.path.splitext(path)
+    ext = ext.lower()
+    if ext == ".npz":
+        buf = io.BytesIO()
+        arrays = {name: getattr(frame, name) for name in outputs
+                  if getattr(frame, name) is not None}
+        arrays["color"] = frame.color
+        np.savez_compressed(buf, **arrays)
+        atomic_write(path, buf.getvalue())
+        return [path]
+    if ext not in _COLOR_EXTENSIONS:
+        raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
+                         ".jpg, .npz (or .gif for an animation)")
+    atomic_write(path, iio.imwrite("<bytes>", frame.color, extension=ext))
+    written = [path]
+    for name in ("depth", "normal", "object_id", "face_id"):
+        if name not in outputs:
+            continue
+        data = getattr(frame, name)
+        if data is None:
+            raise ValueError(f"outputs: {name} was not rendered")
+        if name == "depth":
+            image = np.clip(np.round(data.astype(np.float64) * 1000.0), 0, 65535).astype(np.uint16)
+        elif name == "normal":
+            covered = np.any(data != 0, axis=2, keepdims=True)
+            image = np.where(covered, np.round((data + 1.0) * 127.5), 0).astype(np.uint8)
+        else:
+            image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
+        atomic_write(f"{stem}_{name}.png", _png(image))
+        atomic_write(f"{stem}_{name}.npy", _npy(data))
+        written += [f"{stem}_{name}.png", f"{stem}_{name}.npy"]
+    return written
+
+
+def write_gif(frames, path, fps=24.0):
+    """Write colour images as an animated GIF (imageio's pillow plugin), atomically."""
+    import imageio.v3 as iio
+    data = iio.imwrite("<bytes>", np.stack([f.color for f in frames]), extension=".gif",
+                       duration=1000.0 / fps, loop=0)
+    atomic_write(path, data)
+    return [os.fspath(path)]
