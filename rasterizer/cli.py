@@ -6,13 +6,16 @@
     rasterizer info SCENE
     rasterizer validate SCENE...
 
-Exit codes: 0 success, 1 if any scene failed, 2 for usage errors. A failing scene does
-not stop the others. Outputs are written atomically (see ``rasterizer.writers``).
+Exit codes: 0 success, 1 if any scene failed, 2 for usage errors, 130 when interrupted
+(Ctrl-C or SIGTERM). A failing scene does not stop the others. Outputs are written
+atomically (see ``rasterizer.writers``).
 """
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -215,9 +218,15 @@ def _cmd_validate(args):
     return 1 if failures else 0
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # unwinds through the atomic writers, which delete their temps
+
+
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "render":
             return _cmd_render(args, parser)

@@ -50,22 +50,26 @@ def F(kind, default, doc, **options):
 
 PRIMITIVES = {
     "sphere": {"radius": F("number", 1.0, "radius", minimum=0, exclusive=True),
-               "segments": F("integer", 64, "segments around the axis", minimum=3),
-               "rings": F("integer", 32, "rings from pole to pole", minimum=2)},
+               "segments": F("integer", 64, "segments around the axis", minimum=3,
+                             maximum=4096),
+               "rings": F("integer", 32, "rings from pole to pole", minimum=2, maximum=4096)},
     "icosphere": {"radius": F("number", 1.0, "radius", minimum=0, exclusive=True),
                   "subdivisions": F("integer", 3, "subdivisions of the icosahedron",
-                                    minimum=0, maximum=7)},
+                                    minimum=0, maximum=6)},
     "torus": {"major_radius": F("number", 1.0, "radius of the ring", minimum=0, exclusive=True),
               "minor_radius": F("number", 0.3, "radius of the tube", minimum=0, exclusive=True),
-              "major_sections": F("integer", 48, "sections around the ring", minimum=3),
-              "minor_sections": F("integer", 24, "sections around the tube", minimum=3)},
+              "major_sections": F("integer", 48, "sections around the ring", minimum=3,
+                                  maximum=4096),
+              "minor_sections": F("integer", 24, "sections around the tube", minimum=3,
+                                  maximum=4096)},
     "box": {"extents": F("vec3", [1.0, 1.0, 1.0], "edge lengths along x, y, z",
                          minimum=0, exclusive=True)},
     "plane": {"size": F("number", 2.0, "edge length (a square in the XZ plane facing +Y)",
                         minimum=0, exclusive=True)},
     "cylinder": {"radius": F("number", 0.5, "radius", minimum=0, exclusive=True),
                  "height": F("number", 1.0, "height along z", minimum=0, exclusive=True),
-                 "sections": F("integer", 32, "sections around the axis", minimum=3)},
+                 "sections": F("integer", 32, "sections around the axis", minimum=3,
+                               maximum=4096)},
 }
 
 MATERIAL = {
@@ -269,6 +273,8 @@ def _table(data, fields, source, path):
             elif default is not None:       # normalise (e.g. a scalar rgb -> 3 channels)
                 default = _value(copy.deepcopy(default), field, source, key)
             out[key] = copy.deepcopy(default)
+    if fields is OBJECT:
+        out["_given"] = set(data)       # to tell an explicit transform from the defaults
     return out
 
 
@@ -292,9 +298,16 @@ def _resolve(name, base_dir, source, path):
 
 
 def _primitive(kind, params, source, path):
-    import trimesh.creation as tc
     fields = PRIMITIVES[kind]
     p = _table(params or {}, fields, source, f"{path}.params")
+    try:
+        return _make_primitive(kind, p), None
+    except (ValueError, TypeError) as exc:
+        _fail(source, f"{path}.params", str(exc))
+
+
+def _make_primitive(kind, p):
+    import trimesh.creation as tc
     if kind == "sphere":
         tm = tc.uv_sphere(radius=p["radius"], count=[p["segments"], p["rings"]])
     elif kind == "icosphere":
@@ -307,10 +320,10 @@ def _primitive(kind, params, source, path):
     elif kind == "plane":
         h = p["size"] / 2
         return Mesh([(-h, 0, h), (h, 0, h), (h, 0, -h), (-h, 0, -h)], [[0, 1, 2], [0, 2, 3]],
-                    normals=[(0, 1, 0)] * 4, uv=[(0, 0), (1, 0), (1, 1), (0, 1)]), None
+                    normals=[(0, 1, 0)] * 4, uv=[(0, 0), (1, 0), (1, 1), (0, 1)])
     else:
         tm = tc.cylinder(radius=p["radius"], height=p["height"], sections=p["sections"])
-    return Mesh.from_trimesh(tm), None
+    return Mesh.from_trimesh(tm)
 
 
 def rotation_xyz(degrees):
@@ -498,7 +511,7 @@ class SceneFile:
         out = []
         for base, obj in zip(self._base_transforms, self.data["objects"]):
             spin = obj["spin"]
-            if self.animation is None or not obj.get("_spin_given"):
+            if self.animation is None or "spin" not in obj["_given"]:
                 out.append(base)
                 continue
             rot = axis_rotation(spin["axis"], spin["degrees"] * k / self.animation["frames"])
@@ -519,13 +532,7 @@ class SceneFile:
 
 def parse(data, source="<scene>", base_dir="."):
     """Validate a decoded document (dict) and build a :class:`SceneFile`."""
-    given = [set(o) if isinstance(o, dict) else set() for o in
-             (data.get("objects", []) if isinstance(data, dict) and isinstance(data.get("objects"), list) else [])]
-    doc = _table(data, SPEC, source, "")
-    for obj, keys in zip(doc["objects"], given):
-        obj["_given"] = keys
-        obj["_spin_given"] = "spin" in keys
-    return SceneFile(doc, source, base_dir)
+    return SceneFile(_table(data, SPEC, source, ""), source, base_dir)
 
 
 def read(path):

@@ -15,26 +15,30 @@ File naming for ``write_frame(frame, "out/name.png", outputs)``:
 ``out/name.npz`` instead writes every requested buffer into one NumPy archive.
 """
 
-import io
+import contextlib
 import os
 import tempfile
 
 import numpy as np
 
-__all__ = ["write_frame", "write_gif", "atomic_write", "output_paths"]
+__all__ = ["write_frame", "write_gif", "atomic_file", "atomic_write"]
 
 _COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
 
-def atomic_write(path, data):
-    """Write bytes to ``path`` via a temporary file in the same folder and a rename."""
+@contextlib.contextmanager
+def atomic_file(path):
+    """A binary file handle that becomes ``path`` only when the block completes: it is a
+    temporary file in the same folder, renamed into place (or deleted on any exception,
+    KeyboardInterrupt included). An uncatchable kill can leave a hidden ``.tmp-*`` file,
+    never a truncated ``path``."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            yield fh
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -42,28 +46,15 @@ def atomic_write(path, data):
         raise
 
 
+def atomic_write(path, data):
+    """Write bytes to ``path`` atomically (see :func:`atomic_file`)."""
+    with atomic_file(path) as fh:
+        fh.write(data)
+
+
 def _png(image):
     import imageio.v3 as iio
     return iio.imwrite("<bytes>", image, extension=".png")
-
-
-def _npy(array):
-    buf = io.BytesIO()
-    np.save(buf, array)
-    return buf.getvalue()
-
-
-def output_paths(path, outputs):
-    """The files ``write_frame`` creates, in order."""
-    stem, ext = os.path.splitext(os.fspath(path))
-    ext = ext.lower()
-    if ext == ".npz":
-        return [os.fspath(path)]
-    paths = [os.fspath(path)]
-    for name in ("depth", "normal", "object_id", "face_id"):
-        if name in outputs:
-            paths += [f"{stem}_{name}.png", f"{stem}_{name}.npy"]
-    return paths
 
 
 def write_frame(frame, path, outputs=("color",)):
@@ -76,12 +67,11 @@ def write_frame(frame, path, outputs=("color",)):
     stem, ext = os.path.splitext(path)
     ext = ext.lower()
     if ext == ".npz":
-        buf = io.BytesIO()
         arrays = {name: getattr(frame, name) for name in outputs
                   if getattr(frame, name) is not None}
         arrays["color"] = frame.color
-        np.savez_compressed(buf, **arrays)
-        atomic_write(path, buf.getvalue())
+        with atomic_file(path) as fh:
+            np.savez_compressed(fh, **arrays)
         return [path]
     if ext not in _COLOR_EXTENSIONS:
         raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
@@ -102,7 +92,8 @@ def write_frame(frame, path, outputs=("color",)):
         else:
             image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
         atomic_write(f"{stem}_{name}.png", _png(image))
-        atomic_write(f"{stem}_{name}.npy", _npy(data))
+        with atomic_file(f"{stem}_{name}.npy") as fh:
+            np.save(fh, data)
         written += [f"{stem}_{name}.png", f"{stem}_{name}.npy"]
     return written
 

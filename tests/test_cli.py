@@ -1,30 +1,161 @@
-"""The command line (so far: the built-in default scene)."""
+"""The command line: batch semantics, exit codes, progress, outputs, interruption."""
 
+import fcntl
+import os
+import pty
+import signal
+import struct
 import subprocess
 import sys
+import termios
+import time
+from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
+import pytest
 
 import rasterizer as rz
+from rasterizer import scenefile
 from rasterizer.cli import main
+
+GOOD = """
+version = 1
+[render]
+width = 48
+height = 32
+[camera]
+eye = [0, 1, 4]
+[[lights]]
+type = "point"
+position = [3, 4, 5]
+[[objects]]
+mesh = "torus"
+"""
+
+
+def cli(*args, cwd=None, **kw):
+    return subprocess.run([sys.executable, "-m", "rasterizer", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, **kw)
+
+
+@pytest.fixture
+def scenes(tmp_path):
+    (tmp_path / "good.toml").write_text(GOOD)
+    (tmp_path / "bad.toml").write_text(GOOD.replace('mesh = "torus"', 'mesh = "torsu"'))
+    return tmp_path
 
 
 def test_render_default_writes_the_default_scene(tmp_path, capsys):
     out = tmp_path / "default.png"
     assert main(["render", "--default", "-o", str(out), "--width", "64", "--height", "48"]) == 0
     np.testing.assert_array_equal(iio.imread(out), rz.render(rz.default_scene(), 64, 48).color)
-    assert "wrote" in capsys.readouterr().out
+    assert "1 scene, 1 frames" in capsys.readouterr().out
 
 
-def test_usage_errors_exit_2(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "rasterizer", "render"], capture_output=True,
-                          text=True)
-    assert proc.returncode == 2
-    assert "--default" in proc.stderr
+def test_a_failing_scene_does_not_stop_the_others(scenes, capsys):
+    code = main(["render", str(scenes / "bad.toml"), str(scenes / "good.toml"),
+                 "--out-dir", str(scenes / "out")])
+    assert code == 1
+    captured = capsys.readouterr()
+    assert "bad.toml: objects[0].mesh: file 'torsu' not found" in captured.err
+    assert "2 scenes, 1 frames" in captured.out and "1 failed" in captured.out
+    sf = scenefile.load(scenes / "good.toml")
+    np.testing.assert_array_equal(iio.imread(scenes / "out" / "good.png"),
+                                  rz.render(sf.scene, 48, 32).color)
 
 
-def test_render_errors_exit_1(tmp_path, capsys):
-    assert main(["render", "--default", "-o", str(tmp_path / "x.png"), "--width", "0"]) == 1
-    assert "width: must be between 1 and 16384, got 0" in capsys.readouterr().err
-    assert not list(tmp_path.iterdir())
+def test_exit_codes(scenes):
+    assert cli("render", scenes / "good.toml", "-o", scenes / "g.png").returncode == 0
+    assert cli("render", scenes / "bad.toml", "-o", scenes / "b.png").returncode == 1
+    usage = cli("render")
+    assert usage.returncode == 2 and "give SCENE files or --default" in usage.stderr
+    both = cli("render", scenes / "good.toml", scenes / "bad.toml", "-o", "x.png")
+    assert both.returncode == 2 and "-o/--output needs exactly one SCENE" in both.stderr
+    assert cli("render", scenes / "good.toml", "--set", "nonsense").returncode == 2
+    assert cli("frobnicate").returncode == 2
+
+
+def test_overrides_and_outputs_from_the_command_line(scenes):
+    proc = cli("render", scenes / "good.toml", "-o", scenes / "o.png", "--width", "20",
+               "--height", "10", "--set", "objects[0].shading=flat", "--outputs",
+               "color,depth,object_id", "--quiet")
+    assert proc.returncode == 0 and proc.stdout == "" and proc.stderr == ""
+    assert iio.imread(scenes / "o.png").shape == (10, 20, 3)
+    assert np.load(scenes / "o_depth.npy").shape == (10, 20)
+    assert (scenes / "o_object_id.png").exists() and not (scenes / "o_normal.png").exists()
+
+
+def test_progress_is_silent_without_a_terminal_and_shown_on_one(scenes):
+    piped = cli("render", scenes / "good.toml", "-o", scenes / "p.png")
+    assert piped.returncode == 0 and piped.stderr == ""
+    main_fd, sub_fd = pty.openpty()
+    fcntl.ioctl(sub_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # 100 columns
+    proc = subprocess.Popen([sys.executable, "-m", "rasterizer", "render",
+                             str(scenes / "good.toml"), "-o", str(scenes / "t.png")],
+                            stdout=subprocess.DEVNULL, stderr=sub_fd)
+    os.close(sub_fd)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main_fd, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=120)
+    os.close(main_fd)
+    assert proc.returncode == 0
+    assert b"1/1" in b"".join(chunks) and b"frame" in b"".join(chunks)
+
+
+def test_info_and_validate(scenes):
+    info = cli("info", scenes / "good.toml")
+    assert info.returncode == 0
+    assert "1 objects, 2304 triangles, 1 lights, 1 frame(s)" in info.stdout
+    assert "object 0: torus: 2304 triangles" in info.stdout
+    ok = cli("validate", scenes / "good.toml")
+    assert ok.returncode == 0 and ok.stdout.startswith("ok: ")
+    bad = cli("validate", scenes / "good.toml", scenes / "bad.toml")
+    assert bad.returncode == 1 and "file 'torsu' not found" in bad.stderr
+    assert not list(scenes.glob("*.png"))          # nothing rendered
+
+
+def test_animation_numbered_frames_and_gif(scenes):
+    anim = GOOD + "[animation]\nframes = 3\norbit_degrees = 90\n"
+    (scenes / "anim.toml").write_text(anim)
+    assert main(["render", str(scenes / "anim.toml"), "-o", str(scenes / "frame.png"),
+                 "--quiet"]) == 0
+    assert sorted(p.name for p in scenes.glob("frame_*.png")) == [
+        "frame_0000.png", "frame_0001.png", "frame_0002.png"]
+    sf = scenefile.load(scenes / "anim.toml")
+    np.testing.assert_array_equal(iio.imread(scenes / "frame_0002.png"),
+                                  rz.render(sf.scene_at(2), 48, 32).color)
+    assert main(["render", str(scenes / "anim.toml"), "-o", str(scenes / "a.gif"),
+                 "--quiet"]) == 0
+    assert iio.imread(scenes / "a.gif").shape[0] == 3
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_an_interrupted_render_never_leaves_a_truncated_file(scenes, sig):
+    # A large .npz takes seconds to compress into its temporary file; interrupt then.
+    out = scenes / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "rasterizer", "render",
+                             str(scenes / "good.toml"), "-o", str(out / "big.npz"),
+                             "--width", "3000", "--height", "3000", "--outputs",
+                             "color,depth,normal,object_id,face_id", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and any(p.name.startswith(".tmp-") for p in out.iterdir())):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the write never started"
+        time.sleep(0.005)
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    left = sorted(p.name for p in out.iterdir())
+    assert "big.npz" not in left                      # never a truncated target
+    if sig == signal.SIGKILL:                          # nothing can clean up after SIGKILL
+        assert all(name.startswith(".tmp-") for name in left)
+    else:
+        assert proc.returncode == 130 and left == []
