@@ -4,33 +4,26 @@ Typical use::
 
     import rasterizer as rz
     scene = rz.default_scene()
-    frame = rz.render(scene, 640, 480)
+    frame = rz.render(scene, 640, 480)      # or a trimesh, a list of meshes, a file path
     frame.save("out.png")
 
 ``rasterizer.reference.render`` is the slow, plainly written oracle with the same
 signature and output.
 """
 
+from rasterizer.api import render
 from rasterizer.camera import Camera, opencv_to_opengl_pose, opengl_to_opencv_pose
 from rasterizer.frame import OUTPUTS, Frame
+from rasterizer.renderer import Renderer
 from rasterizer.scene import Mesh, Object, Scene, default_scene
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import Material
 from shading.textures import Texture
 
 __all__ = [
-    "render", "Camera", "Scene", "Object", "Mesh", "Material", "Texture", "PointLight",
+    "render", "Renderer", "Camera", "Scene", "Object", "Mesh", "Material", "Texture", "PointLight",
     "DirectionalLight", "Frame", "OUTPUTS", "default_scene", "opencv_to_opengl_pose",
     "opengl_to_opencv_pose",
 ]
 
 __version__ = "0.1.0"
-
-
-def render(scene, width, height, outputs=OUTPUTS):
-    """Render ``scene`` to a :class:`Frame` with the fast (Numba) renderer.
-
-    See :func:`rasterizer.pipeline.render`.
-    """
-    from rasterizer.pipeline import render as _render
-    return _render(scene, width, height, outputs=outputs)

@@ -128,6 +128,43 @@ class Camera:
         pose = np.eye(4) if pose is None else pose
         return cls(pose, near=near, far=far, intrinsics=(fx, fy, cx, cy))
 
+    @classmethod
+    def fit(cls, points, width, height, direction=(1.0, 0.7, 1.3), up=(0.0, 1.0, 0.0),
+            fov_y_deg=40.0, margin=1.1):
+        """A camera looking along ``-direction`` at the centre of the points' bounding box,
+        as close as it can be with every point inside the ``width`` x ``height`` image
+        (``margin`` 1.1: 10% to spare), and near/far planes around the points.
+
+        Parameters
+        ----------
+        points : (N, 3) array_like
+            World-space points to frame (for example every vertex of a scene).
+        """
+        pts = as_finite_array(points, "Camera.points", (-1, 3))
+        if len(pts) == 0:
+            pts = np.zeros((1, 3))
+        d = as_vec3(direction, "Camera.direction")
+        if np.linalg.norm(d) == 0:
+            raise ValueError("Camera.direction: must be non-zero")
+        d = d / np.linalg.norm(d)
+        up = as_vec3(up, "Camera.up")
+        if np.linalg.norm(np.cross(d, up)) < 1e-6 * max(np.linalg.norm(up), 1e-300):
+            up = np.array([0.0, 0.0, -1.0]) if abs(d[1]) > 0.5 else np.array([0.0, 1.0, 0.0])
+        centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+        side = np.cross(-d, up)
+        side /= np.linalg.norm(side)
+        true_up = np.cross(side, -d)
+        rel = pts - centre
+        x, y, z = rel @ side, rel @ true_up, rel @ d          # z > 0: toward the camera
+        ty = math.tan(math.radians(fov_y_deg) / 2)
+        tx = ty * width / height
+        size = max(float(np.abs(rel).max()), 1e-9)
+        dist = float(max(np.max(z + margin * np.abs(x) / tx), np.max(z + margin * np.abs(y) / ty),
+                         z.max() + size * 0.05))
+        nearest, farthest = dist - float(z.max()), dist - float(z.min())
+        return cls.look_at(centre + d * dist, centre, true_up, fov_y_deg,
+                           near=max(nearest * 0.5, farthest * 1e-4), far=farthest * 1.5 + size)
+
     @property
     def eye(self):
         """(3,) float64 world-space position of the camera."""

@@ -59,6 +59,65 @@ class Frame:
         import imageio.v3 as iio
         return iio.imwrite("<bytes>", self.color, extension=".png")
 
+    def _repr_html_(self):
+        return _html([("color", self.color)])
+
+    def depth_image(self):
+        """(H, W) uint8: near surfaces bright, far ones dark, no surface black (the covered
+        depth range stretched over 255..32)."""
+        d = self._need("depth")
+        covered = d > 0
+        out = np.zeros(d.shape, np.uint8)
+        if covered.any():
+            lo, hi = float(d[covered].min()), float(d[covered].max())
+            t = (d[covered] - lo) / (hi - lo) if hi > lo else np.zeros(int(covered.sum()))
+            out[covered] = np.round(255 - 223 * t).astype(np.uint8)
+        return out
+
+    def normal_image(self):
+        """(H, W, 3) uint8: world normals as colours, (n + 1)/2; no surface black."""
+        n = self._need("normal")
+        covered = np.any(n != 0, axis=2, keepdims=True)
+        return np.where(covered, np.round((n + 1.0) * 127.5), 0).astype(np.uint8)
+
+    def id_image(self, which="object_id"):
+        """(H, W, 3) uint8: a distinct colour per object (or face) id; no surface black."""
+        ids = self._need(which).astype(np.int64)
+        h = (ids * 2654435761) & 0xFFFFFF                   # Knuth's multiplicative hash
+        rgb = np.stack([(h >> 16) & 255, (h >> 8) & 255, h & 255], axis=-1)
+        rgb = 64 + (rgb * 191) // 255
+        rgb[ids < 0] = 0
+        return rgb.astype(np.uint8)
+
+    def to_pil(self):
+        """The colour image as a PIL.Image (needs Pillow)."""
+        from PIL import Image
+        return Image.fromarray(self.color)
+
+    def panel(self, *buffers):
+        """Side-by-side display of buffers (default: every one rendered) for notebooks:
+        an object with ``_repr_html_`` and ``_repr_png_``."""
+        names = buffers or tuple(k for k in OUTPUTS if getattr(self, k) is not None)
+        images = []
+        for name in names:
+            if name == "color":
+                images.append((name, self.color))
+            elif name == "depth":
+                images.append((name, self.depth_image()))
+            elif name == "normal":
+                images.append((name, self.normal_image()))
+            elif name in ("object_id", "face_id"):
+                images.append((name, self.id_image(name)))
+            else:
+                raise ValueError(f"panel: unknown buffer {name!r}; choose from {', '.join(OUTPUTS)}")
+        return _Panel(images)
+
+    def _need(self, name):
+        data = getattr(self, name)
+        if data is None:
+            raise ValueError(f"{name}: not rendered (ask for it with outputs=)")
+        return data
+
     def __eq__(self, other):
         if not isinstance(other, Frame):
             return NotImplemented
@@ -86,3 +145,35 @@ def check_outputs(outputs):
         if name not in OUTPUTS:
             raise ValueError(f"outputs: unknown output {name!r}; choose from {', '.join(OUTPUTS)}")
     return frozenset(outputs) | {"color"}
+
+
+def _png_b64(image):
+    import base64
+
+    import imageio.v3 as iio
+    return base64.b64encode(iio.imwrite("<bytes>", image, extension=".png")).decode("ascii")
+
+
+def _html(images):
+    cells = "".join(
+        f'<figure style="display:inline-block;margin:0 4px">'
+        f'<img src="data:image/png;base64,{_png_b64(img)}"/>'
+        f'<figcaption style="text-align:center">{name}</figcaption></figure>'
+        for name, img in images)
+    return f"<div>{cells}</div>"
+
+
+class _Panel:
+    """Buffers side by side (from ``Frame.panel``)."""
+
+    def __init__(self, images):
+        self.images = images
+
+    def _repr_html_(self):
+        return _html(self.images)
+
+    def _repr_png_(self):
+        import imageio.v3 as iio
+        rgb = [np.repeat(im[:, :, None], 3, axis=2) if im.ndim == 2 else im
+               for _, im in self.images]
+        return iio.imwrite("<bytes>", np.concatenate(rgb, axis=1), extension=".png")

@@ -14,7 +14,7 @@ from shading.materials import (CULL_MODES, FACE_COLORS, ILLUMINATION_MODELS, MOD
                                MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                MODE_WIDTH, SHADING_MODES, VERTEX_COLORS)
 
-__all__ = ["PackedScene", "pack_scene"]
+__all__ = ["PackedScene", "pack_scene", "refresh_packed"]
 
 
 class PackedScene:
@@ -119,4 +119,32 @@ def pack_scene(scene):
         texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
         lights=pack_lights(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
+        mesh_ids=tuple(id(o.mesh) for o in objs),
     )
+
+
+def refresh_packed(packed, scene):
+    """Bring a PackedScene up to date with ``scene`` without repacking its meshes.
+
+    Copies what is cheap and may have changed (transforms, materials, modes, lights,
+    ambient, background). Returns False, changing nothing, when the objects or their
+    meshes are not the ones packed (then call :func:`pack_scene` again). Mesh arrays are
+    assumed not to have been modified in place.
+    """
+    meshes = tuple(id(o.mesh) for o in scene.objects)
+    if meshes != packed.mesh_ids:
+        return False
+    for o, obj in enumerate(scene.objects):
+        packed.models[o] = obj.transform
+        packed.normal_matrices[o] = obj.normal_matrix
+        packed.materials[o] = pack_material(obj.material)
+        packed.modes[o, MODE_SHADING] = SHADING_MODES[obj.shading]
+        packed.modes[o, MODE_ILLUMINATION] = ILLUMINATION_MODELS[obj.illumination]
+        packed.modes[o, MODE_TWO_SIDED] = obj.two_sided
+        packed.modes[o, MODE_CULL] = CULL_MODES[obj.cull]
+        if obj.material.texture is not None and packed.tex_width[o] == 0:
+            return False                    # a texture was added: its texels are not packed
+    packed.lights = pack_lights(scene.lights)
+    packed.ambient = scene.ambient.copy()
+    packed.background = scene.background.copy()
+    return True

@@ -12,6 +12,8 @@ Python validates and allocates; every stage is a Numba kernel taking inputs, the
 preallocated ``out_`` arrays, then scalars.
 """
 
+import contextlib
+import threading
 import time
 
 import numba
@@ -29,6 +31,20 @@ from rasterizer.triangle_setup import count_pieces, light_faces, project_vertice
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 
 __all__ = ["render", "render_packed", "pack_scene", "Workspace"]
+
+
+# Numba's fallback "workqueue" threading layer aborts the process when two threads launch
+# parallel kernels at once; the omp and tbb layers do not. Until a kernel has run the layer
+# is unknown, so the first render serialises too.
+_WORKQUEUE_LOCK = threading.Lock()
+
+
+def _parallel_section():
+    try:
+        layer = numba.threading_layer()
+    except ValueError:              # no parallel kernel has run yet
+        layer = None
+    return _WORKQUEUE_LOCK if layer in (None, "workqueue") else contextlib.nullcontext()
 
 
 def render(scene, width, height, outputs=OUTPUTS):
@@ -67,6 +83,11 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
         raise TypeError(f"camera: must be a Camera, got {type(camera).__name__}")
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
+    with _parallel_section():
+        return _render_packed(packed, camera, width, height, outputs, timings, workspace)
+
+
+def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     clock = _Clock(timings)
     ws = Workspace() if workspace is None else workspace
     p = packed

@@ -16,7 +16,7 @@ from shading.lights import DirectionalLight, PointLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 from shading.textures import Texture
 
-__all__ = ["Mesh", "Object", "Scene", "default_scene"]
+__all__ = ["Mesh", "Object", "Scene", "default_scene", "bounding_sphere", "world_vertices"]
 
 
 def _colors(value, name, count):
@@ -134,28 +134,18 @@ class Mesh:
 
 def _load_trimesh(path):
     import trimesh
+
+    from rasterizer.interop import load_trimesh
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ValueError(f"{path}: mesh file not found")
     try:
-        tm = trimesh.load(path, force="mesh")
+        tm = load_trimesh(path, force="mesh")
     except Exception as exc:  # trimesh raises many exception types for bad files
         raise ValueError(f"{path}: cannot load mesh: {exc}") from None
     if not isinstance(tm, trimesh.Trimesh):
         raise ValueError(f"{path}: contains no triangle mesh")
     return tm
-
-
-def _texture_of(tm):
-    """The texture image of a trimesh with TextureVisuals, or None."""
-    import trimesh
-    visual = tm.visual
-    if isinstance(visual, trimesh.visual.TextureVisuals) and visual.uv is not None:
-        mat = visual.material
-        image = getattr(mat, "image", None) or getattr(mat, "baseColorTexture", None)
-        if image is not None:
-            return Texture(np.asarray(image.convert("RGB")))
-    return None
 
 
 class Object:
@@ -165,7 +155,8 @@ class Object:
     ----------
     mesh : Mesh or trimesh.Trimesh
     material : Material, optional
-        Default ``Material()``; a trimesh with a texture image gets it as its texture.
+        Default ``Material()``; for a trimesh, its own material converted
+        (``rasterizer.interop``).
     transform : (4, 4) array_like, optional
         Model-to-world matrix (invertible); identity by default.
     shading : {"flat", "gouraud", "phong", "unlit"}
@@ -182,17 +173,20 @@ class Object:
 
     def __init__(self, mesh, material=None, transform=None, shading="phong",
                  illumination="phong", two_sided=False, cull="none", name=None):
-        texture = None
         if not isinstance(mesh, Mesh):
             import trimesh
-            if isinstance(mesh, trimesh.Trimesh):
-                texture = _texture_of(mesh)
-                mesh = Mesh.from_trimesh(mesh)
-            else:
+            if not isinstance(mesh, trimesh.Trimesh):
                 raise TypeError(f"Object.mesh: must be a Mesh or trimesh.Trimesh, "
                                 f"got {type(mesh).__name__}")
+            from rasterizer.interop import material_from_trimesh
+            tm_material, _ = material_from_trimesh(mesh.visual, name or "Object.mesh")
+            mesh = Mesh.from_trimesh(mesh)
+            if material is None:
+                material = tm_material if mesh.uv is not None else Material(
+                    tm_material.diffuse, tm_material.specular, tm_material.shininess,
+                    tm_material.ambient)
         if material is None:
-            material = Material(texture=texture)
+            material = Material()
         if not isinstance(material, Material):
             raise TypeError(f"Object.material: must be a Material, got {type(material).__name__}")
         self.mesh = mesh
@@ -256,9 +250,30 @@ class Scene:
     def triangle_count(self):
         return sum(o.mesh.triangle_count for o in self.objects)
 
+    def bounding_sphere(self):
+        """(centre, radius) of the world-space bounding box of all objects' vertices."""
+        return bounding_sphere(self.objects)
+
     def __repr__(self):
         return (f"Scene({len(self.objects)} objects, {self.triangle_count} triangles, "
                 f"{len(self.lights)} lights, camera={self.camera!r})")
+
+
+def world_vertices(objects):
+    """(N, 3) float64: every vertex of ``objects`` in world space."""
+    pts = [(np.c_[o.mesh.vertices, np.ones(len(o.mesh.vertices))] @ o.transform.T)[:, :3]
+           for o in objects if len(o.mesh.vertices)]
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def bounding_sphere(objects):
+    """(centre (3,), radius) around the world-space vertices of ``objects`` (centre of their
+    bounding box; radius at least 1e-6). Unit sphere at the origin when there are none."""
+    pts = world_vertices(objects)
+    if not len(pts):
+        return np.zeros(3), 1.0
+    centre = (pts.min(0) + pts.max(0)) / 2
+    return centre, max(float(np.linalg.norm(pts - centre, axis=1).max()), 1e-6)
 
 
 def default_scene():

@@ -22,7 +22,7 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
-from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, _texture_of
+from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, world_vertices
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 from shading.textures import Texture
@@ -373,8 +373,11 @@ def _build_object(obj, index, base_dir, source):
             _fail(source, f"{path}.params", f"only primitives take params; {mesh_name!r} is a file")
         file = _resolve(mesh_name, base_dir, source, f"{path}.mesh")
         try:
+            from rasterizer.interop import material_from_trimesh
             tm = _load_trimesh(file)
-            mesh, texture = Mesh.from_trimesh(tm), _texture_of(tm)
+            mesh = Mesh.from_trimesh(tm)
+            texture = material_from_trimesh(tm.visual, str(file))[0].texture
+            texture = texture if mesh.uv is not None else None
         except (ValueError, TypeError) as exc:
             _fail(source, f"{path}.mesh", str(exc))
     m = obj["material"]
@@ -406,16 +409,6 @@ def _build_light(light, index, source):
         _fail(source, path, str(exc))
 
 
-def _bounds(objects):
-    pts = [(np.c_[o.mesh.vertices, np.ones(len(o.mesh.vertices))] @ o.transform.T)[:, :3]
-           for o in objects if len(o.mesh.vertices)]
-    if not pts:
-        return np.zeros(3), 1.0
-    pts = np.concatenate(pts)
-    centre = (pts.min(0) + pts.max(0)) / 2
-    return centre, max(float(np.linalg.norm(pts - centre, axis=1).max()), 1e-6)
-
-
 def _build_camera(cam, objects, width, height, source):
     intr = [cam[k] for k in ("fx", "fy", "cx", "cy")]
     if any(v is not None for v in intr) and not all(v is not None for v in intr):
@@ -424,19 +417,16 @@ def _build_camera(cam, objects, width, height, source):
     near, far = cam["near"], cam["far"]
     eye, target = cam["eye"], np.array(cam["target"], float)
     if cam["frame"] == "all":
-        centre, radius = _bounds(objects)
-        direction = (np.array(eye, float) - target) if eye is not None else np.array([1.0, 0.8, 1.4])
+        direction = (np.array(eye, float) - target) if eye is not None else (1.0, 0.7, 1.3)
         if np.linalg.norm(direction) == 0:
             _fail(source, "camera.eye", "must differ from camera.target")
-        direction /= np.linalg.norm(direction)
-        half = math.radians(cam["fov_y"]) / 2
-        if intr[1] is not None:
-            half = math.atan(height / 2 / intr[1])
-        half = min(half, math.atan(math.tan(half) * width / height))
-        dist = radius / math.sin(half) * 1.1
-        target, eye = centre, centre + direction * dist
-        near = near if near is not None else max(dist - radius * 1.5, dist * 1e-3)
-        far = far if far is not None else dist + radius * 1.5
+        fov = cam["fov_y"] if intr[1] is None else math.degrees(2 * math.atan(height / 2 / intr[1]))
+        pts = world_vertices(objects)
+        fitted = Camera.fit(pts, width, height, direction, cam["up"], fov)
+        target = (pts.min(0) + pts.max(0)) / 2 if len(pts) else np.zeros(3)
+        eye = fitted.eye
+        near = near if near is not None else fitted.near
+        far = far if far is not None else fitted.far
     elif eye is None:
         _fail(source, "camera.eye", "required unless frame = \"all\"")
     near = 0.01 if near is None else near

@@ -1,0 +1,161 @@
+"""Conversions from trimesh objects (never a hand-written loader).
+
+- ``TextureVisuals`` (UV + image) -> a textured Material; ``ColorVisuals`` -> vertex or
+  face colours (see ``Mesh.from_trimesh``).
+- ``SimpleMaterial`` (OBJ/MTL): diffuse -> kd, ambient -> ka, specular -> ks,
+  glossiness -> shininess, image -> texture.
+- ``PBRMaterial`` (glTF): baseColorFactor -> kd, baseColorTexture -> texture,
+  doubleSided -> two_sided.
+- ``trimesh.Scene``: one Object per instance in its graph, with the graph's transform, and
+  its camera when it has one.
+
+trimesh fills in what a file does not say: grey (102, 102, 102) diffuse, ambient and
+specular, glossiness 1, and for a mesh with UVs but no material a uniform 2x2 grey image
+(``trimesh.visual.material.empty_material``). Those defaults are read as "not given", so
+an OBJ without MTL renders with our defaults (kd 0.8, no specular) instead of dark grey, and
+a texture is shown as it is (kd 1) unless the file gives a diffuse colour.
+"""
+
+import logging
+import warnings
+
+import numpy as np
+
+from rasterizer.camera import Camera
+from rasterizer.scene import Mesh, Object
+from shading.materials import Material
+from shading.textures import Texture
+
+__all__ = ["load_trimesh", "object_from_trimesh", "objects_from_trimesh_scene",
+           "camera_from_trimesh_scene", "material_from_trimesh"]
+
+
+class _ImageFailures(logging.Handler):
+    """Collects trimesh's (DEBUG-level) reports of texture images it could not load."""
+
+    def __init__(self):
+        super().__init__(logging.DEBUG)
+        self.missing = []
+
+    def emit(self, record):
+        if "failed to load image" in record.getMessage():
+            exc = record.exc_info[1] if record.exc_info else None
+            self.missing.append(str(exc) if exc else "unknown file")
+
+
+def load_trimesh(path, force=None):
+    """``trimesh.load`` that warns when a material names a texture image that cannot be
+    loaded (trimesh itself only logs it at DEBUG level and renders untextured)."""
+    import trimesh
+    logger = logging.getLogger("trimesh")
+    handler, level = _ImageFailures(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.DEBUG)
+    try:
+        loaded = trimesh.load(path, force=force)
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+    for name in handler.missing:
+        warnings.warn(f"{path}: its material names a texture image that could not be loaded "
+                      f"({name!r}); rendering with the material's colour", stacklevel=2)
+    return loaded
+
+
+def _rgb(color):
+    """trimesh colours are uint8 RGBA (or floats): -> float RGB in [0, 1]."""
+    c = np.asarray(color, dtype=np.float64).reshape(-1)[:3]
+    return c / 255.0 if np.asarray(color).dtype.kind in "ui" or c.max() > 1.0 else c
+
+
+def _is_placeholder(image):
+    """trimesh's stand-in texture for a mesh with UVs but no material: tiny and uniform."""
+    arr = np.asarray(image)
+    return arr.shape[0] <= 2 and arr.shape[1] <= 2 and bool(np.all(arr == arr.reshape(-1, arr.shape[-1])[0]))
+
+
+def material_from_trimesh(visual, name="mesh"):
+    """(Material, two_sided or None) for a trimesh visual."""
+    import trimesh
+    if not isinstance(visual, trimesh.visual.TextureVisuals):
+        return Material(), None
+    mat = visual.material
+    has_uv = visual.uv is not None and len(visual.uv) > 0
+    if isinstance(mat, trimesh.visual.material.PBRMaterial):
+        kd = _rgb(mat.baseColorFactor) if mat.baseColorFactor is not None else np.full(3, 0.8)
+        image = mat.baseColorTexture
+        two_sided = bool(mat.doubleSided) if mat.doubleSided is not None else None
+        result = dict(diffuse=kd)
+    else:
+        from trimesh.visual.color import DEFAULT_COLOR
+        image = getattr(mat, "image", None)
+        if image is not None and _is_placeholder(image):
+            image = None
+        two_sided = None
+
+        def given(color):
+            return color is not None and not np.array_equal(np.asarray(color), DEFAULT_COLOR)
+
+        result = {}
+        if given(mat.diffuse):
+            result["diffuse"] = _rgb(mat.diffuse)
+        elif image is not None:
+            result["diffuse"] = 1.0
+        if given(mat.ambient):
+            result["ambient"] = _rgb(mat.ambient)
+        if given(mat.specular):
+            result["specular"] = _rgb(mat.specular)
+            gloss = getattr(mat, "glossiness", None)
+            if gloss is not None and np.isfinite(gloss) and gloss >= 0:
+                result["shininess"] = float(gloss)
+    if image is not None:
+        if not has_uv:
+            warnings.warn(f"{name}: has a texture image but no UV coordinates; "
+                          "rendering it untextured", stacklevel=3)
+        else:
+            result["texture"] = Texture(np.asarray(image.convert("RGB")))
+    return Material(**result), two_sided
+
+
+def object_from_trimesh(tm, transform=None, name=None, **options):
+    """An Object from a ``trimesh.Trimesh``, its material and texture converted.
+
+    ``options`` are Object keywords (shading, illumination, two_sided, cull, material).
+    """
+    material, two_sided = material_from_trimesh(tm.visual, name or "mesh")
+    mesh = Mesh.from_trimesh(tm)
+    if material.texture is not None and mesh.uv is None:
+        material.texture = None
+    options.setdefault("material", material)
+    if two_sided is not None:
+        options.setdefault("two_sided", two_sided)
+    return Object(mesh, transform=transform, name=name, **options)
+
+
+def objects_from_trimesh_scene(tscene, **options):
+    """One Object per geometry instance of a ``trimesh.Scene``, graph transforms applied,
+    ordered by node name (trimesh does not keep a file's node order); Trimesh geometry
+    only, point clouds and paths are skipped."""
+    import trimesh
+    objects = []
+    for node in sorted(tscene.graph.nodes_geometry, key=str):
+        transform, geom_name = tscene.graph[node]
+        geom = tscene.geometry[geom_name]
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue
+        objects.append(object_from_trimesh(geom, transform=np.asarray(transform, float),
+                                           name=str(node), **dict(options)))
+    return objects
+
+
+def camera_from_trimesh_scene(tscene):
+    """The scene's own camera (trimesh cameras look down -Z, as ours; its vertical field of
+    view is kept, the aspect ratio follows the image), or None."""
+    if not tscene.has_camera:
+        return None
+    cam = tscene.camera
+    pose = np.asarray(tscene.camera_transform, float)
+    _, fov_y = cam.fov
+    near = float(getattr(cam, "z_near", 0.01) or 0.01)
+    far = float(getattr(cam, "z_far", 1000.0) or 1000.0)
+    return Camera(pose, near=near, far=far, fov_y_deg=float(fov_y))
