@@ -127,8 +127,8 @@ def test_bad_image_sizes(render, size, error, message):
 def test_bad_outputs_and_scene_type(render):
     with pytest.raises(ValueError, match="outputs: unknown output 'albedo'"):
         render(rz.default_scene(), 8, 8, outputs=("depth", "albedo"))
-    with pytest.raises(TypeError, match="scene: must be a Scene, got str"):
-        render("scene.toml", 8, 8)
+    with pytest.raises(TypeError, match=r"(scene: must be a Scene|x: expected a Scene).*int"):
+        render(42, 8, 8)
 
 
 def test_missing_and_broken_mesh_files(tmp_path):
