@@ -20,6 +20,11 @@ def note():
     return _NOTES.append
 
 
+def pytest_addoption(parser):
+    parser.addoption("--bench-large", action="store_true", default=False,
+                     help="also run the largest cases (5.2M triangles)")
+
+
 @pytest.fixture
 def timed(benchmark):
     """timed(group, peer, fn, rounds) runs fn steady-state and records its median."""

@@ -49,3 +49,32 @@ def mesh_scene(mesh, shading, width, height, n_lights=1):
               for k in range(n_lights)]
     return rz.Scene(framed_camera(mesh.vertices, width, height), lights, 0.1, [obj],
                     background=(0.1, 0.1, 0.1))
+
+
+@functools.lru_cache(maxsize=None)
+def icosphere(subdivisions):
+    """A unit icosphere: 20 * 4**subdivisions triangles (1,280 at 3 ... 5.2M at 9)."""
+    import trimesh
+    return rz.Mesh.from_trimesh(trimesh.creation.icosphere(subdivisions=subdivisions))
+
+
+@functools.lru_cache(maxsize=None)
+def textured_head():
+    """The textured head with its diffuse map, or None when ../shared/meshes is absent."""
+    import trimesh
+    path = MESH_DIR / "african_head" / "african_head.obj"
+    if not path.exists():
+        return None
+    mesh = rz.Mesh.from_trimesh(trimesh.load(path, force="mesh"))
+    return mesh, rz.Texture(path.parent / "african_head_diffuse.tga")
+
+
+def textured_scene(width, height):
+    head = textured_head()
+    if head is None:
+        return None
+    mesh, texture = head
+    obj = rz.Object(mesh, rz.Material(diffuse=1.0, specular=0.3, shininess=20, texture=texture),
+                    shading="phong")
+    return rz.Scene(framed_camera(mesh.vertices, width, height), [rz.PointLight((3, 3, 5), 0.9)],
+                    0.1, [obj], background=(0.1, 0.1, 0.1))

@@ -73,7 +73,9 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
                   workspace=None):
     """Render an already packed scene from ``camera`` (see :func:`render`).
 
-    ``timings``, if a dict, receives the seconds spent in each stage. ``workspace``, a
+    ``timings``, if a dict, receives the seconds spent in each stage, plus "pieces" (the
+    number of screen triangles after clipping and culling) and "tile_pieces" (pieces binned
+    to each tile, an array), for the benchmarks. ``workspace``, a
     :class:`Workspace`, keeps the scratch buffers for the next call (the returned Frame's
     buffers are always new).
     """
@@ -157,6 +159,9 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     tiles_y = -(-height // TILE_SIZE)
     tile_start, bins = bin_pieces(sarea, sbbox, tiles_x, tiles_y, TILE_SIZE, ws)
     clock.lap("binning")
+    if timings is not None:
+        timings["pieces"] = int(np.count_nonzero(sarea))
+        timings["tile_pieces"] = np.diff(tile_start)
 
     # 5. rasterization and shading, tile by tile
     color = np.empty((height, width, 3), np.uint8)

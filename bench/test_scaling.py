@@ -1,0 +1,74 @@
+"""How cost grows: triangles (1,280 to 1.3M; 5.2M with --bench-large), pixels (256x256
+to 3840x2160), shading mode (unlit to textured) and number of lights; ours and llvmpipe
+side by side. Plus per-stage times and tile statistics (in each benchmark's extra_info)
+and a batch of scene files through the CLI as a whole process."""
+
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from bench.scenarios import lights, pixels, shading, triangles
+from bench.stages import stage_times, tile_statistics
+from rasterizer.pipeline import Workspace, pack_scene, render_packed
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_generate_tests(metafunc):
+    if "case" in metafunc.fixturenames:
+        large = metafunc.config.getoption("--bench-large")
+        cases = (list(triangles(large)) + list(pixels(large)) + list(shading(large))
+                 + list(lights(large)))
+        metafunc.parametrize("case", cases, ids=[c.group for c in cases])
+
+
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+def test_scaling(timed, request, peer, case):
+    if peer == "ours":
+        packed, ws = pack_scene(case.scene), Workspace()
+        result = timed(case.group, peer, lambda: render_packed(
+            packed, case.scene.camera, case.width, case.height, ("color",), workspace=ws),
+            rounds=5)
+        request.node.user_properties.append(("stages", stage_times(case.scene, case.width,
+                                                                   case.height, rounds=3)))
+        return result
+    if not case.gl_ok:
+        pytest.skip("the llvmpipe peer has no program for this case (unlit or textured)")
+    gl = request.getfixturevalue("llvmpipe")(case.scene, case.width, case.height)
+    try:
+        timed(case.group, peer, gl.render, rounds=5)
+    finally:
+        gl.release()
+
+
+def test_stages_and_tiles(benchmark, note):
+    from bench.scenes import load_mesh, mesh_scene
+    mesh = load_mesh("bunny")
+    if mesh is None:
+        pytest.skip("../shared/meshes/bunny.obj not available")
+    scene = mesh_scene(mesh, "phong", 1920, 1080)
+    stages = benchmark.pedantic(stage_times, args=(scene, 1920, 1080), rounds=1, iterations=1)
+    tiles = tile_statistics(scene, 1920, 1080)
+    benchmark.extra_info.update(stages=stages, tiles=tiles)
+    note("bunny phong 1920x1080 per stage (ms): "
+         + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in stages.items()))
+    note(f"bunny phong 1920x1080 tiles: {tiles['tiles']} of 64x64, pieces per tile mean "
+         f"{tiles['pieces_per_tile_mean']:.0f} max {tiles['pieces_per_tile_max']}; "
+         f"{tiles['empty_tiles']} empty, {tiles['partial_tiles']} partly and "
+         f"{tiles['full_tiles']} fully covered")
+
+
+def test_cli_batch_as_a_process(benchmark, note):
+    """import + warm kernel cache + load + render + save, for every file in scenes/."""
+    scenes = sorted(str(p) for p in (ROOT / "scenes").glob("*.toml")
+                    if ".obj" not in p.read_text())
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, "-m", "rasterizer", "render", *scenes, "--out-dir", out, "--quiet"]
+        subprocess.run(cmd, check=True)                          # warm the kernel cache
+        benchmark.pedantic(subprocess.run, args=(cmd,), kwargs={"check": True}, rounds=3,
+                           iterations=1)
+    note(f"CLI batch of {len(scenes)} scene files (primitives): "
+         f"{benchmark.stats.stats.median:.2f} s per process, median of 3")
