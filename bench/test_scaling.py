@@ -29,12 +29,13 @@ def pytest_generate_tests(metafunc):
 def test_scaling(timed, request, peer, case):
     if peer == "ours":
         packed, ws = pack_scene(case.scene), Workspace()
-        result = timed(case.group, peer, lambda: render_packed(
+        timed(case.group, peer, lambda: render_packed(
             packed, case.scene.camera, case.width, case.height, ("color",), workspace=ws),
             rounds=5)
-        request.node.user_properties.append(("stages", stage_times(case.scene, case.width,
-                                                                   case.height, rounds=3)))
-        return result
+        # kept in the saved JSON (--benchmark-save) beside the timing
+        request.getfixturevalue("benchmark").extra_info["stages"] = stage_times(
+            case.scene, case.width, case.height, rounds=3)
+        return
     if not case.gl_ok:
         pytest.skip("the llvmpipe peer has no program for this case (unlit or textured)")
     gl = request.getfixturevalue("llvmpipe")(case.scene, case.width, case.height)
