@@ -73,10 +73,9 @@ def _numbered(path, k):
 
 def _render_scene_file(sf, output, use_reference, progress):
     """Render every frame of a SceneFile and write it; returns the number of frames."""
-    import numpy as np
-
     import rasterizer
     from rasterizer import reference
+    from rasterizer.pack import refresh_packed
     from rasterizer.pipeline import Workspace, pack_scene, render_packed
     from rasterizer.writers import write_frame, write_gif
     outputs = sf.outputs
@@ -93,13 +92,12 @@ def _render_scene_file(sf, output, use_reference, progress):
     workspace = Workspace()
     frames = []
     for k in range(sf.frame_count):
+        scene = sf.scene_at(k)
         if use_reference:
-            frame = render(sf.scene_at(k), sf.width, sf.height, outputs=outputs)
+            frame = render(scene, sf.width, sf.height, outputs=outputs)
         else:
-            for o, m in enumerate(sf.transforms_at(k)):
-                packed.models[o] = m
-                packed.normal_matrices[o] = np.linalg.inv(m[:3, :3]).T
-            frame = render_packed(packed, sf.camera_at(k), sf.width, sf.height, outputs,
+            refresh_packed(packed, scene)           # same meshes: only the matrices move
+            frame = render_packed(packed, scene.camera, sf.width, sf.height, outputs,
                                   workspace=workspace)
         if gif:
             frames.append(frame)
