@@ -6,7 +6,6 @@ same group: ours/llvmpipe below 1 means we are faster.
 """
 
 import os
-import tempfile
 
 import pytest
 

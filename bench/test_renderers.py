@@ -5,7 +5,6 @@ is one full frame into a new colour image (ours: colour only, as llvmpipe reads 
 only; llvmpipe: clear + draw + glReadPixels).
 """
 
-import numpy as np
 import pytest
 
 from bench.scenes import MESHES, load_mesh, mesh_scene
@@ -53,7 +52,7 @@ def test_mesh(timed, request, peer, name, mode, size):
 def test_dragon_1_6m_at_4k(timed, request, peer):
     mesh = _mesh_or_skip("dragon", subdivisions=2)        # 100k -> 1.6M triangles
     scene = mesh_scene(mesh, "phong", 3840, 2160)
-    group = f"dragon-1.6M phong 3840x2160"
+    group = "dragon-1.6M phong 3840x2160"
     if peer == "ours":
         timed(group, peer, _ours(scene, 3840, 2160), rounds=3)
     else:

@@ -5,7 +5,6 @@ following the camera). llvmpipe: one context, mesh uploaded once, a new view mat
 frame, clear + draw + read back each frame.
 """
 
-import numpy as np
 import pytest
 
 import rasterizer as rz

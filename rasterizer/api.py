@@ -8,8 +8,6 @@ it frames the content (a 3/4 view from the front right and above, as close as le
 
 import os
 
-import numpy as np
-
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
 from rasterizer.scene import Mesh, Object, Scene, world_vertices

@@ -8,8 +8,6 @@ edge cut it at the same point (no cracks). The arithmetic mirrors
 ``rasterizer.reference.clip_polygon`` operation for operation.
 """
 
-import numpy as np
-
 from rasterizer._jit import kernel
 
 __all__ = ["outcode", "plane_distance", "clip_triangle", "MAX_CLIPPED"]

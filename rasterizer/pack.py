@@ -39,6 +39,7 @@ class PackedScene:
     texels : (N, 3) float32                 all textures, row-major, back to back
     lights : (L, 7) float64                 rows of shading.lights.pack_lights
     ambient, background : (3,) float64
+    mesh_ids : tuple of int                 id() of each object's Mesh (see refresh_packed)
     """
 
     def __init__(self, **arrays):

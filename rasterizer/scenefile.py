@@ -301,7 +301,7 @@ def _primitive(kind, params, source, path):
     fields = PRIMITIVES[kind]
     p = _table(params or {}, fields, source, f"{path}.params")
     try:
-        return _make_primitive(kind, p), None
+        return _make_primitive(kind, p)
     except (ValueError, TypeError) as exc:
         _fail(source, f"{path}.params", str(exc))
 
@@ -367,7 +367,7 @@ def _build_object(obj, index, base_dir, source):
     mesh_name = obj["mesh"]
     texture = None
     if mesh_name in PRIMITIVES:
-        mesh, texture = _primitive(mesh_name, obj["params"], source, path)
+        mesh = _primitive(mesh_name, obj["params"], source, path)
     else:
         if obj["params"]:
             _fail(source, f"{path}.params", f"only primitives take params; {mesh_name!r} is a file")
@@ -445,7 +445,8 @@ class SceneFile:
 
     Attributes
     ----------
-    path : Path or None
+    source : str
+        The file name used in error messages.
     scene : Scene
         The scene of frame 0.
     width, height : int

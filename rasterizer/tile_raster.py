@@ -10,8 +10,6 @@ integer and float64 arithmetic as ``rasterizer.reference.rasterize_triangle``.
 Fill rule: https://learn.microsoft.com/windows/win32/direct3d11/d3d10-graphics-programming-guide-rasterizer-stage-rules
 """
 
-import math
-
 import numba
 import numpy as np
 

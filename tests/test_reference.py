@@ -7,10 +7,9 @@ the conventions and the fast one must obey them too.
 import math
 
 import numpy as np
-import pytest
 
 import rasterizer as rz
-from conftest import screen_camera, screen_scene, window_to_world
+from conftest import screen_camera, screen_scene
 
 
 def coverage(render, triangles, width, height, **kw):
