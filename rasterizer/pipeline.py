@@ -27,7 +27,8 @@ from rasterizer.frame import OUTPUTS, Frame, check_outputs
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.tile_raster import raster_tiles
-from rasterizer.triangle_setup import count_pieces, light_faces, project_vertices, setup_pieces
+from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
+                                       project_vertices, setup_pieces)
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 
 __all__ = ["render", "render_packed", "pack_scene", "Workspace"]
@@ -131,15 +132,12 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     np.cumsum(clipped, out=clip_offsets[1:])
     n_pieces, n_clipped = int(offsets[-1]), int(clip_offsets[-1])
     clock.lap("clip")
-    sx = ws.get("sx", (n_pieces, 3), np.int32)
-    sy = ws.get("sy", (n_pieces, 3), np.int32)
-    sz = ws.get("sz", (n_pieces, 3), np.float64)
+    record = ws.get("raster_record", (n_pieces,), RASTER_RECORD, align=64)
+    sx, sy, sz, sarea, sbbox = (record[k] for k in ("x", "y", "z", "area", "bbox"))
     sinvw = ws.get("sinvw", (n_pieces, 3), np.float32)
     sbary_index = ws.get("sbary_index", (n_pieces,), np.int32)
-    sclip_bary = ws.get("sclip_bary", (max(n_clipped, 1), 3, 3), np.float32)
-    sarea = ws.get("sarea", (n_pieces,), np.int64)
-    sbbox = ws.get("sbbox", (n_pieces, 4), np.int32)
     sface = ws.get("sface", (n_pieces,), np.int32)
+    sclip_bary = ws.get("sclip_bary", (max(n_clipped, 1), 3, 3), np.float32)
     if n_pieces:
         setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, p.modes, offsets,
                      clip_offsets, sx, sy, sz, sinvw, sbary_index, sclip_bary, sarea, sbbox,
@@ -197,13 +195,20 @@ class Workspace:
     def __init__(self):
         self._buffers = {}
 
-    def get(self, name, shape, dtype):
+    def get(self, name, shape, dtype, align=None):
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
-        ``name`` and grown when too small."""
+        ``name`` and grown when too small; starting at a multiple of ``align`` bytes if
+        given."""
         size = int(np.prod(shape))
+        dtype = np.dtype(dtype)
         buf = self._buffers.get(name)
         if buf is None or buf.dtype != dtype or buf.size < size:
-            buf = np.empty(max(size, 1), dtype)
+            if align is None:
+                buf = np.empty(max(size, 1), dtype)
+            else:
+                raw = np.empty(max(size, 1) * dtype.itemsize + align, np.uint8)
+                skip = -raw.ctypes.data % align
+                buf = raw[skip:skip + max(size, 1) * dtype.itemsize].view(dtype)
             self._buffers[name] = buf
         return buf[:size].reshape(shape)
 

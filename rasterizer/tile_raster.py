@@ -71,9 +71,10 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
         for j in range(cj0, cj1 + 1):
             if ((e0 + bias0) | (e1 + bias1) | (e2 + bias2)) >= 0:
                 z = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
-                if z < zbuf[row + j]:
-                    zbuf[row + j] = z
-                    vis[row + j] = t
+                k = np.uint64(row + j)
+                if z < zbuf[k]:
+                    zbuf[k] = z
+                    vis[k] = t
             e0 += step_x0
             e1 += step_x1
             e2 += step_x2
@@ -83,29 +84,74 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
 
 
 @inline_kernel
+def _perspective_barycentrics(t, i, j, px, py, pinvw, pbary_index, pclip_bary):
+    """Perspective-correct barycentrics (in the source face) of pixel (i, j) in piece t,
+    and inv_s with depth w = area * inv_s.
+
+    Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
+    cancels), then mapped into the source face through the clip matrix. Depth
+    w = 1 / sum(l_k / w_k) = area / sum(e_k / w_k).
+    https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
+    """
+    sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
+    sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * pinvw[t, 0]
+    q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
+    q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]
+    inv_s = 1.0 / (q0 + q1 + q2)
+    bi = pbary_index[t]
+    if bi == CORNERS:
+        return q0 * inv_s, q1 * inv_s, q2 * inv_s, inv_s
+    if bi == CORNERS_SWAPPED:
+        return q0 * inv_s, q2 * inv_s, q1 * inv_s, inv_s
+    m = pclip_bary
+    ub = np.uint64(bi)
+    return ((q0 * m[ub, 0, 0] + q1 * m[ub, 1, 0] + q2 * m[ub, 2, 0]) * inv_s,
+            (q0 * m[ub, 0, 1] + q1 * m[ub, 1, 1] + q2 * m[ub, 2, 1]) * inv_s,
+            (q0 * m[ub, 0, 2] + q1 * m[ub, 1, 2] + q2 * m[ub, 2, 2]) * inv_s, inv_s)
+
+
+@inline_kernel
 def _constant_colour(o, modes, tex_width):
     """Whether object o's colour is the same at every pixel of a face: flat or unlit,
     with neither texture nor vertex colours."""
-    mode = modes[o, MODE_SHADING]
-    return ((mode == FLAT or mode == UNLIT) and tex_width[o] == 0
-            and not (modes[o, MODE_COLORS] & VERTEX_COLORS))
+    uo = np.uint64(o)
+    mode = modes[uo, MODE_SHADING]
+    return ((mode == FLAT or mode == UNLIT) and tex_width[uo] == 0
+            and not (modes[uo, MODE_COLORS] & VERTEX_COLORS))
 
 
 @inline_kernel
 def _background_span(i, j0, j1, background_row, out_color, out_depth, out_normal, out_object,
                      out_face, want_depth, want_normal, want_object, want_face):
-    """Background for pixels j0..j1 of row i (nothing if j1 < j0), by slice copies."""
+    """Background for pixels j0..j1 of row i (nothing if j1 < j0), as flat loops that LLVM
+    turns into vector stores (slice assignment would pay an overlap check per call)."""
     if j1 < j0:
         return
-    out_color[i, j0:j1 + 1] = background_row[j0:j1 + 1]
+    first = np.uint64(i * out_color.shape[1] + j0)     # flat pixel index of (i, j0)
+    n = np.uint64(j1 - j0 + 1)
+    color = out_color.reshape(-1)
+    row = background_row.reshape(-1)
+    for k in range(np.uint64(3) * n):
+        color[np.uint64(3) * first + k] = row[np.uint64(3 * j0) + k]
     if want_depth:
-        out_depth[i, j0:j1 + 1] = 0.0
+        depth = out_depth.reshape(-1)
+        for k in range(n):
+            depth[first + k] = 0.0
     if want_normal:
-        out_normal[i, j0:j1 + 1] = 0.0
+        normal = out_normal.reshape(-1)
+        for k in range(np.uint64(3) * n):
+            normal[np.uint64(3) * first + k] = 0.0
     if want_object:
-        out_object[i, j0:j1 + 1] = -1
+        ids = out_object.reshape(-1)
+        for k in range(n):
+            ids[first + k] = -1
     if want_face:
-        out_face[i, j0:j1 + 1] = -1
+        ids = out_face.reshape(-1)
+        for k in range(n):
+            ids[first + k] = -1
 
 
 @inline_kernel
@@ -170,7 +216,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
         # and visibility buffer; the rest is background.
         ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
         for k in range(tile_start[tile], tile_start[tile + 1]):
-            t = bins[k]
+            t = np.uint64(bins[np.uint64(k)])
             ux0 = min(ux0, max(pbbox[t, 0], x0))
             ux1 = max(ux1, min(pbbox[t, 1], x1))
             uy0 = min(uy0, max(pbbox[t, 2], y0))
@@ -184,7 +230,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
         for k in range(tile_start[tile], tile_start[tile + 1]):
-            _raster_piece(bins[k], px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size,
+            _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size,
                           zbuf, vis)
 
         for i in range(y0, y1 + 1):
@@ -202,61 +248,47 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             row = (i - y0) * tile_size - x0
             last_t = -1                  # piece of the previous pixel, if its colour is
             cr = cg = cb = np.uint8(0)   # constant over the piece (then cr, cg, cb)
+            nx = ny = nz = inv_s = 0.0
+            ui = np.uint64(i)
             for j in range(ux0, ux1 + 1):
-                t = vis[row + j]
-                if t < 0:
-                    _write_background(i, j, background, out_color, out_depth, out_normal,
+                uj = np.uint64(j)
+                vt = vis[np.uint64(row + j)]
+                if vt < 0:
+                    _write_background(ui, uj, background, out_color, out_depth, out_normal,
                                       out_object, out_face, want_depth, want_normal,
                                       want_object, want_face)
                     continue
-                if t == last_t and not (want_depth or want_normal):
-                    out_color[i, j, 0] = cr
-                    out_color[i, j, 1] = cg
-                    out_color[i, j, 2] = cb
-                    if want_object:
-                        out_object[i, j] = face_object[pface[t]]
-                    if want_face:
-                        out_face[i, j] = face_local[pface[t]]
-                    continue
-                # Perspective-correct barycentrics: screen weights e_k/area, each divided
-                # by its vertex's w, renormalised (1/area cancels), then mapped into the
-                # source face. Depth w = 1 / sum(l_k / w_k) = area / sum(e_k / w_k).
-                sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
-                sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
-                X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-                Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-                q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * pinvw[t, 0]
-                q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
-                q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]
-                inv_s = 1.0 / (q0 + q1 + q2)
-                bi = pbary_index[t]
-                if bi == CORNERS:
-                    c0, c1, c2 = q0 * inv_s, q1 * inv_s, q2 * inv_s
-                elif bi == CORNERS_SWAPPED:
-                    c0, c1, c2 = q0 * inv_s, q2 * inv_s, q1 * inv_s
-                else:
-                    m = pclip_bary
-                    c0 = (q0 * m[bi, 0, 0] + q1 * m[bi, 1, 0] + q2 * m[bi, 2, 0]) * inv_s
-                    c1 = (q0 * m[bi, 0, 1] + q1 * m[bi, 1, 1] + q2 * m[bi, 2, 1]) * inv_s
-                    c2 = (q0 * m[bi, 0, 2] + q1 * m[bi, 1, 2] + q2 * m[bi, 2, 2]) * inv_s
-                f = pface[t]
-                r, g, b, nx, ny, nz = shade_surface(
-                    f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,
-                    face_colors, vert_a, vert_s, face_a, face_s, face_n, modes, materials,
-                    tex_offset, tex_width, tex_height, texels, lights, ambient, eye,
-                    want_normal)
-                cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
-                out_color[i, j, 0] = cr
-                out_color[i, j, 1] = cg
-                out_color[i, j, 2] = cb
-                last_t = t if _constant_colour(face_object[f], modes, tex_width) else -1
+                t = np.uint64(vt)
+                f = np.uint64(pface[t])
+                if vt != last_t:
+                    # Flat or unlit without texture or vertex colours: the colour does not
+                    # depend on the barycentrics, and is reused along the run of the piece.
+                    constant = _constant_colour(face_object[f], modes, tex_width)
+                    if constant and not (want_depth or want_normal):
+                        c0 = c1 = c2 = 1.0 / 3.0
+                    else:
+                        c0, c1, c2, inv_s = _perspective_barycentrics(
+                            t, i, j, px, py, pinvw, pbary_index, pclip_bary)
+                    r, g, b, nx, ny, nz = shade_surface(
+                        f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,
+                        face_colors, vert_a, vert_s, face_a, face_s, face_n, modes, materials,
+                        tex_offset, tex_width, tex_height, texels, lights, ambient, eye,
+                        want_normal)
+                    cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
+                    last_t = vt if constant and not want_normal else -1
+                elif want_depth:
+                    c0, c1, c2, inv_s = _perspective_barycentrics(
+                        t, i, j, px, py, pinvw, pbary_index, pclip_bary)
+                out_color[ui, uj, 0] = cr
+                out_color[ui, uj, 1] = cg
+                out_color[ui, uj, 2] = cb
                 if want_depth:
-                    out_depth[i, j] = np.float64(parea[t]) * inv_s
+                    out_depth[ui, uj] = np.float64(parea[t]) * inv_s
                 if want_normal:
-                    out_normal[i, j, 0] = nx
-                    out_normal[i, j, 1] = ny
-                    out_normal[i, j, 2] = nz
+                    out_normal[ui, uj, 0] = nx
+                    out_normal[ui, uj, 1] = ny
+                    out_normal[ui, uj, 2] = nz
                 if want_object:
-                    out_object[i, j] = face_object[f]
+                    out_object[ui, uj] = face_object[f]
                 if want_face:
-                    out_face[i, j] = face_local[f]
+                    out_face[ui, uj] = face_local[f]

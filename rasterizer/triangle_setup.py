@@ -27,7 +27,7 @@ from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_
                                SHADING_MODES)
 
 __all__ = ["project_vertices", "count_pieces", "setup_pieces", "light_faces", "snap_vertex",
-           "CHUNK", "CORNERS", "CORNERS_SWAPPED"]
+           "CHUNK", "CORNERS", "CORNERS_SWAPPED", "RASTER_RECORD"]
 
 FLAT = SHADING_MODES["flat"]
 #: Faces per parallel work item: amortises the per-item scratch buffers.
@@ -36,6 +36,13 @@ CHUNK = 4096
 #: 0, 2, 1. Non-negative values index the clipped pieces' barycentric matrices.
 CORNERS = -1
 CORNERS_SWAPPED = -2
+#: What tile rasterization reads of each piece, as one 64-byte record (one cache line
+#: when the array is 64-byte aligned). Tiles visit their pieces in scattered order, and
+#: five separate arrays cost five cache misses per visit: a third of the raster stage's
+#: time on the 70k-triangle bunny. The kernels take the fields as (T, k) array views.
+RASTER_RECORD = np.dtype([("x", np.int32, 3), ("y", np.int32, 3), ("bbox", np.int16, 4),
+                          ("area", np.int64), ("z", np.float64, 3)])
+assert RASTER_RECORD.itemsize == 64
 
 
 @kernel
@@ -178,6 +185,8 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
         (|value| < 2^29 thanks to the guard band).
     out_z : (T, 3) float64
         z/w (NDC depth) per vertex.
+        (out_x, out_y, out_z, out_area and out_bbox may be fields of one
+        ``RASTER_RECORD`` array.)
     out_invw : (T, 3) float32
         1/w per vertex.
     out_bary_index : (T,) int32
@@ -186,7 +195,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
         Barycentrics of each clipped piece's vertices in its source face.
     out_area : (T,) int64
         Twice the snapped area in 1/256^2 pixel units; 0 marks a piece that draws nothing.
-    out_bbox : (T, 4) int32
+    out_bbox : (T, 4) int16 or int32
         Inclusive pixel bounds (col0, col1, row0, row1), clamped to the image.
     out_face : (T,) int32
         Global source face index.

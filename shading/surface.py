@@ -36,8 +36,8 @@ def shade_surface(f, b0, b1, b2, faces, face_object, world, normal, uv, vertex_c
 
     Parameters
     ----------
-    f : int
-        Global face index.
+    f : uint64
+        Global face index (unsigned: see ``rasterizer.tile_raster``).
     b0, b1, b2 : float
         Perspective-correct barycentrics in the face (sum 1).
     faces, face_object, face_colors : packed faces (see ``rasterizer.pack.PackedScene``)
@@ -60,8 +60,9 @@ def shade_surface(f, b0, b1, b2, faces, face_object, world, normal, uv, vertex_c
     nx, ny, nz : float
         Unit world-space shading normal (0 when not wanted and not needed).
     """
-    o = face_object[f]
-    i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+    # Unsigned indices: Numba adds a negative-index check to every signed one.
+    o = np.uint64(face_object[f])
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
     mode = modes[o, MODE_SHADING]
     # T: what multiplies kd and ka.
     tr = 1.0

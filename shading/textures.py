@@ -98,10 +98,10 @@ def sample_bilinear(texels, offset, width, height, u, v):
     y0 = int(fy0) % height
     x1 = (x0 + 1) % width
     y1 = (y0 + 1) % height
-    i00 = offset + y0 * width + x0
-    i01 = offset + y0 * width + x1
-    i10 = offset + y1 * width + x0
-    i11 = offset + y1 * width + x1
+    i00 = np.uint64(offset + y0 * width + x0)    # unsigned: no negative-index check
+    i01 = np.uint64(offset + y0 * width + x1)
+    i10 = np.uint64(offset + y1 * width + x0)
+    i11 = np.uint64(offset + y1 * width + x1)
     w00 = (1.0 - tx) * (1.0 - ty)
     w01 = tx * (1.0 - ty)
     w10 = (1.0 - tx) * ty
