@@ -175,7 +175,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
                      p.faces, p.face_object, p.face_local, world, normal, p.uv,
                      p.vertex_colors, p.face_colors, vert_a, vert_s, face_a, face_s, face_n,
                      p.modes, p.materials, p.tex_offset, p.tex_width, p.tex_height, p.texels,
-                     p.lights, p.ambient, eye, background,
+                     p.lights, p.ambient, eye,
                      np.ascontiguousarray(np.broadcast_to(background, (width, 3))),
                      color, depth, nbuf, obj_id, face_id, TILE_SIZE, tiles_x,
                      want["depth"], want["normal"], want["object_id"], want["face_id"])

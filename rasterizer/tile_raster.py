@@ -23,6 +23,7 @@ __all__ = ["raster_tiles"]
 
 FLAT = SHADING_MODES["flat"]
 UNLIT = SHADING_MODES["unlit"]
+GOURAUD = SHADING_MODES["gouraud"]
 
 
 @kernel
@@ -124,6 +125,79 @@ def _constant_colour(o, modes, tex_width):
 
 
 @inline_kernel
+def _plain_gouraud(o, modes, tex_width):
+    """Whether object o is Gouraud-shaded with neither texture nor vertex or face colours
+    (T = 1: the colour is the interpolated A + S)."""
+    uo = np.uint64(o)
+    return (modes[uo, MODE_SHADING] == GOURAUD and tex_width[uo] == 0
+            and modes[uo, MODE_COLORS] == 0)
+
+
+@inline_kernel
+def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea, faces,
+                 vert_a, vert_s, out_color, out_depth, want_depth):
+    """Colour (and depth) of pixels j0..j1 of row i, all in plain Gouraud piece t of face f.
+
+    The same arithmetic as ``_perspective_barycentrics`` followed by
+    ``shade_surface`` (identical results), with everything that is constant along the
+    run loaded once and the edge functions stepped exactly in int64.
+    """
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    sx = np.int64(j0) * SUBPIXEL + HALF_SUBPIXEL
+    sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
+    e0 = (Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)
+    e1 = (Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)
+    e2 = (Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)
+    d0, d1, d2 = (Y1 - Y2) * SUBPIXEL, (Y2 - Y0) * SUBPIXEL, (Y0 - Y1) * SUBPIXEL
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    # Piece corner weights -> face barycentrics (a permutation unless the face was clipped;
+    # multiplying by exact 0 and 1 leaves the values bit-identical).
+    bi = pbary_index[t]
+    if bi == CORNERS:
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    elif bi == CORNERS_SWAPPED:
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0
+    else:
+        ub = np.uint64(bi)
+        m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
+                         np.float64(pclip_bary[ub, 0, 2]))
+        m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
+                         np.float64(pclip_bary[ub, 1, 2]))
+        m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
+                         np.float64(pclip_bary[ub, 2, 2]))
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    ar0, ag0, ab0 = np.float64(vert_a[i0, 0]), np.float64(vert_a[i0, 1]), np.float64(vert_a[i0, 2])
+    ar1, ag1, ab1 = np.float64(vert_a[i1, 0]), np.float64(vert_a[i1, 1]), np.float64(vert_a[i1, 2])
+    ar2, ag2, ab2 = np.float64(vert_a[i2, 0]), np.float64(vert_a[i2, 1]), np.float64(vert_a[i2, 2])
+    sr0, sg0, sb0 = np.float64(vert_s[i0, 0]), np.float64(vert_s[i0, 1]), np.float64(vert_s[i0, 2])
+    sr1, sg1, sb1 = np.float64(vert_s[i1, 0]), np.float64(vert_s[i1, 1]), np.float64(vert_s[i1, 2])
+    sr2, sg2, sb2 = np.float64(vert_s[i2, 0]), np.float64(vert_s[i2, 1]), np.float64(vert_s[i2, 2])
+    area = np.float64(parea[t])
+    ui = np.uint64(i)
+    for j in range(j0, j1 + 1):
+        q0 = np.float64(e0) * w0
+        q1 = np.float64(e1) * w1
+        q2 = np.float64(e2) * w2
+        inv_s = 1.0 / (q0 + q1 + q2)
+        b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
+        b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
+        b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
+        uj = np.uint64(j)
+        out_color[ui, uj, 0] = _to_byte((b0 * ar0 + b1 * ar1 + b2 * ar2)
+                                        + (b0 * sr0 + b1 * sr1 + b2 * sr2))
+        out_color[ui, uj, 1] = _to_byte((b0 * ag0 + b1 * ag1 + b2 * ag2)
+                                        + (b0 * sg0 + b1 * sg1 + b2 * sg2))
+        out_color[ui, uj, 2] = _to_byte((b0 * ab0 + b1 * ab1 + b2 * ab2)
+                                        + (b0 * sb0 + b1 * sb1 + b2 * sb2))
+        if want_depth:
+            out_depth[ui, uj] = area * inv_s
+        e0 += d0
+        e1 += d1
+        e2 += d2
+
+
+@inline_kernel
 def _background_span(i, j0, j1, background_row, out_color, out_depth, out_normal, out_object,
                      out_face, want_depth, want_normal, want_object, want_face):
     """Background for pixels j0..j1 of row i (nothing if j1 < j0), as flat loops that LLVM
@@ -154,31 +228,12 @@ def _background_span(i, j0, j1, background_row, out_color, out_depth, out_normal
             ids[first + k] = -1
 
 
-@inline_kernel
-def _write_background(i, j, background, out_color, out_depth, out_normal, out_object, out_face,
-                      want_depth, want_normal, want_object, want_face):
-    out_color[i, j, 0] = background[0]
-    out_color[i, j, 1] = background[1]
-    out_color[i, j, 2] = background[2]
-    if want_depth:
-        out_depth[i, j] = 0.0
-    if want_normal:
-        out_normal[i, j, 0] = 0.0
-        out_normal[i, j, 1] = 0.0
-        out_normal[i, j, 2] = 0.0
-    if want_object:
-        out_object[i, j] = -1
-    if want_face:
-        out_face[i, j] = -1
-
-
 @parallel_kernel
 def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, parea, pbbox,
                  pface,
                  faces, face_object, face_local, world, normal, uv, vertex_colors, face_colors,
                  vert_a, vert_s, face_a, face_s, face_n, modes, materials,
-                 tex_offset, tex_width, tex_height, texels, lights, ambient, eye, background,
-                 background_row,
+                 tex_offset, tex_width, tex_height, texels, lights, ambient, eye, background_row,
                  out_color, out_depth, out_normal, out_object, out_face,
                  tile_size, tiles_x, want_depth, want_normal, want_object, want_face):
     """Rasterize and shade every tile.
@@ -192,9 +247,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
     faces ... texels : packed scene and per-vertex/per-face shading inputs
         (see ``shading.surface.shade_surface``)
     lights, ambient, eye : packed lights, ambient intensity, eye; world space
-    background : (3,) uint8
     background_row : (W, 3) uint8
-        ``background`` repeated across a row (copied in spans).
+        The background colour repeated across a row (copied in spans).
     out_color : (H, W, 3) uint8
     out_depth : (H, W) float32
         Camera-space distance along the view axis; 0 where empty.
@@ -230,8 +284,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
         for k in range(tile_start[tile], tile_start[tile + 1]):
-            _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size,
-                          zbuf, vis)
+            _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1,
+                          y1, tile_size, zbuf, vis)
 
         for i in range(y0, y1 + 1):
             if i < uy0 or i > uy1:
@@ -246,49 +300,62 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                              out_object, out_face, want_depth, want_normal, want_object,
                              want_face)
             row = (i - y0) * tile_size - x0
-            last_t = -1                  # piece of the previous pixel, if its colour is
-            cr = cg = cb = np.uint8(0)   # constant over the piece (then cr, cg, cb)
-            nx = ny = nz = inv_s = 0.0
             ui = np.uint64(i)
-            for j in range(ux0, ux1 + 1):
-                uj = np.uint64(j)
+            cr = cg = cb = np.uint8(0)
+            c0 = c1 = c2 = nx = ny = nz = inv_s = 0.0
+            j = ux0
+            while j <= ux1:
+                # The run j..end of pixels owned by the same piece (or by none).
                 vt = vis[np.uint64(row + j)]
+                end = j
+                while end < ux1 and vis[np.uint64(row + end + 1)] == vt:
+                    end += 1
                 if vt < 0:
-                    _write_background(ui, uj, background, out_color, out_depth, out_normal,
-                                      out_object, out_face, want_depth, want_normal,
-                                      want_object, want_face)
+                    _background_span(i, j, end, background_row, out_color, out_depth,
+                                     out_normal, out_object, out_face, want_depth, want_normal,
+                                     want_object, want_face)
+                    j = end + 1
                     continue
                 t = np.uint64(vt)
                 f = np.uint64(pface[t])
-                if vt != last_t:
+                o = face_object[f]
+                if _plain_gouraud(o, modes, tex_width) and not want_normal:
+                    _gouraud_run(t, f, i, j, end, px, py, pinvw, pbary_index, pclip_bary,
+                                 parea, faces, vert_a, vert_s, out_color, out_depth, want_depth)
+                else:
                     # Flat or unlit without texture or vertex colours: the colour does not
-                    # depend on the barycentrics, and is reused along the run of the piece.
-                    constant = _constant_colour(face_object[f], modes, tex_width)
-                    if constant and not (want_depth or want_normal):
-                        c0 = c1 = c2 = 1.0 / 3.0
-                    else:
-                        c0, c1, c2, inv_s = _perspective_barycentrics(
-                            t, i, j, px, py, pinvw, pbary_index, pclip_bary)
-                    r, g, b, nx, ny, nz = shade_surface(
-                        f, c0, c1, c2, faces, face_object, world, normal, uv, vertex_colors,
-                        face_colors, vert_a, vert_s, face_a, face_s, face_n, modes, materials,
-                        tex_offset, tex_width, tex_height, texels, lights, ambient, eye,
-                        want_normal)
-                    cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
-                    last_t = vt if constant and not want_normal else -1
-                elif want_depth:
-                    c0, c1, c2, inv_s = _perspective_barycentrics(
-                        t, i, j, px, py, pinvw, pbary_index, pclip_bary)
-                out_color[ui, uj, 0] = cr
-                out_color[ui, uj, 1] = cg
-                out_color[ui, uj, 2] = cb
-                if want_depth:
-                    out_depth[ui, uj] = np.float64(parea[t]) * inv_s
-                if want_normal:
-                    out_normal[ui, uj, 0] = nx
-                    out_normal[ui, uj, 1] = ny
-                    out_normal[ui, uj, 2] = nz
-                if want_object:
-                    out_object[ui, uj] = face_object[f]
-                if want_face:
-                    out_face[ui, uj] = face_local[f]
+                    # depend on the barycentrics, so it is computed once for the run.
+                    constant = _constant_colour(o, modes, tex_width) and not want_normal
+                    for jj in range(j, end + 1):
+                        uj = np.uint64(jj)
+                        if jj == j or not constant:
+                            if constant and not want_depth:
+                                c0 = c1 = c2 = 1.0 / 3.0
+                            else:
+                                c0, c1, c2, inv_s = _perspective_barycentrics(
+                                    t, i, jj, px, py, pinvw, pbary_index, pclip_bary)
+                            r, g, b, nx, ny, nz = shade_surface(
+                                f, c0, c1, c2, faces, face_object, world, normal, uv,
+                                vertex_colors, face_colors, vert_a, vert_s, face_a, face_s,
+                                face_n, modes, materials, tex_offset, tex_width, tex_height,
+                                texels, lights, ambient, eye, want_normal)
+                            cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
+                        elif want_depth:
+                            c0, c1, c2, inv_s = _perspective_barycentrics(
+                                t, i, jj, px, py, pinvw, pbary_index, pclip_bary)
+                        out_color[ui, uj, 0] = cr
+                        out_color[ui, uj, 1] = cg
+                        out_color[ui, uj, 2] = cb
+                        if want_depth:
+                            out_depth[ui, uj] = np.float64(parea[t]) * inv_s
+                        if want_normal:
+                            out_normal[ui, uj, 0] = nx
+                            out_normal[ui, uj, 1] = ny
+                            out_normal[ui, uj, 2] = nz
+                for jj in range(j, end + 1):
+                    uj = np.uint64(jj)
+                    if want_object:
+                        out_object[ui, uj] = o
+                    if want_face:
+                        out_face[ui, uj] = face_local[f]
+                j = end + 1

@@ -30,6 +30,13 @@ def assert_matches_reference(scene, width, height):
         assert (diff[covered] <= 1).mean() >= 0.9999
     np.testing.assert_allclose(fast.depth, ref.depth, rtol=1e-5, atol=0)
     np.testing.assert_allclose(fast.normal, ref.normal, atol=1e-4)
+    # Fewer outputs take other code paths (run-wise Gouraud, colour reuse): same pixels.
+    for outputs in (("color",), ("color", "depth", "face_id")):
+        lean = rz.render(scene, width, height, outputs=outputs)
+        np.testing.assert_array_equal(lean.color, fast.color)
+        if "depth" in outputs:
+            np.testing.assert_array_equal(lean.depth, fast.depth)
+            np.testing.assert_array_equal(lean.face_id, fast.face_id)
     return fast
 
 
