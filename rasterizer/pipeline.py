@@ -13,6 +13,7 @@ preallocated ``out_`` arrays, then scalars.
 """
 
 import contextlib
+import math
 import threading
 import time
 
@@ -199,7 +200,7 @@ class Workspace:
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
         ``name`` and grown when too small; starting at a multiple of ``align`` bytes if
         given."""
-        size = int(np.prod(shape))
+        size = math.prod(shape)
         dtype = np.dtype(dtype)
         buf = self._buffers.get(name)
         if buf is None or buf.dtype != dtype or buf.size < size:

@@ -135,12 +135,13 @@ def _plain_gouraud(o, modes, tex_width):
 
 @inline_kernel
 def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea, faces,
-                 vert_a, vert_s, out_color, out_depth, want_depth):
+                 vert_a, vert_s, tmp_r, tmp_g, tmp_b, tmp_s, out_color, out_depth, want_depth):
     """Colour (and depth) of pixels j0..j1 of row i, all in plain Gouraud piece t of face f.
 
     The same arithmetic as ``_perspective_barycentrics`` followed by
     ``shade_surface`` (identical results), with everything that is constant along the
-    run loaded once and the edge functions stepped exactly in int64.
+    run loaded once and the edge functions stepped exactly in int64. ``tmp_*`` are
+    (tile_size,) float64 scratch rows.
     """
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
@@ -151,21 +152,18 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
     e2 = (Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)
     d0, d1, d2 = (Y1 - Y2) * SUBPIXEL, (Y2 - Y0) * SUBPIXEL, (Y0 - Y1) * SUBPIXEL
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    # Piece corner weights -> face barycentrics (a permutation unless the face was clipped;
-    # multiplying by exact 0 and 1 leaves the values bit-identical).
+    # Piece corner weights -> face barycentrics: the corners themselves, the corners with
+    # the last two swapped, or (clipped faces) through the piece's 3x3 matrix.
     bi = pbary_index[t]
-    if bi == CORNERS:
-        m00, m01, m02, m10, m11, m12, m20, m21, m22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-    elif bi == CORNERS_SWAPPED:
-        m00, m01, m02, m10, m11, m12, m20, m21, m22 = 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0
-    else:
-        ub = np.uint64(bi)
-        m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
-                         np.float64(pclip_bary[ub, 0, 2]))
-        m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
-                         np.float64(pclip_bary[ub, 1, 2]))
-        m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
-                         np.float64(pclip_bary[ub, 2, 2]))
+    swapped = bi == CORNERS_SWAPPED
+    clipped = bi >= 0
+    ub = np.uint64(max(bi, 0))
+    m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
+                     np.float64(pclip_bary[ub, 0, 2]))
+    m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
+                     np.float64(pclip_bary[ub, 1, 2]))
+    m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
+                     np.float64(pclip_bary[ub, 2, 2]))
     i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
     ar0, ag0, ab0 = np.float64(vert_a[i0, 0]), np.float64(vert_a[i0, 1]), np.float64(vert_a[i0, 2])
     ar1, ag1, ab1 = np.float64(vert_a[i1, 0]), np.float64(vert_a[i1, 1]), np.float64(vert_a[i1, 2])
@@ -173,59 +171,62 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
     sr0, sg0, sb0 = np.float64(vert_s[i0, 0]), np.float64(vert_s[i0, 1]), np.float64(vert_s[i0, 2])
     sr1, sg1, sb1 = np.float64(vert_s[i1, 0]), np.float64(vert_s[i1, 1]), np.float64(vert_s[i1, 2])
     sr2, sg2, sb2 = np.float64(vert_s[i2, 0]), np.float64(vert_s[i2, 1]), np.float64(vert_s[i2, 2])
-    area = np.float64(parea[t])
-    ui = np.uint64(i)
-    for j in range(j0, j1 + 1):
-        q0 = np.float64(e0) * w0
-        q1 = np.float64(e1) * w1
-        q2 = np.float64(e2) * w2
+    # Two passes: the arithmetic, into contiguous float64 rows that LLVM vectorises (no
+    # branches, no calls, no strided stores), then the conversion to bytes.
+    n = np.uint64(j1 - j0 + 1)
+    for k in range(n):
+        q0 = np.float64(e0 + d0 * np.int64(k)) * w0
+        q1 = np.float64(e1 + d1 * np.int64(k)) * w1
+        q2 = np.float64(e2 + d2 * np.int64(k)) * w2
         inv_s = 1.0 / (q0 + q1 + q2)
-        b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
-        b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
-        b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
-        uj = np.uint64(j)
-        out_color[ui, uj, 0] = _to_byte((b0 * ar0 + b1 * ar1 + b2 * ar2)
-                                        + (b0 * sr0 + b1 * sr1 + b2 * sr2))
-        out_color[ui, uj, 1] = _to_byte((b0 * ag0 + b1 * ag1 + b2 * ag2)
-                                        + (b0 * sg0 + b1 * sg1 + b2 * sg2))
-        out_color[ui, uj, 2] = _to_byte((b0 * ab0 + b1 * ab1 + b2 * ab2)
-                                        + (b0 * sb0 + b1 * sb1 + b2 * sb2))
-        if want_depth:
-            out_depth[ui, uj] = area * inv_s
-        e0 += d0
-        e1 += d1
-        e2 += d2
+        if clipped:
+            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
+            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
+            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
+        else:
+            b0 = q0 * inv_s
+            b1 = (q2 if swapped else q1) * inv_s
+            b2 = (q1 if swapped else q2) * inv_s
+        tmp_r[k] = (b0 * ar0 + b1 * ar1 + b2 * ar2) + (b0 * sr0 + b1 * sr1 + b2 * sr2)
+        tmp_g[k] = (b0 * ag0 + b1 * ag1 + b2 * ag2) + (b0 * sg0 + b1 * sg1 + b2 * sg2)
+        tmp_b[k] = (b0 * ab0 + b1 * ab1 + b2 * ab2) + (b0 * sb0 + b1 * sb1 + b2 * sb2)
+        tmp_s[k] = inv_s
+    ui = np.uint64(i)
+    uj0 = np.uint64(j0)
+    for k in range(n):
+        out_color[ui, uj0 + k, 0] = _to_byte(tmp_r[k])
+        out_color[ui, uj0 + k, 1] = _to_byte(tmp_g[k])
+        out_color[ui, uj0 + k, 2] = _to_byte(tmp_b[k])
+    if want_depth:
+        area = np.float64(parea[t])
+        for k in range(n):
+            out_depth[ui, uj0 + k] = area * tmp_s[k]
 
 
 @inline_kernel
-def _background_span(i, j0, j1, background_row, out_color, out_depth, out_normal, out_object,
-                     out_face, want_depth, want_normal, want_object, want_face):
-    """Background for pixels j0..j1 of row i (nothing if j1 < j0), as flat loops that LLVM
-    turns into vector stores (slice assignment would pay an overlap check per call)."""
+def _background_span(i, j0, j1, width, flat_background, flat_color, flat_depth, flat_normal,
+                     flat_object, flat_face, want_depth, want_normal, want_object, want_face):
+    """Background for pixels j0..j1 of row i (nothing if j1 < j0) of flattened (H*W*k,)
+    views of the outputs, as plain loops that LLVM turns into vector stores (slice
+    assignment would pay an overlap check per call)."""
     if j1 < j0:
         return
-    first = np.uint64(i * out_color.shape[1] + j0)     # flat pixel index of (i, j0)
+    first = np.uint64(i * width + j0)     # flat pixel index of (i, j0)
     n = np.uint64(j1 - j0 + 1)
-    color = out_color.reshape(-1)
-    row = background_row.reshape(-1)
     for k in range(np.uint64(3) * n):
-        color[np.uint64(3) * first + k] = row[np.uint64(3 * j0) + k]
+        flat_color[np.uint64(3) * first + k] = flat_background[np.uint64(3 * j0) + k]
     if want_depth:
-        depth = out_depth.reshape(-1)
         for k in range(n):
-            depth[first + k] = 0.0
+            flat_depth[first + k] = 0.0
     if want_normal:
-        normal = out_normal.reshape(-1)
         for k in range(np.uint64(3) * n):
-            normal[np.uint64(3) * first + k] = 0.0
+            flat_normal[np.uint64(3) * first + k] = 0.0
     if want_object:
-        ids = out_object.reshape(-1)
         for k in range(n):
-            ids[first + k] = -1
+            flat_object[first + k] = -1
     if want_face:
-        ids = out_face.reshape(-1)
         for k in range(n):
-            ids[first + k] = -1
+            flat_face[first + k] = -1
 
 
 @parallel_kernel
@@ -261,6 +262,10 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
     """
     height, width = out_color.shape[0], out_color.shape[1]
     n_tiles = tile_start.shape[0] - 1
+    flat_background = background_row.reshape(-1)
+    flat_color, flat_depth, flat_normal = (out_color.reshape(-1), out_depth.reshape(-1),
+                                           out_normal.reshape(-1))
+    flat_object, flat_face = out_object.reshape(-1), out_face.reshape(-1)
     for tile in numba.prange(n_tiles):
         x0 = (tile % tiles_x) * tile_size
         y0 = (tile // tiles_x) * tile_size
@@ -277,28 +282,30 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             uy1 = max(uy1, min(pbbox[t, 3], y1))
         if ux0 > ux1:
             for i in range(y0, y1 + 1):
-                _background_span(i, x0, x1, background_row, out_color, out_depth, out_normal,
-                                 out_object, out_face, want_depth, want_normal, want_object,
-                                 want_face)
+                _background_span(i, x0, x1, width, flat_background, flat_color, flat_depth,
+                                 flat_normal, flat_object, flat_face, want_depth, want_normal,
+                                 want_object, want_face)
             continue
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
+        tmp_r, tmp_g, tmp_b, tmp_s = (np.empty(tile_size), np.empty(tile_size),
+                                      np.empty(tile_size), np.empty(tile_size))
         for k in range(tile_start[tile], tile_start[tile + 1]):
             _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1,
                           y1, tile_size, zbuf, vis)
 
         for i in range(y0, y1 + 1):
             if i < uy0 or i > uy1:
-                _background_span(i, x0, x1, background_row, out_color, out_depth, out_normal,
-                                 out_object, out_face, want_depth, want_normal, want_object,
-                                 want_face)
+                _background_span(i, x0, x1, width, flat_background, flat_color, flat_depth,
+                                 flat_normal, flat_object, flat_face, want_depth, want_normal,
+                                 want_object, want_face)
                 continue
-            _background_span(i, x0, ux0 - 1, background_row, out_color, out_depth, out_normal,
-                             out_object, out_face, want_depth, want_normal, want_object,
-                             want_face)
-            _background_span(i, ux1 + 1, x1, background_row, out_color, out_depth, out_normal,
-                             out_object, out_face, want_depth, want_normal, want_object,
-                             want_face)
+            _background_span(i, x0, ux0 - 1, width, flat_background, flat_color, flat_depth,
+                             flat_normal, flat_object, flat_face, want_depth, want_normal,
+                             want_object, want_face)
+            _background_span(i, ux1 + 1, x1, width, flat_background, flat_color, flat_depth,
+                             flat_normal, flat_object, flat_face, want_depth, want_normal,
+                             want_object, want_face)
             row = (i - y0) * tile_size - x0
             ui = np.uint64(i)
             cr = cg = cb = np.uint8(0)
@@ -311,9 +318,9 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                 while end < ux1 and vis[np.uint64(row + end + 1)] == vt:
                     end += 1
                 if vt < 0:
-                    _background_span(i, j, end, background_row, out_color, out_depth,
-                                     out_normal, out_object, out_face, want_depth, want_normal,
-                                     want_object, want_face)
+                    _background_span(i, j, end, width, flat_background, flat_color, flat_depth,
+                                     flat_normal, flat_object, flat_face, want_depth,
+                                     want_normal, want_object, want_face)
                     j = end + 1
                     continue
                 t = np.uint64(vt)
@@ -321,7 +328,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                 o = face_object[f]
                 if _plain_gouraud(o, modes, tex_width) and not want_normal:
                     _gouraud_run(t, f, i, j, end, px, py, pinvw, pbary_index, pclip_bary,
-                                 parea, faces, vert_a, vert_s, out_color, out_depth, want_depth)
+                                 parea, faces, vert_a, vert_s, tmp_r, tmp_g, tmp_b, tmp_s,
+                                 out_color, out_depth, want_depth)
                 else:
                     # Flat or unlit without texture or vertex colours: the colour does not
                     # depend on the barycentrics, so it is computed once for the run.

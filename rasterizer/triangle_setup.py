@@ -31,7 +31,7 @@ __all__ = ["project_vertices", "count_pieces", "setup_pieces", "light_faces", "s
 
 FLAT = SHADING_MODES["flat"]
 #: Faces per parallel work item: amortises the per-item scratch buffers.
-CHUNK = 4096
+CHUNK = 1024
 #: ``bary_index`` values of unclipped pieces: vertices are the face's corners 0, 1, 2, or
 #: 0, 2, 1. Non-negative values index the clipped pieces' barycentric matrices.
 CORNERS = -1
