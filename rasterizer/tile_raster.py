@@ -16,7 +16,10 @@ import numpy as np
 from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.triangle_setup import CORNERS, CORNERS_SWAPPED
-from shading.materials import MODE_COLORS, MODE_SHADING, SHADING_MODES, VERTEX_COLORS
+from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, SB, SCRATCH_ROWS, SG, SR,
+                           illuminate_batch, interpolate_surface, plain_phong)
+from shading.materials import (MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
+                               SHADING_MODES, VERTEX_COLORS)
 from shading.surface import shade_surface
 
 __all__ = ["raster_tiles"]
@@ -204,6 +207,58 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
 
 
 @inline_kernel
+def _barycentric_run(t, i, j0, j1, first, px, py, pinvw, pbary_index, pclip_bary, parea,
+                     scratch, out_depth, want_depth):
+    """``_perspective_barycentrics`` for pixels j0..j1 of row i in piece t (identical
+    values), into rows B0, B1, B2 and INV_S of a ``shading.batch`` scratch array from
+    position ``first``; and their depth if wanted."""
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    sx = np.int64(j0) * SUBPIXEL + HALF_SUBPIXEL
+    sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
+    e0 = (Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)
+    e1 = (Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)
+    e2 = (Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)
+    d0, d1, d2 = (Y1 - Y2) * SUBPIXEL, (Y2 - Y0) * SUBPIXEL, (Y0 - Y1) * SUBPIXEL
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    bi = pbary_index[t]
+    swapped = bi == CORNERS_SWAPPED
+    clipped = bi >= 0
+    ub = np.uint64(max(bi, 0))
+    m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
+                     np.float64(pclip_bary[ub, 0, 2]))
+    m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
+                     np.float64(pclip_bary[ub, 1, 2]))
+    m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
+                     np.float64(pclip_bary[ub, 2, 2]))
+    n = np.uint64(j1 - j0 + 1)
+    at = np.uint64(first)
+    for k in range(n):
+        q0 = np.float64(e0 + d0 * np.int64(k)) * w0
+        q1 = np.float64(e1 + d1 * np.int64(k)) * w1
+        q2 = np.float64(e2 + d2 * np.int64(k)) * w2
+        inv_s = 1.0 / (q0 + q1 + q2)
+        if clipped:
+            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
+            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
+            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
+        else:
+            b0 = q0 * inv_s
+            b1 = (q2 if swapped else q1) * inv_s
+            b2 = (q1 if swapped else q2) * inv_s
+        scratch[B0 + at + k] = b0
+        scratch[B1 + at + k] = b1
+        scratch[B2 + at + k] = b2
+        scratch[INV_S + at + k] = inv_s
+    if want_depth:
+        area = np.float64(parea[t])
+        ui = np.uint64(i)
+        uj0 = np.uint64(j0)
+        for k in range(n):
+            out_depth[ui, uj0 + k] = area * scratch[INV_S + at + k]
+
+
+@inline_kernel
 def _background_span(i, j0, j1, width, flat_background, flat_color, flat_depth, flat_normal,
                      flat_object, flat_face, want_depth, want_normal, want_object, want_face):
     """Background for pixels j0..j1 of row i (nothing if j1 < j0) of flattened (H*W*k,)
@@ -290,6 +345,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
         vis = np.full(tile_size * tile_size, -1, np.int32)
         tmp_r, tmp_g, tmp_b, tmp_s = (np.empty(tile_size), np.empty(tile_size),
                                       np.empty(tile_size), np.empty(tile_size))
+        scratch = np.empty(SCRATCH_ROWS * BATCH)
         for k in range(tile_start[tile], tile_start[tile + 1]):
             _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1,
                           y1, tile_size, zbuf, vis)
@@ -326,7 +382,34 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                 t = np.uint64(vt)
                 f = np.uint64(pface[t])
                 o = face_object[f]
-                if _plain_gouraud(o, modes, tex_width) and not want_normal:
+                if plain_phong(o, modes, tex_width) and not want_normal:
+                    # A batch: this run and the following ones of the same object.
+                    while end < ux1 and end - j + 1 < BATCH:
+                        nt = vis[np.uint64(row + end + 1)]
+                        if nt < 0 or face_object[np.uint64(pface[np.uint64(nt)])] != o:
+                            break
+                        end += 1
+                    js = j
+                    while js <= end:
+                        ts = vis[np.uint64(row + js)]
+                        je = js
+                        while je < end and vis[np.uint64(row + je + 1)] == ts:
+                            je += 1
+                        _barycentric_run(np.uint64(ts), i, js, je, js - j, px, py, pinvw,
+                                         pbary_index, pclip_bary, parea, scratch, out_depth,
+                                         want_depth)
+                        interpolate_surface(np.uint64(pface[np.uint64(ts)]), js - j, je - js + 1,
+                                            faces, world, normal, modes[o, MODE_TWO_SIDED], eye,
+                                            scratch)
+                        js = je + 1
+                    illuminate_batch(end - j + 1, o, lights, ambient, materials,
+                                     modes[o, MODE_ILLUMINATION], scratch)
+                    for k in range(np.uint64(end - j + 1)):
+                        uj = np.uint64(j) + k
+                        out_color[ui, uj, 0] = _to_byte(scratch[AR + k] + scratch[SR + k])
+                        out_color[ui, uj, 1] = _to_byte(scratch[AG + k] + scratch[SG + k])
+                        out_color[ui, uj, 2] = _to_byte(scratch[AB + k] + scratch[SB + k])
+                elif _plain_gouraud(o, modes, tex_width) and not want_normal:
                     _gouraud_run(t, f, i, j, end, px, py, pinvw, pbary_index, pclip_bary,
                                  parea, faces, vert_a, vert_s, tmp_r, tmp_g, tmp_b, tmp_s,
                                  out_color, out_depth, want_depth)
@@ -364,6 +447,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                     uj = np.uint64(jj)
                     if want_object:
                         out_object[ui, uj] = o
-                    if want_face:
-                        out_face[ui, uj] = face_local[f]
+                    if want_face:       # a Phong batch spans several pieces
+                        out_face[ui, uj] = face_local[np.uint64(
+                            pface[np.uint64(vis[np.uint64(row + jj)])])]
                 j = end + 1
