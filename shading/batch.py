@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from rasterizer._jit import inline_kernel
+from rasterizer._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG
 from shading.lights import POINT
 from shading.materials import MODE_COLORS, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
@@ -91,7 +91,7 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
         w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv
 
 
-@inline_kernel
+@kernel
 def illuminate_batch(n, o, lights, ambient, materials, model, w):
     """A and S (rows AR..SB) of batch pixels 0 .. n-1 of object o, from the surface rows
     written by :func:`interpolate_surface`. See :func:`shading.illumination.illuminate`."""
