@@ -7,9 +7,20 @@ left), depth-test with strict "<" (earlier piece wins ties), then shade each vis
 exactly once (deferred shading) and write the tile out. Coverage and depth use the same
 integer and float64 arithmetic as ``rasterizer.reference.rasterize_triangle``.
 
+Shading walks each tile row in runs of pixels owned by one piece: background runs are
+block copies; flat/unlit runs without texture are one colour; plain Gouraud runs and
+batches of plain Phong pixels (one object, several pieces) go through loops LLVM
+vectorises (``_gouraud_run``, ``shading.batch``); everything else (textures, vertex and
+face colours, or when normals are wanted) calls ``shading.surface.shade_surface`` per
+pixel. All paths give identical colours.
+
+Indices in the hot loops are unsigned (``np.uint64``): Numba adds a negative-index
+wraparound check to every signed index, which costs a compare per access and stops
+LLVM from vectorising (a background-copy micro-benchmark ran 40x slower with signed
+indices).
+
 Fill rule: https://learn.microsoft.com/windows/win32/direct3d11/d3d10-graphics-programming-guide-rasterizer-stage-rules
 """
-
 import numba
 import numpy as np
 

@@ -19,10 +19,12 @@ import math
 import numba
 import numpy as np
 
-from rasterizer._jit import kernel, parallel_kernel
+from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
-from shading.illumination import face_toward, illuminate
+from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
+                           SR, VX, VY, VZ, illuminate_batch)
+from shading.illumination import face_toward
 from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                SHADING_MODES)
 
@@ -253,11 +255,40 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     lights, ambient, eye : packed lights, ambient intensity and eye position
     out_a, out_s, out_normal : (F, 3) float32
     """
-    for f in numba.prange(faces.shape[0]):
-        o = face_object[f]
-        if modes[o, MODE_SHADING] != FLAT:
-            continue
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+    # Batches of up to BATCH consecutive faces of one flat object, lit by
+    # shading.batch.illuminate_batch (vectorised; identical to illuminate per face).
+    n_faces = faces.shape[0]
+    for chunk in numba.prange((n_faces + BATCH - 1) // BATCH):
+        w = np.empty(SCRATCH_ROWS * BATCH)
+        start = chunk * BATCH
+        stop = min(n_faces, start + BATCH)
+        while start < stop:
+            o = face_object[start]
+            end = start + 1
+            while end < stop and face_object[end] == o:
+                end += 1
+            if modes[o, MODE_SHADING] == FLAT:
+                _face_geometry(start, end, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
+                               out_normal)
+                illuminate_batch(end - start, o, lights, ambient, materials,
+                                 modes[o, MODE_ILLUMINATION], w)
+                for k in range(np.uint64(end - start)):
+                    f = np.uint64(start) + k
+                    out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]
+                    out_s[f, 0], out_s[f, 1], out_s[f, 2] = w[SR + k], w[SG + k], w[SB + k]
+            start = end
+
+
+@inline_kernel
+def _face_geometry(start, end, faces, world, two_sided, eye, w, out_normal):
+    """Centroid, unit geometric normal (winding order, flipped toward the eye if
+    ``two_sided``) and unit view vector of faces start..end-1, into the surface rows of
+    the ``shading.batch`` scratch array ``w`` from position 0; the normals also into
+    ``out_normal``."""
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    for k in range(np.uint64(end - start)):
+        f = np.uint64(start) + k
+        a, b, c = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
         ux = np.float64(world[b, 0]) - world[a, 0]
         uy = np.float64(world[b, 1]) - world[a, 1]
         uz = np.float64(world[b, 2]) - world[a, 2]
@@ -275,11 +306,12 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
         px = (np.float64(world[a, 0]) + world[b, 0] + world[c, 0]) / 3.0
         py = (np.float64(world[a, 1]) + world[b, 1] + world[c, 1]) / 3.0
         pz = (np.float64(world[a, 2]) + world[b, 2] + world[c, 2]) / 3.0
-        if modes[o, MODE_TWO_SIDED]:
-            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
-        ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
-                                            lights, ambient, materials, o,
-                                            modes[o, MODE_ILLUMINATION])
-        out_a[f, 0], out_a[f, 1], out_a[f, 2] = ar, ag, ab
-        out_s[f, 0], out_s[f, 1], out_s[f, 2] = sr, sg, sb
+        if two_sided:
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, ex, ey, ez)
         out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = nx, ny, nz
+        vx, vy, vz = ex - px, ey - py, ez - pz
+        vlen2 = vx * vx + vy * vy + vz * vz
+        inv = 1.0 / math.sqrt(vlen2) if vlen2 > 0.0 else 1.0    # as illuminate
+        w[PX + k], w[PY + k], w[PZ + k] = px, py, pz
+        w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
+        w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv

@@ -3,7 +3,8 @@
 results), organised as loops over pixels that LLVM turns into SIMD code.
 
 The tile kernel gathers consecutive visible pixels of one plain Phong object (no texture,
-no vertex or face colours) into a *batch* of at most ``BATCH`` pixels. Per pixel it stores
+no vertex or face colours) into a *batch* of at most ``BATCH`` pixels; triangle setup
+lights flat faces in batches of ``BATCH`` faces the same way. Per pixel it stores
 the perspective-correct barycentrics in a scratch array; :func:`interpolate_surface` turns
 them into position, unit normal and unit view vector, piece by piece; then
 :func:`illuminate_batch` loops over the lights outside and the pixels inside, with
@@ -23,8 +24,9 @@ from shading.illumination import BLINN_PHONG
 from shading.lights import POINT
 from shading.materials import MODE_COLORS, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
-__all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "AR", "AG", "AB", "SR", "SG",
-           "SB", "plain_phong", "interpolate_surface", "illuminate_batch"]
+__all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
+           "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "plain_phong",
+           "interpolate_surface", "illuminate_batch"]
 
 PHONG = SHADING_MODES["phong"]
 
