@@ -30,20 +30,23 @@ def _ours(scene, width, height):
                                  workspace=workspace)
 
 
+# The peer varies fastest (the top decorator), so the two peers of a scene are timed back
+# to back and see the same machine load; 25 rounds because these frames take milliseconds
+# on a shared machine.
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)
-@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
 def test_mesh(timed, request, peer, name, mode, size):
     width, height = size
     scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
     group = f"{name} {mode} {width}x{height}"
     if peer == "ours":
-        timed(group, peer, _ours(scene, width, height), rounds=9)
+        timed(group, peer, _ours(scene, width, height), rounds=25)
     else:
         gl = request.getfixturevalue("llvmpipe")(scene, width, height)
         try:
-            timed(group, peer, gl.render, rounds=9)
+            timed(group, peer, gl.render, rounds=25)
         finally:
             gl.release()
 
