@@ -25,6 +25,7 @@ import numba
 import numpy as np
 
 from rasterizer._jit import inline_kernel, kernel, parallel_kernel
+from rasterizer.binning import TILE_SIZE
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.triangle_setup import CORNERS, CORNERS_SWAPPED
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, SB, SCRATCH_ROWS, SG, SR,
@@ -38,6 +39,8 @@ __all__ = ["raster_tiles"]
 FLAT = SHADING_MODES["flat"]
 UNLIT = SHADING_MODES["unlit"]
 GOURAUD = SHADING_MODES["gouraud"]
+# Runs and batches are parts of one tile row and live in a shading.batch scratch array.
+assert TILE_SIZE <= BATCH
 
 
 @kernel
@@ -129,6 +132,17 @@ def _perspective_barycentrics(t, i, j, px, py, pinvw, pbary_index, pclip_bary):
 
 
 @inline_kernel
+def _run_end(vis, row, j, last):
+    """The last column, at most ``last``, of the run of pixels from column j that the
+    visibility buffer gives to the same piece (or to none)."""
+    owner = vis[np.uint64(row + j)]
+    end = j
+    while end < last and vis[np.uint64(row + end + 1)] == owner:
+        end += 1
+    return end
+
+
+@inline_kernel
 def _constant_colour(o, modes, tex_width):
     """Whether object o's colour is the same at every pixel of a face: flat or unlit,
     with neither texture nor vertex colours."""
@@ -149,35 +163,15 @@ def _plain_gouraud(o, modes, tex_width):
 
 @inline_kernel
 def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea, faces,
-                 vert_a, vert_s, tmp_r, tmp_g, tmp_b, tmp_s, out_color, out_depth, want_depth):
+                 vert_a, vert_s, scratch, out_color, out_depth, want_depth):
     """Colour (and depth) of pixels j0..j1 of row i, all in plain Gouraud piece t of face f.
 
-    The same arithmetic as ``_perspective_barycentrics`` followed by
-    ``shade_surface`` (identical results), with everything that is constant along the
-    run loaded once and the edge functions stepped exactly in int64. ``tmp_*`` are
-    (tile_size,) float64 scratch rows.
+    The same arithmetic as ``_perspective_barycentrics`` followed by ``shade_surface``
+    (identical results), in passes over the run that LLVM vectorises, with the vertex
+    colours loaded once. ``scratch`` is a ``shading.batch`` scratch array.
     """
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    sx = np.int64(j0) * SUBPIXEL + HALF_SUBPIXEL
-    sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
-    e0 = (Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)
-    e1 = (Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)
-    e2 = (Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)
-    d0, d1, d2 = (Y1 - Y2) * SUBPIXEL, (Y2 - Y0) * SUBPIXEL, (Y0 - Y1) * SUBPIXEL
-    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    # Piece corner weights -> face barycentrics: the corners themselves, the corners with
-    # the last two swapped, or (clipped faces) through the piece's 3x3 matrix.
-    bi = pbary_index[t]
-    swapped = bi == CORNERS_SWAPPED
-    clipped = bi >= 0
-    ub = np.uint64(max(bi, 0))
-    m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
-                     np.float64(pclip_bary[ub, 0, 2]))
-    m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
-                     np.float64(pclip_bary[ub, 1, 2]))
-    m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
-                     np.float64(pclip_bary[ub, 2, 2]))
+    _barycentric_run(t, i, j0, j1, 0, px, py, pinvw, pbary_index, pclip_bary, parea, scratch,
+                     out_depth, want_depth)
     i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
     ar0, ag0, ab0 = np.float64(vert_a[i0, 0]), np.float64(vert_a[i0, 1]), np.float64(vert_a[i0, 2])
     ar1, ag1, ab1 = np.float64(vert_a[i1, 0]), np.float64(vert_a[i1, 1]), np.float64(vert_a[i1, 2])
@@ -185,36 +179,18 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
     sr0, sg0, sb0 = np.float64(vert_s[i0, 0]), np.float64(vert_s[i0, 1]), np.float64(vert_s[i0, 2])
     sr1, sg1, sb1 = np.float64(vert_s[i1, 0]), np.float64(vert_s[i1, 1]), np.float64(vert_s[i1, 2])
     sr2, sg2, sb2 = np.float64(vert_s[i2, 0]), np.float64(vert_s[i2, 1]), np.float64(vert_s[i2, 2])
-    # Two passes: the arithmetic, into contiguous float64 rows that LLVM vectorises (no
-    # branches, no calls, no strided stores), then the conversion to bytes.
     n = np.uint64(j1 - j0 + 1)
     for k in range(n):
-        q0 = np.float64(e0 + d0 * np.int64(k)) * w0
-        q1 = np.float64(e1 + d1 * np.int64(k)) * w1
-        q2 = np.float64(e2 + d2 * np.int64(k)) * w2
-        inv_s = 1.0 / (q0 + q1 + q2)
-        if clipped:
-            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
-            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
-            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
-        else:
-            b0 = q0 * inv_s
-            b1 = (q2 if swapped else q1) * inv_s
-            b2 = (q1 if swapped else q2) * inv_s
-        tmp_r[k] = (b0 * ar0 + b1 * ar1 + b2 * ar2) + (b0 * sr0 + b1 * sr1 + b2 * sr2)
-        tmp_g[k] = (b0 * ag0 + b1 * ag1 + b2 * ag2) + (b0 * sg0 + b1 * sg1 + b2 * sg2)
-        tmp_b[k] = (b0 * ab0 + b1 * ab1 + b2 * ab2) + (b0 * sb0 + b1 * sb1 + b2 * sb2)
-        tmp_s[k] = inv_s
+        b0, b1, b2 = scratch[B0 + k], scratch[B1 + k], scratch[B2 + k]
+        scratch[AR + k] = (b0 * ar0 + b1 * ar1 + b2 * ar2) + (b0 * sr0 + b1 * sr1 + b2 * sr2)
+        scratch[AG + k] = (b0 * ag0 + b1 * ag1 + b2 * ag2) + (b0 * sg0 + b1 * sg1 + b2 * sg2)
+        scratch[AB + k] = (b0 * ab0 + b1 * ab1 + b2 * ab2) + (b0 * sb0 + b1 * sb1 + b2 * sb2)
     ui = np.uint64(i)
     uj0 = np.uint64(j0)
     for k in range(n):
-        out_color[ui, uj0 + k, 0] = _to_byte(tmp_r[k])
-        out_color[ui, uj0 + k, 1] = _to_byte(tmp_g[k])
-        out_color[ui, uj0 + k, 2] = _to_byte(tmp_b[k])
-    if want_depth:
-        area = np.float64(parea[t])
-        for k in range(n):
-            out_depth[ui, uj0 + k] = area * tmp_s[k]
+        out_color[ui, uj0 + k, 0] = _to_byte(scratch[AR + k])
+        out_color[ui, uj0 + k, 1] = _to_byte(scratch[AG + k])
+        out_color[ui, uj0 + k, 2] = _to_byte(scratch[AB + k])
 
 
 @inline_kernel
@@ -323,6 +299,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
     out_object, out_face : (H, W) int32
         -1 where empty.
     tile_size, tiles_x : int
+        Tile edge (at most ``shading.batch.BATCH``) and tiles per row.
     want_depth, want_normal, want_object, want_face : bool
         Whether to write that buffer (an unused buffer may be a (1, 1[, 3]) placeholder).
     """
@@ -354,8 +331,6 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             continue
         zbuf = np.full(tile_size * tile_size, np.inf)
         vis = np.full(tile_size * tile_size, -1, np.int32)
-        tmp_r, tmp_g, tmp_b, tmp_s = (np.empty(tile_size), np.empty(tile_size),
-                                      np.empty(tile_size), np.empty(tile_size))
         scratch = np.empty(SCRATCH_ROWS * BATCH)
         for k in range(tile_start[tile], tile_start[tile + 1]):
             _raster_piece(np.uint64(bins[np.uint64(k)]), px, py, pz, parea, pbbox, x0, y0, x1,
@@ -381,9 +356,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             while j <= ux1:
                 # The run j..end of pixels owned by the same piece (or by none).
                 vt = vis[np.uint64(row + j)]
-                end = j
-                while end < ux1 and vis[np.uint64(row + end + 1)] == vt:
-                    end += 1
+                end = _run_end(vis, row, j, ux1)
                 if vt < 0:
                     _background_span(i, j, end, width, flat_background, flat_color, flat_depth,
                                      flat_normal, flat_object, flat_face, want_depth,
@@ -403,9 +376,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                     js = j
                     while js <= end:
                         ts = vis[np.uint64(row + js)]
-                        je = js
-                        while je < end and vis[np.uint64(row + je + 1)] == ts:
-                            je += 1
+                        je = _run_end(vis, row, js, end)
                         _barycentric_run(np.uint64(ts), i, js, je, js - j, px, py, pinvw,
                                          pbary_index, pclip_bary, parea, scratch, out_depth,
                                          want_depth)
@@ -422,8 +393,8 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                         out_color[ui, uj, 2] = _to_byte(scratch[AB + k] + scratch[SB + k])
                 elif _plain_gouraud(o, modes, tex_width) and not want_normal:
                     _gouraud_run(t, f, i, j, end, px, py, pinvw, pbary_index, pclip_bary,
-                                 parea, faces, vert_a, vert_s, tmp_r, tmp_g, tmp_b, tmp_s,
-                                 out_color, out_depth, want_depth)
+                                 parea, faces, vert_a, vert_s, scratch, out_color, out_depth,
+                                 want_depth)
                 else:
                     # Flat or unlit without texture or vertex colours: the colour does not
                     # depend on the barycentrics, so it is computed once for the run.
