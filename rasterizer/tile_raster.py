@@ -211,13 +211,15 @@ def _barycentric_run(t, i, j0, j1, first, px, py, pinvw, pbary_index, pclip_bary
     bi = pbary_index[t]
     swapped = bi == CORNERS_SWAPPED
     clipped = bi >= 0
-    ub = np.uint64(max(bi, 0))
-    m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
-                     np.float64(pclip_bary[ub, 0, 2]))
-    m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
-                     np.float64(pclip_bary[ub, 1, 2]))
-    m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
-                     np.float64(pclip_bary[ub, 2, 2]))
+    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    if clipped:
+        ub = np.uint64(bi)
+        m00, m01, m02 = (np.float64(pclip_bary[ub, 0, 0]), np.float64(pclip_bary[ub, 0, 1]),
+                         np.float64(pclip_bary[ub, 0, 2]))
+        m10, m11, m12 = (np.float64(pclip_bary[ub, 1, 0]), np.float64(pclip_bary[ub, 1, 1]),
+                         np.float64(pclip_bary[ub, 1, 2]))
+        m20, m21, m22 = (np.float64(pclip_bary[ub, 2, 0]), np.float64(pclip_bary[ub, 2, 1]),
+                         np.float64(pclip_bary[ub, 2, 2]))
     n = np.uint64(j1 - j0 + 1)
     at = np.uint64(first)
     for k in range(n):
