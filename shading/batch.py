@@ -22,7 +22,7 @@ import numpy as np
 from rasterizer._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG
 from shading.lights import POINT
-from shading.materials import MODE_COLORS, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
+from shading.materials import MODE_COLORS, MODE_SHADING, SHADING_MODES
 
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
            "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "plain_phong",
