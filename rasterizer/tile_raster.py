@@ -27,7 +27,7 @@ import numpy as np
 from rasterizer._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.binning import TILE_SIZE
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
-from rasterizer.triangle_setup import CORNERS, CORNERS_SWAPPED
+from rasterizer.triangle_setup import CORNERS_SWAPPED
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, SB, SCRATCH_ROWS, SG, SR,
                            illuminate_batch, interpolate_surface, plain_phong)
 from shading.materials import (MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
@@ -102,36 +102,6 @@ def _raster_piece(t, px, py, pz, parea, pbbox, x0, y0, x1, y1, tile_size, zbuf, 
 
 
 @inline_kernel
-def _perspective_barycentrics(t, i, j, px, py, pinvw, pbary_index, pclip_bary):
-    """Perspective-correct barycentrics (in the source face) of pixel (i, j) in piece t,
-    and inv_s with depth w = area * inv_s.
-
-    Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
-    cancels), then mapped into the source face through the clip matrix. Depth
-    w = 1 / sum(l_k / w_k) = area / sum(e_k / w_k).
-    https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
-    """
-    sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
-    sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * pinvw[t, 0]
-    q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * pinvw[t, 1]
-    q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * pinvw[t, 2]
-    inv_s = 1.0 / (q0 + q1 + q2)
-    bi = pbary_index[t]
-    if bi == CORNERS:
-        return q0 * inv_s, q1 * inv_s, q2 * inv_s, inv_s
-    if bi == CORNERS_SWAPPED:
-        return q0 * inv_s, q2 * inv_s, q1 * inv_s, inv_s
-    m = pclip_bary
-    ub = np.uint64(bi)
-    return ((q0 * m[ub, 0, 0] + q1 * m[ub, 1, 0] + q2 * m[ub, 2, 0]) * inv_s,
-            (q0 * m[ub, 0, 1] + q1 * m[ub, 1, 1] + q2 * m[ub, 2, 1]) * inv_s,
-            (q0 * m[ub, 0, 2] + q1 * m[ub, 1, 2] + q2 * m[ub, 2, 2]) * inv_s, inv_s)
-
-
-@inline_kernel
 def _run_end(vis, row, j, last):
     """The last column, at most ``last``, of the run of pixels from column j that the
     visibility buffer gives to the same piece (or to none)."""
@@ -166,7 +136,7 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
                  vert_a, vert_s, scratch, out_color, out_depth, want_depth):
     """Colour (and depth) of pixels j0..j1 of row i, all in plain Gouraud piece t of face f.
 
-    The same arithmetic as ``_perspective_barycentrics`` followed by ``shade_surface``
+    The barycentrics of ``_barycentric_run`` and the arithmetic of ``shade_surface``
     (identical results), in passes over the run that LLVM vectorises, with the vertex
     colours loaded once. ``scratch`` is a ``shading.batch`` scratch array.
     """
@@ -196,9 +166,16 @@ def _gouraud_run(t, f, i, j0, j1, px, py, pinvw, pbary_index, pclip_bary, parea,
 @inline_kernel
 def _barycentric_run(t, i, j0, j1, first, px, py, pinvw, pbary_index, pclip_bary, parea,
                      scratch, out_depth, want_depth):
-    """``_perspective_barycentrics`` for pixels j0..j1 of row i in piece t (identical
-    values), into rows B0, B1, B2 and INV_S of a ``shading.batch`` scratch array from
-    position ``first``; and their depth if wanted."""
+    """Perspective-correct barycentrics (in the source face) of pixels j0..j1 of row i in
+    piece t, into rows B0, B1, B2 and INV_S of a ``shading.batch`` scratch array from
+    position ``first``; and their depth if wanted.
+
+    Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
+    cancels), then mapped into the source face (corners, corners with the last two
+    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s with
+    inv_s = 1 / sum(e_k / w_k). The edge functions are stepped exactly in int64.
+    https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
+    """
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
     sx = np.int64(j0) * SUBPIXEL + HALF_SUBPIXEL
@@ -353,7 +330,7 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
             row = (i - y0) * tile_size - x0
             ui = np.uint64(i)
             cr = cg = cb = np.uint8(0)
-            c0 = c1 = c2 = nx = ny = nz = inv_s = 0.0
+            c0 = c1 = c2 = nx = ny = nz = 0.0
             j = ux0
             while j <= ux1:
                 # The run j..end of pixels owned by the same piece (or by none).
@@ -401,28 +378,25 @@ def raster_tiles(tile_start, bins, px, py, pz, pinvw, pbary_index, pclip_bary, p
                     # Flat or unlit without texture or vertex colours: the colour does not
                     # depend on the barycentrics, so it is computed once for the run.
                     constant = _constant_colour(o, modes, tex_width) and not want_normal
-                    for jj in range(j, end + 1):
-                        uj = np.uint64(jj)
-                        if jj == j or not constant:
+                    if want_depth or not constant:
+                        _barycentric_run(t, i, j, end, 0, px, py, pinvw, pbary_index,
+                                         pclip_bary, parea, scratch, out_depth, want_depth)
+                    for k in range(np.uint64(end - j + 1)):
+                        uj = np.uint64(j) + k
+                        if k == 0 or not constant:
                             if constant and not want_depth:
                                 c0 = c1 = c2 = 1.0 / 3.0
                             else:
-                                c0, c1, c2, inv_s = _perspective_barycentrics(
-                                    t, i, jj, px, py, pinvw, pbary_index, pclip_bary)
+                                c0, c1, c2 = scratch[B0 + k], scratch[B1 + k], scratch[B2 + k]
                             r, g, b, nx, ny, nz = shade_surface(
                                 f, c0, c1, c2, faces, face_object, world, normal, uv,
                                 vertex_colors, face_colors, vert_a, vert_s, face_a, face_s,
                                 face_n, modes, materials, tex_offset, tex_width, tex_height,
                                 texels, lights, ambient, eye, want_normal)
                             cr, cg, cb = _to_byte(r), _to_byte(g), _to_byte(b)
-                        elif want_depth:
-                            c0, c1, c2, inv_s = _perspective_barycentrics(
-                                t, i, jj, px, py, pinvw, pbary_index, pclip_bary)
                         out_color[ui, uj, 0] = cr
                         out_color[ui, uj, 1] = cg
                         out_color[ui, uj, 2] = cb
-                        if want_depth:
-                            out_depth[ui, uj] = np.float64(parea[t]) * inv_s
                         if want_normal:
                             out_normal[ui, uj, 0] = nx
                             out_normal[ui, uj, 1] = ny
