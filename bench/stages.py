@@ -3,7 +3,7 @@ runs (``render_packed(..., timings=...)``), to locate a regression."""
 
 import numpy as np
 
-from rasterizer.binning import TILE_SIZE
+from rasterizer.limits import TILE_SIZE
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
 STAGES = ("vertex", "clip", "setup", "binning", "raster")

@@ -8,14 +8,16 @@ Typical use::
     frame.save("out.png")
 
 ``rasterizer.reference.render`` is the slow, plainly written oracle with the same
-signature and output.
+signature and output; ``rasterizer.warmup()`` compiles every kernel variant ahead of time.
 """
 
+from rasterizer import reference
 from rasterizer.api import render
 from rasterizer.camera import Camera, opencv_to_opengl_pose, opengl_to_opencv_pose
 from rasterizer.frame import OUTPUTS, Frame
 from rasterizer.renderer import Renderer
 from rasterizer.scene import Mesh, Object, Scene, default_scene
+from rasterizer.warmup import warmup
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import Material
 from shading.textures import Texture
@@ -23,7 +25,7 @@ from shading.textures import Texture
 __all__ = [
     "render", "Renderer", "Camera", "Scene", "Object", "Mesh", "Material", "Texture", "PointLight",
     "DirectionalLight", "Frame", "OUTPUTS", "default_scene", "opencv_to_opengl_pose",
-    "opengl_to_opencv_pose",
+    "opengl_to_opencv_pose", "reference", "warmup",
 ]
 
 __version__ = "0.1.0"

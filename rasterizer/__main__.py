@@ -1,5 +1,4 @@
-import sys
+"""``python -m rasterizer``: the command line (see ``rasterizer.cli``)."""
+from rasterizer.cli import console_main
 
-from rasterizer.cli import main
-
-sys.exit(main())
+console_main()

@@ -123,7 +123,7 @@ def render(x, width=640, height=480, *, outputs=OUTPUTS, camera=None, lights=Non
     Meshes given as such (not inside a Scene) are drawn two-sided, so meshes wound
     inside-out still render lit.
     """
-    from rasterizer._validate import as_image_size
+    from rasterizer.limits import as_image_size
     from rasterizer.pipeline import render as render_scene
     width, height = as_image_size(width, height)
     if isinstance(x, Scene) and camera is None and lights is None and shading is None \

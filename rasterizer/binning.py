@@ -10,13 +10,10 @@ ties). Bins hold indices only; the per-piece data stays where setup wrote it.
 import numba
 import numpy as np
 
-from rasterizer._jit import parallel_kernel
+from rasterizer.limits import TILE_SIZE
+from shading._jit import parallel_kernel
 
-__all__ = ["bin_pieces", "count_bins", "fill_bins", "TILE_SIZE"]
-
-#: Tile edge in pixels (llvmpipe's choice too); a tile's depth and id buffers (48 KiB) stay
-#: in L2 cache.
-TILE_SIZE = 64
+__all__ = ["bin_pieces", "count_bins", "fill_bins"]
 
 
 @parallel_kernel

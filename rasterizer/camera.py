@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from rasterizer._validate import as_finite_array, as_matrix4, as_scalar, as_vec3
+from shading._validate import as_finite_array, as_matrix4, as_scalar, as_vec3
 
 __all__ = ["Camera", "opencv_to_opengl_pose", "opengl_to_opencv_pose"]
 

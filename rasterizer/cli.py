@@ -5,6 +5,7 @@
     rasterizer render --default [-o default.png]
     rasterizer info SCENE
     rasterizer validate SCENE...
+    rasterizer warmup [--quiet]
 
 Exit codes: 0 success, 1 if any scene failed, 2 for usage errors, 130 when interrupted
 (Ctrl-C or SIGTERM). A failing scene does not stop the others. Outputs are written
@@ -18,7 +19,7 @@ import sys
 import threading
 import time
 
-__all__ = ["main"]
+__all__ = ["main", "console_main"]
 
 
 def _parser():
@@ -50,6 +51,10 @@ def _parser():
 
     validate = sub.add_parser("validate", help="check scene files without rendering")
     validate.add_argument("scenes", nargs="+", metavar="SCENE")
+
+    warm = sub.add_parser("warmup", help="compile every kernel variant into the disk cache "
+                                         "(for Docker images and CI)")
+    warm.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     return parser
 
 
@@ -215,8 +220,32 @@ def _cmd_validate(args):
     return 1 if failures else 0
 
 
+def _cmd_warmup(args):
+    import numba
+
+    from rasterizer.warmup import warmup
+    start = time.perf_counter()
+    seconds = warmup(progress=not args.quiet and sys.stderr.isatty())
+    if not args.quiet:
+        for name, s in seconds.items():
+            print(f"  {name}: {s:.1f} s")
+        print(f"compiled {len(seconds)} variants in {time.perf_counter() - start:.1f} s "
+              f"(cache: {numba.config.CACHE_DIR or 'beside the package sources'})")
+    return 0
+
+
 def _terminate(signum, frame):
-    raise KeyboardInterrupt  # unwinds through the atomic writers, which delete their temps
+    """SIGINT/SIGTERM: unwind once through the atomic writers (they delete their temporary
+    files); any further signal is ignored, so a burst of them still ends in exit 130."""
+    # A Python no-op, not SIG_IGN: CPython raises "Signal 15 ignored due to race
+    # condition" for a signal already pending when its handler becomes SIG_IGN.
+    signal.signal(signal.SIGINT, _ignore)
+    signal.signal(signal.SIGTERM, _ignore)
+    raise KeyboardInterrupt
+
+
+def _ignore(signum, frame):
+    pass
 
 
 def main(argv=None):
@@ -224,16 +253,32 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
+        signal.signal(signal.SIGINT, _terminate)
     try:
         if args.command == "render":
             return _cmd_render(args, parser)
         if args.command == "info":
             return _cmd_info(args)
+        if args.command == "warmup":
+            return _cmd_warmup(args)
         return _cmd_validate(args)
     except KeyboardInterrupt:
         print("rasterizer: interrupted", file=sys.stderr)
         return 130
 
 
+def console_main():
+    """The ``rasterizer`` command. After an interrupt every output is already complete or
+    removed, and the process leaves without interpreter shutdown: shutdown restores the
+    default signal handlers, and one more signal of a burst would then end the process by
+    that signal instead of exit 130."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

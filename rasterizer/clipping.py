@@ -8,7 +8,7 @@ edge cut it at the same point (no cracks). The arithmetic mirrors
 ``rasterizer.reference.clip_polygon`` operation for operation.
 """
 
-from rasterizer._jit import kernel
+from shading._jit import kernel
 
 __all__ = ["outcode", "plane_distance", "clip_triangle", "MAX_CLIPPED"]
 

@@ -14,7 +14,7 @@ from shading.materials import (CULL_MODES, FACE_COLORS, ILLUMINATION_MODELS, MOD
                                MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                MODE_WIDTH, SHADING_MODES, VERTEX_COLORS)
 
-__all__ = ["PackedScene", "pack_scene", "refresh_packed"]
+__all__ = ["PackedScene", "pack_scene", "refresh_packed", "check_mesh"]
 
 
 class PackedScene:
@@ -49,14 +49,59 @@ class PackedScene:
     def n_faces(self):
         return len(self.faces)
 
+    @property
+    def has_colors(self):
+        """Whether any object has vertex or face colours."""
+        return bool(np.any(self.modes[:, MODE_COLORS] != 0))
+
+    @property
+    def has_textures(self):
+        """Whether any object has a texture."""
+        return bool(np.any(self.tex_width > 0))
+
     def uses(self, mode):
         """Whether any object uses the named shading mode."""
         return bool(np.any(self.modes[:, MODE_SHADING] == SHADING_MODES[mode]))
 
 
+def check_mesh(mesh, name):
+    """Check the arrays a render is about to read (they are public and writable, so they
+    may have changed since the Mesh was validated): shapes, dtypes, finite vertices and
+    face indices in range. Raises ValueError/TypeError naming ``name`` and the field."""
+    v = mesh.vertices
+    if not isinstance(v, np.ndarray) or v.ndim != 2 or v.shape[1] != 3 or v.dtype.kind != "f":
+        raise TypeError(f"{name}.vertices: must be a float (V, 3) array, got "
+                        f"{getattr(v, 'dtype', type(v).__name__)} {getattr(v, 'shape', '')}")
+    if not np.isfinite(v).all():
+        raise ValueError(f"{name}.vertices: must be finite")
+    n_v = len(v)
+    f = mesh.faces
+    if not isinstance(f, np.ndarray) or f.dtype.kind not in "iu" or f.ndim != 2 \
+            or f.shape[1] != 3:
+        raise TypeError(f"{name}.faces: must be an integer (F, 3) array, got "
+                        f"{getattr(f, 'dtype', type(f).__name__)} {getattr(f, 'shape', '')}")
+    if f.size and (f.min() < 0 or f.max() >= n_v):
+        bad = int(f.min()) if f.min() < 0 else int(f.max())
+        raise ValueError(f"{name}.faces: index {bad} out of range for {n_v} vertices")
+    for field, width, count in (("normals", 3, n_v), ("uv", 2, n_v),
+                                ("vertex_colors", 3, n_v), ("face_colors", 3, len(f))):
+        a = getattr(mesh, field)
+        if a is None and field != "normals":
+            continue
+        if not isinstance(a, np.ndarray) or a.shape != (count, width) or a.dtype.kind != "f":
+            raise ValueError(f"{name}.{field}: must be a float ({count}, {width}) array, got "
+                             f"{getattr(a, 'dtype', type(a).__name__)} "
+                             f"{getattr(a, 'shape', '')}")
+
+
 def pack_scene(scene):
-    """Concatenate the objects of a validated :class:`~rasterizer.scene.Scene`."""
+    """Concatenate the objects of a validated :class:`~rasterizer.scene.Scene`.
+
+    Every mesh is checked first (:func:`check_mesh`), so no kernel reads out of bounds.
+    """
     objs = scene.objects
+    for o, obj in enumerate(objs):
+        check_mesh(obj.mesh, f"scene.objects[{o}].mesh")
     n_obj = len(objs)
     verts, norms, uvs, vcols, vobj = [], [], [], [], []
     faces, fobj, flocal, fcols = [], [], [], []

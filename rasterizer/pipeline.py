@@ -5,11 +5,20 @@
     2 clipping   near/far/guard band, inside setup          rasterizer.clipping
     3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
-    5 raster     per tile: edges, depth, deferred shading   rasterizer.tile_raster
-                                                            (shading.surface, .illumination)
+    5 tiles      per tile, three passes (rasterizer.tiles):
+      raster     coverage + depth per sample -> tile visibility buffer (bin slot per sample)
+                                                            rasterizer.tile_raster
+      shade      visible pixels grouped by object, batched  rasterizer.tile_shade
+                 (flat / Gouraud / Phong / unlit; texture, vertex and face colours)
+                 -> float colour, normal, depth, ids in tile scratch     shading.batch
+      write-out  bytes and the buffers asked for            rasterizer.tile_output
 
-Python validates and allocates; every stage is a Numba kernel taking inputs, then
-preallocated ``out_`` arrays, then scalars.
+Contract: Python validates, packs and allocates; every stage is a Numba kernel taking
+inputs, then preallocated ``out_`` arrays, then scalars; stage 5 takes NamedTuple bundles
+(``rasterizer.bundles``). Every limit is in ``rasterizer.limits``. Coverage and depth are
+bit-identical to ``rasterizer.reference``; colour comes from one batched path whatever the
+outputs asked for. ``render_depth`` runs stages 1-4 and the raster pass only (a
+depth-only render at 1..16 samples per pixel, for shadow maps).
 """
 
 import contextlib
@@ -20,19 +29,23 @@ import time
 import numba
 import numpy as np
 
-from rasterizer._validate import as_image_size
-from rasterizer.binning import TILE_SIZE, bin_pieces
+from rasterizer.binning import bin_pieces
+from rasterizer.bundles import (Bins, Colors, Pieces, Prelit, Scratch, Shading, Surface,
+                                Targets, Wants)
 from rasterizer.camera import Camera
-from rasterizer.conventions import guard_factors
+from rasterizer.conventions import HALF_SUBPIXEL, sample_offsets
 from rasterizer.frame import OUTPUTS, Frame, check_outputs
+from rasterizer.limits import (MAX_PIECES, SAMPLE_COUNTS, TILE_PIXELS, TILE_SIZE,
+                               as_image_size, guard_factors)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
-from rasterizer.tile_raster import raster_tiles
+from rasterizer.tiles import depth_tiles, render_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        project_vertices, setup_pieces)
 from rasterizer.vertex_stage import light_vertices, transform_vertices
+from shading.batch import BATCH, SCRATCH_ROWS
 
-__all__ = ["render", "render_packed", "pack_scene", "Workspace"]
+__all__ = ["render", "render_packed", "render_depth", "pack_scene", "Workspace"]
 
 
 # Numba's fallback "workqueue" threading layer aborts the process when two threads launch
@@ -97,26 +110,118 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     p = packed
     view_proj = camera.view_projection(width, height)
     eye = camera.eye
-    n_vert, n_face = len(p.vertices), len(p.faces)
+    n_vert = len(p.vertices)
 
     # 1. vertices
+    world, clip, normal = _transform(p, view_proj, ws)
+    # Prelit parts no object uses are (1, 3) placeholders.
+    n_lit_vert = n_vert if p.uses("gouraud") else 1
+    n_lit_face = len(p.faces) if p.uses("flat") else 1
+    prelit = Prelit(*(ws.get(k, (n_lit_face, 3), np.float32)
+                      for k in ("face_a", "face_s", "face_n")),
+                    *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
+    if p.uses("gouraud"):
+        light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
+                       p.ambient, eye, prelit.vert_a, prelit.vert_s)
+    clock.lap("vertex")
+
+    # 2 + 3. clipping and triangle setup
+    pieces = _setup(p, clip, width, height, 0, ws, clock)
+    if p.uses("flat"):
+        light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
+                    eye, prelit.face_a, prelit.face_s, prelit.face_n)
+    if not (p.uses("flat") or p.uses("gouraud")):
+        prelit = None
+    clock.lap("setup")
+
+    # 4. binning
+    tiles_x, bins = _bin(pieces, width, height, ws)
+    clock.lap("binning")
+    if timings is not None:
+        timings["pieces"] = int(np.count_nonzero(pieces.area))
+        timings["tile_pieces"] = np.diff(bins.tile_start)
+
+    # 5. raster, shade and write-out, tile by tile
+    want = {k: k in outputs for k in OUTPUTS}
+    targets = Targets(
+        np.empty((height, width, 3), np.uint8),
+        np.empty((height, width) if want["depth"] else (1, 1), np.float32),
+        np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
+        np.empty((height, width) if want["object_id"] else (1, 1), np.int32),
+        np.empty((height, width) if want["face_id"] else (1, 1), np.int32),
+        np.floor(p.background * 255.0 + 0.5).astype(np.uint8))
+    surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
+    shading = Shading(p.modes, p.materials, p.lights, p.ambient, np.asarray(eye, np.float64))
+    colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
+                     p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
+    wants = Wants(want["depth"], want["normal"], want["object_id"], want["face_id"])
+    with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
+        render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
+                     _scratch(ws, 1), tiles_x)
+    clock.lap("tiles")
+    return Frame(targets.color,
+                 depth=targets.depth if want["depth"] else None,
+                 normal=targets.normal if want["normal"] else None,
+                 object_id=targets.object_id if want["object_id"] else None,
+                 face_id=targets.face_id if want["face_id"] else None)
+
+
+def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
+    """Depth-only render (stages 1-4 and the raster pass): the nearest z/w at every sample.
+
+    Parameters
+    ----------
+    packed : PackedScene
+    view_proj : (4, 4) float64
+        World to clip space (any projection: a light's view, for shadow maps).
+    width, height : int
+    samples : {1, 2, 4, 8, 16}
+        Samples per pixel, at ``rasterizer.conventions.SAMPLE_PATTERNS``.
+
+    Returns
+    -------
+    (height, width, samples) float64
+        NDC depth z/w in [-1, 1] per sample; inf where nothing covers it. Bit-identical to
+        the reference renderer's depth test at the same sample positions.
+    """
+    if not isinstance(packed, PackedScene):
+        raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
+    width, height = as_image_size(width, height)
+    if isinstance(samples, bool) or samples not in SAMPLE_COUNTS:
+        raise ValueError(f"samples: must be one of {', '.join(map(str, SAMPLE_COUNTS))}, "
+                         f"got {samples!r}")
+    view_proj = np.ascontiguousarray(view_proj, np.float64)
+    ws = Workspace() if workspace is None else workspace
+    clock = _Clock(None)
+    with _parallel_section():
+        _, clip, _ = _transform(packed, view_proj, ws)
+        # With several samples a pixel is touched by a triangle that misses its centre.
+        margin = 0 if samples == 1 else HALF_SUBPIXEL
+        pieces = _setup(packed, clip, width, height, margin, ws, clock)
+        tiles_x, bins = _bin(pieces, width, height, ws)
+        out = np.empty((height, width, samples), np.float64)
+        with numba.parallel_chunksize(1):
+            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
+                        out)
+    return out
+
+
+def _transform(p, view_proj, ws):
+    """Stage 1's transforms: world positions, clip coordinates, world normals."""
+    n_vert = len(p.vertices)
     world = ws.get("world", (n_vert, 3), np.float32)
     clip = ws.get("clip", (n_vert, 4), np.float64)
     normal = ws.get("normal", (n_vert, 3), np.float32)
     if n_vert:
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
+    return world, clip, normal
 
-    if p.uses("gouraud"):
-        vert_a = ws.get("vert_a", (n_vert, 3), np.float32)
-        vert_s = ws.get("vert_s", (n_vert, 3), np.float32)
-        light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
-                       p.ambient, eye, vert_a, vert_s)
-    else:
-        vert_a = vert_s = np.zeros((1, 3), np.float32)
-    clock.lap("vertex")
 
-    # 2 + 3. clipping and triangle setup
+def _setup(p, clip, width, height, margin, ws, clock):
+    """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle.
+    ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples)."""
+    n_vert, n_face = len(p.vertices), len(p.faces)
     gx, gy = guard_factors(width, height)
     outcodes = ws.get("outcodes", (n_vert,), np.uint8)
     snapped = ws.get("snapped", (n_vert, 2), np.int64)
@@ -132,60 +237,47 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     np.cumsum(counts, out=offsets[1:])
     np.cumsum(clipped, out=clip_offsets[1:])
     n_pieces, n_clipped = int(offsets[-1]), int(clip_offsets[-1])
+    if n_pieces > MAX_PIECES:
+        raise ValueError(f"scene: {n_pieces} screen triangles after clipping, more than the "
+                         f"{MAX_PIECES} one frame can hold")
     clock.lap("clip")
-    record = ws.get("raster_record", (n_pieces,), RASTER_RECORD, align=64)
-    sx, sy, sz, sarea, sbbox = (record[k] for k in ("x", "y", "z", "area", "bbox"))
-    sinvw = ws.get("sinvw", (n_pieces, 3), np.float32)
-    sbary_index = ws.get("sbary_index", (n_pieces,), np.int32)
-    sface = ws.get("sface", (n_pieces,), np.int32)
-    sclip_bary = ws.get("sclip_bary", (max(n_clipped, 1), 3, 3), np.float32)
+    # At least two records and clipped matrices, so the field views keep one memory layout
+    # (a single row would look C-contiguous to Numba: another compiled signature).
+    record = ws.get("raster_record", (max(n_pieces, 2),), RASTER_RECORD, align=64)
+    pieces = Pieces(record["x"], record["y"], record["z"], record["area"], record["bbox"],
+                    ws.get("sinvw", (max(n_pieces, 2), 3), np.float32),
+                    ws.get("sbary_index", (max(n_pieces, 2),), np.int32),
+                    ws.get("sclip_bary", (max(n_clipped, 2), 3, 3), np.float32),
+                    ws.get("sface", (max(n_pieces, 2),), np.int32))
+    pieces.area[n_pieces:] = 0                  # padding rows draw nothing
     if n_pieces:
         setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, p.modes, offsets,
-                     clip_offsets, sx, sy, sz, sinvw, sbary_index, sclip_bary, sarea, sbbox,
-                     sface, gx, gy, width, height)
-    if p.uses("flat"):
-        face_a = ws.get("face_a", (n_face, 3), np.float32)
-        face_s = ws.get("face_s", (n_face, 3), np.float32)
-        face_n = ws.get("face_n", (n_face, 3), np.float32)
-        light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
-                    eye, face_a, face_s, face_n)
-    else:
-        face_a = face_s = face_n = np.zeros((1, 3), np.float32)
-    clock.lap("setup")
+                     clip_offsets, pieces.x, pieces.y, pieces.z, pieces.invw,
+                     pieces.bary_index, pieces.clip_bary, pieces.area, pieces.bbox,
+                     pieces.face, gx, gy, width, height, margin)
+    return pieces
 
-    # 4. binning
+
+def _bin(pieces, width, height, ws):
+    """Stage 4: (tiles per row, ``Bins``)."""
     tiles_x = -(-width // TILE_SIZE)
     tiles_y = -(-height // TILE_SIZE)
-    tile_start, bins = bin_pieces(sarea, sbbox, tiles_x, tiles_y, TILE_SIZE, ws)
-    clock.lap("binning")
-    if timings is not None:
-        timings["pieces"] = int(np.count_nonzero(sarea))
-        timings["tile_pieces"] = np.diff(tile_start)
+    tile_start, bins = bin_pieces(pieces.area, pieces.bbox, tiles_x, tiles_y, TILE_SIZE, ws)
+    return tiles_x, Bins(tile_start, bins)
 
-    # 5. rasterization and shading, tile by tile
-    color = np.empty((height, width, 3), np.uint8)
-    want = {k: k in outputs for k in OUTPUTS}
-    depth = np.empty((height, width) if want["depth"] else (1, 1), np.float32)
-    nbuf = np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32)
-    obj_id = np.empty((height, width) if want["object_id"] else (1, 1), np.int32)
-    face_id = np.empty((height, width) if want["face_id"] else (1, 1), np.int32)
-    background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
-    with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
-        raster_tiles(tile_start, bins, sx, sy, sz, sinvw, sbary_index, sclip_bary, sarea,
-                     sbbox, sface,
-                     p.faces, p.face_object, p.face_local, world, normal, p.uv,
-                     p.vertex_colors, p.face_colors, vert_a, vert_s, face_a, face_s, face_n,
-                     p.modes, p.materials, p.tex_offset, p.tex_width, p.tex_height, p.texels,
-                     p.lights, p.ambient, eye,
-                     np.ascontiguousarray(np.broadcast_to(background, (width, 3))),
-                     color, depth, nbuf, obj_id, face_id, TILE_SIZE, tiles_x,
-                     want["depth"], want["normal"], want["object_id"], want["face_id"])
-    clock.lap("raster")
-    return Frame(color,
-                 depth=depth if want["depth"] else None,
-                 normal=nbuf if want["normal"] else None,
-                 object_id=obj_id if want["object_id"] else None,
-                 face_id=face_id if want["face_id"] else None)
+
+def _scratch(ws, samples):
+    """Stage 5's per-thread tile buffers (``rasterizer.bundles.Scratch``)."""
+    threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
+    tp = TILE_PIXELS
+    return Scratch(ws.get(f"zbuf{samples}", (threads, tp * samples), np.float64),
+                   ws.get(f"vis{samples}", (threads, tp * samples), np.int32),
+                   ws.get("frag", (threads, 2 * tp), np.int32),
+                   ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),
+                   ws.get("tile_color", (threads, 3 * tp), np.float32),
+                   ws.get("tile_normal", (threads, 3 * tp), np.float32),
+                   ws.get("tile_depth", (threads, tp), np.float32),
+                   ws.get("tile_ids", (threads, 2 * tp), np.int32))
 
 
 class Workspace:

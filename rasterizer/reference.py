@@ -25,8 +25,9 @@ perspective-correct interpolation -- https://www.comp.nus.edu.sg/~lowkl/publicat
 
 import numpy as np
 
-from rasterizer._validate import as_image_size
-from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL, guard_factors
+from rasterizer.limits import as_image_size
+from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.limits import guard_factors
 from rasterizer.frame import OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
 from shading.lights import PointLight

@@ -3,7 +3,7 @@ between calls (dataset generation, turntables, interactive viewers)."""
 
 import threading
 
-from rasterizer._validate import as_image_size
+from rasterizer.limits import as_image_size
 from rasterizer.api import as_scene, default_lights
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS, check_outputs

@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 
-from rasterizer._validate import as_bool, as_choice, as_finite_array, as_matrix4, as_rgb
+from shading._validate import as_bool, as_choice, as_finite_array, as_matrix4, as_rgb
 from rasterizer.camera import Camera
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material

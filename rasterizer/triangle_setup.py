@@ -19,9 +19,10 @@ import math
 import numba
 import numpy as np
 
-from rasterizer._jit import inline_kernel, kernel, parallel_kernel
+from shading._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.limits import BBOX_DTYPE
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -42,7 +43,7 @@ CORNERS_SWAPPED = -2
 #: when the array is 64-byte aligned). Tiles visit their pieces in scattered order, and
 #: five separate arrays cost five cache misses per visit: a third of the raster stage's
 #: time on the 70k-triangle bunny. The kernels take the fields as (T, k) array views.
-RASTER_RECORD = np.dtype([("x", np.int32, 3), ("y", np.int32, 3), ("bbox", np.int16, 4),
+RASTER_RECORD = np.dtype([("x", np.int32, 3), ("y", np.int32, 3), ("bbox", BBOX_DTYPE, 4),
                           ("area", np.int64), ("z", np.float64, 3)])
 assert RASTER_RECORD.itemsize == 64
 
@@ -125,7 +126,7 @@ def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
 
 @kernel
 def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_row,
-          cull_back, width, height, out_x, out_y, out_z, out_invw, out_bary_index,
+          cull_back, width, height, margin, out_x, out_y, out_z, out_invw, out_bary_index,
           out_clip_bary, out_area, out_bbox):
     """Set up piece t from three snapped vertices; an invisible piece gets area 0.
 
@@ -142,10 +143,11 @@ def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_
         k1, k2 = k2, k1
         X1, Y1, z1, w1, X2, Y2, z2, w2 = X2, Y2, z2, w2, X1, Y1, z1, w1
         area = -area
-    j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
-    j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL) // SUBPIXEL)
-    i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
-    i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL) // SUBPIXEL)
+    # Pixels whose centre (widened by margin) lies within the vertices' extent.
+    j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
+    j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
+    i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
+    i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
     if j0 > j1 or i0 > i1:
         out_area[t] = 0
         return
@@ -168,7 +170,7 @@ def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_
 @parallel_kernel
 def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets,
                  clip_offsets, out_x, out_y, out_z, out_invw, out_bary_index, out_clip_bary,
-                 out_area, out_bbox, out_face, gx, gy, width, height):
+                 out_area, out_bbox, out_face, gx, gy, width, height, margin):
     """Write the screen triangles of every face at ``offsets[f]`` onward.
 
     Parameters
@@ -203,6 +205,9 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
         Global source face index.
     gx, gy : float
     width, height : int
+    margin : int
+        Widens the bounding boxes by this much (1/256 pixel): 0 when only pixel centres are
+        sampled, half a pixel for multisampling.
     """
     n_faces = faces.shape[0]
     n_chunks = (n_faces + CHUNK - 1) // CHUNK
@@ -221,7 +226,8 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                 _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
                       snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
                       snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
-                      poly, 1, 2, -1, cull_back, width, height, out_x, out_y, out_z,
+                      poly, np.int64(1), np.int64(2), np.int64(-1), cull_back, width, height,
+                      margin, out_x, out_y, out_z,
                       out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
                 continue
             clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
@@ -234,7 +240,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                                              poly[k + 2, 3], width, height)
                 out_face[t + k] = f
                 _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k + 1,
-                      k + 2, clip_offsets[f] + k, cull_back, width, height, out_x, out_y,
+                      k + 2, clip_offsets[f] + k, cull_back, width, height, margin, out_x, out_y,
                       out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
 
 

@@ -10,7 +10,7 @@ import math
 import numba
 import numpy as np
 
-from rasterizer._jit import parallel_kernel
+from shading._jit import parallel_kernel
 from shading.illumination import face_toward, illuminate
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 

@@ -17,7 +17,9 @@ File naming for ``write_frame(frame, "out/name.png", outputs)``:
 
 import contextlib
 import os
+import signal
 import tempfile
+import threading
 
 import numpy as np
 
@@ -27,22 +29,43 @@ _COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
 
 @contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM until the block ends (then they are delivered): the steps
+    that create or remove a temporary file must not be cut in half by a handler that
+    raises. Only the main thread runs Python signal handlers; elsewhere this is a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
 def atomic_file(path):
     """A binary file handle that becomes ``path`` only when the block completes: it is a
     temporary file in the same folder, renamed into place (or deleted on any exception,
-    KeyboardInterrupt included). An uncatchable kill can leave a hidden ``.tmp-*`` file,
-    never a truncated ``path``."""
+    KeyboardInterrupt included, however many signals arrive). An uncatchable kill can
+    leave a hidden ``.tmp-*`` file, never a truncated ``path``."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=folder)
+    tmp = None
     try:
+        with _signals_deferred():       # a signal lands after ``tmp`` is known, or before
+            fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1],
+                                       dir=folder)
         with os.fdopen(fd, "wb") as fh:
             yield fh
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if tmp is not None:
+            with _signals_deferred():
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
         raise
 
 

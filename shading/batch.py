@@ -1,53 +1,48 @@
-"""Phong shading for a row of pixels at once: the same arithmetic as
-:func:`shading.surface.shade_surface` and :func:`shading.illumination.illuminate` (identical
-results), organised as loops over pixels that LLVM turns into SIMD code.
+"""Batched shading: the fast renderer's only shading code. A batch is up to ``BATCH``
+visible pixels (fragments) of one object; a single pixel is a batch of one. The
+arithmetic is that of :func:`shading.illumination.illuminate` and the lecture's model, in
+the same order of operations (identical results), organised as loops over the fragments
+that LLVM turns into SIMD code.
 
-The tile kernel gathers consecutive visible pixels of one plain Phong object (no texture,
-no vertex or face colours) into a *batch* of at most ``BATCH`` pixels; triangle setup
-lights flat faces in batches of ``BATCH`` faces the same way. Per pixel it stores
-the perspective-correct barycentrics in a scratch array; :func:`interpolate_surface` turns
-them into position, unit normal and unit view vector, piece by piece; then
-:func:`illuminate_batch` loops over the lights outside and the pixels inside, with
-``if``s written as selects (the scalar code's ``continue``s become "keep the old value").
+The tile shade pass (``rasterizer.tile_shade``) writes each fragment's perspective-correct
+barycentrics into rows B0..B2 of a scratch array, then calls, per run of fragments of one
+face, the functions below that fill the other rows:
 
-The scratch array is flat float64: row r of the batch layout starts at ``r * BATCH``, so
-every access is one base pointer plus a constant offset, which LLVM can prove does not
-overlap the others.
+    T (what multiplies kd and ka)   vertex_colors_run, face_colors_run, texture_run
+    A, S for flat / gouraud         flat_run, gouraud_run
+    surface point, normal, view     interpolate_surface (Phong, and wherever normals are wanted)
+
+and per batch :func:`illuminate_batch` (Phong: lights outside, fragments inside, ``if``s as
+selects) or :func:`unlit_batch`. The colour is then ``T*A + S``. Triangle setup lights flat
+faces in batches of ``BATCH`` faces through the same :func:`illuminate_batch`.
+
+The scratch array is flat float64: row r starts at ``r * BATCH``, so every access is one
+base pointer plus a constant offset, which LLVM can prove does not overlap the others.
 """
 
 import math
 
 import numpy as np
 
-from rasterizer._jit import inline_kernel, kernel
+from shading._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG
 from shading.lights import POINT
-from shading.materials import MODE_COLORS, MODE_SHADING, SHADING_MODES
+from shading.textures import sample_bilinear
 
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
-           "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "plain_phong",
-           "interpolate_surface", "illuminate_batch"]
+           "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "TR", "TG", "TB",
+           "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
+           "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t"]
 
-PHONG = SHADING_MODES["phong"]
-
-#: Most pixels in one batch (a tile row).
+#: Most fragments (or faces) in one batch.
 BATCH = 64
 #: Scratch rows: barycentrics and 1/s (written by the caller), surface point, normal, view
-#: vector, A and S, and the specular term's working rows.
+#: vector, A and S, the specular term's working rows, and T.
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 23
+SCRATCH_ROWS = 26
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
-
-
-@inline_kernel
-def plain_phong(o, modes, tex_width):
-    """Whether object o is Phong-shaded with neither texture nor vertex or face colours
-    (T = 1: the colour is A + S)."""
-    uo = np.uint64(o)
-    return (modes[uo, MODE_SHADING] == PHONG and tex_width[uo] == 0
-            and modes[uo, MODE_COLORS] == 0)
+ POWER, BASE, TR, TG, TB) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 
 
 @inline_kernel
@@ -169,3 +164,94 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
             w[SR + k] = w[SR + k] + sr * spec if lit else w[SR + k]
             w[SG + k] = w[SG + k] + sg * spec if lit else w[SG + k]
             w[SB + k] = w[SB + k] + sb * spec if lit else w[SB + k]
+
+
+@inline_kernel
+def unlit_batch(n, o, materials, w):
+    """Unlit: A = kd, S = 0 for fragments 0 .. n-1 (the colour is T*kd)."""
+    uo = np.uint64(o)
+    kr, kg, kb = materials[uo, 0], materials[uo, 1], materials[uo, 2]
+    for k in range(np.uint64(n)):
+        w[AR + k], w[AG + k], w[AB + k] = kr, kg, kb
+        w[SR + k], w[SG + k], w[SB + k] = 0.0, 0.0, 0.0
+
+
+@inline_kernel
+def flat_run(f, first, n, face_a, face_s, w):
+    """Flat: A and S of face f (lit once at its centroid) for fragments first .. first+n-1."""
+    uf = np.uint64(f)
+    ar, ag, ab = np.float64(face_a[uf, 0]), np.float64(face_a[uf, 1]), np.float64(face_a[uf, 2])
+    sr, sg, sb = np.float64(face_s[uf, 0]), np.float64(face_s[uf, 1]), np.float64(face_s[uf, 2])
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        w[AR + k], w[AG + k], w[AB + k] = ar, ag, ab
+        w[SR + k], w[SG + k], w[SB + k] = sr, sg, sb
+
+
+@inline_kernel
+def gouraud_run(f, first, n, faces, vert_a, vert_s, w):
+    """Gouraud: A and S interpolated from face f's vertices (unclamped) for fragments
+    first .. first+n-1."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    ar0, ag0, ab0 = np.float64(vert_a[i0, 0]), np.float64(vert_a[i0, 1]), np.float64(vert_a[i0, 2])
+    ar1, ag1, ab1 = np.float64(vert_a[i1, 0]), np.float64(vert_a[i1, 1]), np.float64(vert_a[i1, 2])
+    ar2, ag2, ab2 = np.float64(vert_a[i2, 0]), np.float64(vert_a[i2, 1]), np.float64(vert_a[i2, 2])
+    sr0, sg0, sb0 = np.float64(vert_s[i0, 0]), np.float64(vert_s[i0, 1]), np.float64(vert_s[i0, 2])
+    sr1, sg1, sb1 = np.float64(vert_s[i1, 0]), np.float64(vert_s[i1, 1]), np.float64(vert_s[i1, 2])
+    sr2, sg2, sb2 = np.float64(vert_s[i2, 0]), np.float64(vert_s[i2, 1]), np.float64(vert_s[i2, 2])
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
+        w[AR + k] = b0 * ar0 + b1 * ar1 + b2 * ar2
+        w[AG + k] = b0 * ag0 + b1 * ag1 + b2 * ag2
+        w[AB + k] = b0 * ab0 + b1 * ab1 + b2 * ab2
+        w[SR + k] = b0 * sr0 + b1 * sr1 + b2 * sr2
+        w[SG + k] = b0 * sg0 + b1 * sg1 + b2 * sg2
+        w[SB + k] = b0 * sb0 + b1 * sb1 + b2 * sb2
+
+
+@inline_kernel
+def reset_t(n, w):
+    """T = 1 for fragments 0 .. n-1."""
+    for k in range(np.uint64(n)):
+        w[TR + k], w[TG + k], w[TB + k] = 1.0, 1.0, 1.0
+
+
+@inline_kernel
+def vertex_colors_run(f, first, n, faces, vertex_colors, w):
+    """T *= the vertex colour interpolated in face f (T is 1 before: 1 * x == x)."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    r0, g0, c0 = vertex_colors[i0, 0], vertex_colors[i0, 1], vertex_colors[i0, 2]
+    r1, g1, c1 = vertex_colors[i1, 0], vertex_colors[i1, 1], vertex_colors[i1, 2]
+    r2, g2, c2 = vertex_colors[i2, 0], vertex_colors[i2, 1], vertex_colors[i2, 2]
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
+        w[TR + k] *= b0 * r0 + b1 * r1 + b2 * r2
+        w[TG + k] *= b0 * g0 + b1 * g1 + b2 * g2
+        w[TB + k] *= b0 * c0 + b1 * c1 + b2 * c2
+
+
+@inline_kernel
+def face_colors_run(f, first, n, face_colors, w):
+    """T *= face f's colour."""
+    uf = np.uint64(f)
+    r, g, b = face_colors[uf, 0], face_colors[uf, 1], face_colors[uf, 2]
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        w[TR + k] *= r
+        w[TG + k] *= g
+        w[TB + k] *= b
+
+
+@inline_kernel
+def texture_run(f, first, n, faces, uv, texels, offset, width, height, w):
+    """T *= the texture (bilinear, repeat) at the UV interpolated in face f."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    u0, v0 = uv[i0, 0], uv[i0, 1]
+    u1, v1 = uv[i1, 0], uv[i1, 1]
+    u2, v2 = uv[i2, 0], uv[i2, 1]
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
+        u = b0 * u0 + b1 * u1 + b2 * u2
+        v = b0 * v0 + b1 * v1 + b2 * v2
+        xr, xg, xb = sample_bilinear(texels, offset, width, height, u, v)
+        w[TR + k] *= xr
+        w[TG + k] *= xg
+        w[TB + k] *= xb

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from rasterizer._jit import inline_kernel
+from shading._jit import inline_kernel
 from shading.lights import POINT
 from shading.materials import ILLUMINATION_MODELS
 

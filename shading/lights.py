@@ -3,7 +3,7 @@ attenuation (the classic model)."""
 
 import numpy as np
 
-from rasterizer._validate import as_rgb, as_vec3
+from shading._validate import as_rgb, as_vec3
 
 __all__ = ["PointLight", "DirectionalLight", "POINT", "DIRECTIONAL", "LIGHT_WIDTH", "pack_lights"]
 

@@ -7,7 +7,7 @@ texture. Kernels receive modes and models as the integer codes defined here.
 
 import numpy as np
 
-from rasterizer._validate import as_rgb, as_scalar
+from shading._validate import as_rgb, as_scalar
 from shading.textures import Texture
 
 __all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES", "MODE_SHADING",

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from rasterizer._jit import inline_kernel
+from shading._jit import inline_kernel
 
 __all__ = ["Texture", "sample_bilinear"]
 

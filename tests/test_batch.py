@@ -58,7 +58,7 @@ def test_illuminate_batch_equals_illuminate_bit_for_bit(model, shininess):
 
 
 @pytest.mark.parametrize("two_sided", [False, True])
-def test_interpolate_surface_matches_shade_surface_geometry(two_sided):
+def test_interpolate_surface_matches_plain_arithmetic(two_sided):
     rng = np.random.default_rng(3)
     world = rng.normal(size=(3, 3)).astype(np.float32)
     normal = rng.normal(size=(3, 3)).astype(np.float32)

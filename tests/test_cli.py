@@ -158,3 +158,27 @@ def test_an_interrupted_render_never_leaves_a_truncated_file(scenes, sig):
         assert all(name.startswith(".tmp-") for name in left)
     else:
         assert proc.returncode == 130 and left == []
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.001, 0.004])
+def test_a_burst_of_signals_still_exits_130_cleanly(scenes, delay):
+    # Two SIGTERMs and a SIGINT within a few milliseconds, while the output is written:
+    # exit 130, no temporary file, no traceback (the handler unwinds once, then ignores).
+    out = scenes / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "rasterizer", "render",
+                             str(scenes / "good.toml"), "-o", str(out / "big.npz"),
+                             "--width", "2000", "--height", "2000", "--outputs",
+                             "color,depth,normal,object_id,face_id", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and any(p.name.startswith(".tmp-") for p in out.iterdir())):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the write never started"
+        time.sleep(0.002)
+    for sig in (signal.SIGTERM, signal.SIGTERM, signal.SIGINT):
+        proc.send_signal(sig)
+        time.sleep(delay)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err.decode()
+    assert sorted(p.name for p in out.iterdir()) == []

@@ -12,11 +12,8 @@ import numpy as np
 
 __all__ = [
     "as_rgb", "as_finite_array", "as_scalar", "as_choice", "as_bool", "as_vec3",
-    "as_matrix4", "as_image_size", "MAX_IMAGE_SIZE",
+    "as_matrix4",
 ]
-
-#: Largest width or height accepted (a 16384x16384 colour image is 768 MiB).
-MAX_IMAGE_SIZE = 16384
 
 
 def _short(value):
@@ -95,13 +92,3 @@ def as_matrix4(value, name):
     if abs(np.linalg.det(m)) < 1e-300:
         raise ValueError(f"{name}: must be invertible, got a singular matrix")
     return m.copy()
-
-
-def as_image_size(width, height):
-    """Validate an output size: positive integers no larger than MAX_IMAGE_SIZE."""
-    for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-            raise TypeError(f"{name}: must be an integer, got {_short(v)}")
-        if v < 1 or v > MAX_IMAGE_SIZE:
-            raise ValueError(f"{name}: must be between 1 and {MAX_IMAGE_SIZE}, got {v}")
-    return int(width), int(height)

@@ -1,0 +1,130 @@
+"""Argument bundles of the stage-5 kernels: NamedTuples of arrays, which Numba passes as
+one typed argument and caches like any other.
+
+The two optional bundles (``Prelit``, ``Colors``) are ``None`` when no object of the scene
+needs them; Numba then prunes every branch that uses them at compile time (``if colors is
+not None:``), so each of the four combinations is its own compiled variant, compiled on
+first use and kept in the disk cache (a scene of plain Phong objects compiles only plain
+Phong shading). ``rasterizer.warmup`` compiles all four.
+
+Shapes: T pieces, C clipped pieces, V vertices, F faces, O objects, L lights, H x W pixels.
+Unsigned indices are not used here; kernels cast to ``np.uint64`` where they index.
+
+The classes must live in a module (not ``__main__``) for the disk cache to recognise them.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["Bins", "Pieces", "Surface", "Shading", "Prelit", "Colors",
+           "Targets", "Wants", "Scratch", "TileViews"]
+
+
+class Bins(NamedTuple):
+    """Stage 4's output: tile k's pieces are ``bins[tile_start[k]:tile_start[k + 1]]``, in
+    ascending piece index (= submission order: object order, then face order)."""
+    tile_start: np.ndarray      # (n_tiles + 1,) int64
+    bins: np.ndarray            # (N,) int32
+
+
+class Pieces(NamedTuple):
+    """Stage 3's screen triangles (``rasterizer.triangle_setup.setup_pieces``); ``x``, ``y``,
+    ``z``, ``area`` and ``bbox`` are field views of one ``RASTER_RECORD`` array."""
+    x: np.ndarray               # (T, 3) int32, 1/256 pixel from the left edge
+    y: np.ndarray               # (T, 3) int32, 1/256 pixel from the top edge (y down)
+    z: np.ndarray               # (T, 3) float64 z/w
+    area: np.ndarray            # (T,) int64, twice the snapped area; 0 = draws nothing
+    bbox: np.ndarray            # (T, 4) int16 inclusive (col0, col1, row0, row1)
+    invw: np.ndarray            # (T, 3) float32 1/w
+    bary_index: np.ndarray      # (T,) int32 CORNERS, CORNERS_SWAPPED or a clip_bary row
+    clip_bary: np.ndarray       # (C, 3, 3) float32 barycentrics of clipped pieces' vertices
+    face: np.ndarray            # (T,) int32 global source face
+
+
+class Surface(NamedTuple):
+    """Geometry the shading reads, from the packed scene and stage 1."""
+    faces: np.ndarray           # (F, 3) int32 global vertex indices
+    face_object: np.ndarray     # (F,) int32
+    face_local: np.ndarray      # (F,) int32 index within the object's mesh
+    world: np.ndarray           # (V, 3) float32 world positions
+    normal: np.ndarray          # (V, 3) float32 unit world normals
+
+
+class Shading(NamedTuple):
+    """Per-object codes and coefficients, lights and eye (world space)."""
+    modes: np.ndarray           # (O, 5) int32 columns shading.materials.MODE_*
+    materials: np.ndarray       # (O, 10) float64 rows of shading.illumination.pack_material
+    lights: np.ndarray          # (L, 7) float64 rows of shading.lights.pack_lights
+    ambient: np.ndarray         # (3,) float64
+    eye: np.ndarray             # (3,) float64
+
+
+class Prelit(NamedTuple):
+    """Lighting computed before stage 5: flat objects' per face (triangle setup's
+    ``light_faces``), Gouraud objects' per vertex (vertex stage's ``light_vertices``). A
+    part no object uses is a (1, 3) placeholder."""
+    face_a: np.ndarray          # (F, 3) float32 ambient + diffuse
+    face_s: np.ndarray          # (F, 3) float32 specular
+    face_n: np.ndarray          # (F, 3) float32 unit geometric normal (after two-sided flip)
+    vert_a: np.ndarray          # (V, 3) float32
+    vert_s: np.ndarray          # (V, 3) float32
+
+
+class Colors(NamedTuple):
+    """What multiplies kd and ka (T): vertex and face colours (ones where a mesh has none)
+    and every texture of the scene, back to back; object o's is ``tex_width[o]`` wide
+    (0 = none) starting at texel ``tex_offset[o]``."""
+    vertex_colors: np.ndarray   # (V, 3) float32
+    face_colors: np.ndarray     # (F, 3) float32
+    uv: np.ndarray              # (V, 2) float32
+    tex_offset: np.ndarray      # (O,) int64
+    tex_width: np.ndarray       # (O,) int32
+    tex_height: np.ndarray      # (O,) int32
+    texels: np.ndarray          # (N, 3) float32 row-major, row 0 at the top
+
+
+class Targets(NamedTuple):
+    """The frame's buffers (a buffer not asked for is a (1, 1[, 3]) placeholder) and the
+    background colour."""
+    color: np.ndarray           # (H, W, 3) uint8
+    depth: np.ndarray           # (H, W) float32 distance along the view axis, 0 = empty
+    normal: np.ndarray          # (H, W, 3) float32 world unit normal, 0 = empty
+    object_id: np.ndarray       # (H, W) int32, -1 = empty
+    face_id: np.ndarray         # (H, W) int32, -1 = empty
+    background: np.ndarray      # (3,) uint8
+
+
+class Wants(NamedTuple):
+    """Which of the optional buffers to write."""
+    depth: bool
+    normal: bool
+    object_id: bool
+    face_id: bool
+
+
+class Scratch(NamedTuple):
+    """Stage 5's tile-local buffers, one row per thread (``numba.get_thread_id()``), kept
+    between frames by ``rasterizer.pipeline.Workspace``. S samples per pixel,
+    TP = ``rasterizer.limits.TILE_PIXELS``."""
+    zbuf: np.ndarray            # (threads, TP * S) float64 nearest z/w per sample
+    vis: np.ndarray             # (threads, TP * S) int32 bin slot per sample, -1 = none
+    frag: np.ndarray            # (threads, 2 * TP) int32 fragments: pixels, then slots
+    batch: np.ndarray           # (threads, SCRATCH_ROWS * BATCH) float64 (shading.batch)
+    color: np.ndarray           # (threads, 3 * TP) float32 shaded colour, unclamped
+    normal: np.ndarray          # (threads, 3 * TP) float32 shading normal
+    depth: np.ndarray           # (threads, TP) float32 view depth
+    ids: np.ndarray             # (threads, 2 * TP) int32 object ids, then face ids
+
+
+class TileViews(NamedTuple):
+    """One thread's rows of ``Scratch`` and where its tile is (built inside the kernels)."""
+    x0: int
+    y0: int
+    start: int                  # the tile's first entry in ``Bins.bins``
+    frag: np.ndarray
+    batch: np.ndarray
+    color: np.ndarray
+    normal: np.ndarray
+    depth: np.ndarray
+    ids: np.ndarray

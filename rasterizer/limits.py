@@ -1,0 +1,63 @@
+"""Every size limit of the renderer, in one place, with the assertions that tie them
+together. Change a number here and the import fails if another one no longer holds.
+
+    MAX_IMAGE_SIZE  largest width or height accepted (validated by ``as_image_size``)
+    GUARD_BAND      clip planes this many pixels outside each image edge (README "Clipping")
+    TILE_SIZE       edge of a screen tile; stage 5's buffers are tile-local
+    MAX_SAMPLES     most samples per pixel the raster pass supports (``SAMPLE_COUNTS``)
+    BBOX_DTYPE      type of a piece's pixel bounding box in ``RASTER_RECORD``
+    MAX_PIECES      most screen triangles in one frame (the visibility buffer holds int32)
+
+Why they hold together, for 16 samples at 16384 pixels too:
+- a snapped coordinate is at most (MAX_IMAGE_SIZE + GUARD_BAND) * SUBPIXEL + 1 in
+  magnitude, so it fits the int32 fields of the raster record;
+- an edge function is a sum of two products of coordinate differences: below 2^63, so the
+  int64 edge functions cannot overflow, also at a sample offset of half a pixel;
+- a pixel column or row fits BBOX_DTYPE;
+- a tile's per-sample buffers (TILE_SIZE^2 * MAX_SAMPLES entries) stay a few hundred KiB
+  (per-sample data never leaves the tile, so 16x costs no frame-sized memory).
+"""
+
+import numbers
+
+import numpy as np
+
+from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
+
+__all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
+           "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "guard_factors"]
+
+MAX_IMAGE_SIZE = 16384
+GUARD_BAND = 1 << 20
+#: llvmpipe's choice too: a tile's depth and visibility buffers stay in L2 cache.
+TILE_SIZE = 64
+TILE_PIXELS = TILE_SIZE * TILE_SIZE
+SAMPLE_COUNTS = tuple(sorted(SAMPLE_PATTERNS))
+MAX_SAMPLES = max(SAMPLE_COUNTS)
+BBOX_DTYPE = np.int16
+MAX_PIECES = np.iinfo(np.int32).max
+
+_MAX_COORD = (MAX_IMAGE_SIZE + GUARD_BAND) * SUBPIXEL + 1
+assert _MAX_COORD <= np.iinfo(np.int32).max, "snapped coordinates must fit int32"
+_MAX_DIFF = 2 * _MAX_COORD + SUBPIXEL            # a difference, a half-pixel offset included
+assert 2 * _MAX_DIFF * _MAX_DIFF < 2 ** 63, "edge functions must fit int64"
+assert MAX_IMAGE_SIZE - 1 <= np.iinfo(BBOX_DTYPE).max, "pixel bounds must fit BBOX_DTYPE"
+assert TILE_PIXELS * MAX_SAMPLES <= np.iinfo(np.int32).max
+assert TILE_PIXELS * MAX_SAMPLES * (8 + 4) <= 1 << 20, "tile sample buffers stay <= 1 MiB"
+assert all(abs(o) <= 8 for p in SAMPLE_PATTERNS.values() for xy in p for o in xy), \
+    "samples lie within half a pixel of the centre (1/16 pixel units)"
+
+
+def as_image_size(width, height):
+    """Validate an output size: integers in 1..MAX_IMAGE_SIZE. Returns (width, height)."""
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            raise TypeError(f"{name}: must be an integer, got {v!r}")
+        if v < 1 or v > MAX_IMAGE_SIZE:
+            raise ValueError(f"{name}: must be between 1 and {MAX_IMAGE_SIZE}, got {v}")
+    return int(width), int(height)
+
+
+def guard_factors(width, height):
+    """(gx, gy): the guard-band planes are ``|x| <= gx*w`` and ``|y| <= gy*w`` in clip space."""
+    return 1.0 + 2.0 * GUARD_BAND / width, 1.0 + 2.0 * GUARD_BAND / height

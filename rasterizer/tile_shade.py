@@ -1,0 +1,231 @@
+"""Stage 5, shade pass: the visible pixels (fragments) of one tile, grouped by object,
+through the batched shading of ``shading.batch``; colours, normals, depth and ids stay in
+tile scratch (float, unclamped) for the write-out pass.
+
+1. Fragments: a counting sort of the tile's covered pixels by bin slot. Slots follow
+   submission order (object, then face), so each object's fragments end up together.
+2. Batches: up to ``BATCH`` consecutive fragments of one object. Within a batch, each run
+   of fragments of one piece gets its perspective-correct barycentrics (and depth), then
+   the per-run shading functions with that piece's face data loaded once.
+3. Per batch: Phong illumination (or unlit), then ``T*A + S`` into tile scratch.
+
+Which functions run is decided per object by its codes; which exist at all is decided at
+compile time by the optional bundles (``prelit`` and ``colors`` may be None: their code
+is pruned). A pixel's colour does not depend on which outputs
+were asked for: normals are extra work, never a different path for the colour.
+
+Perspective-correct interpolation:
+https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
+"""
+import numpy as np
+
+from rasterizer.bundles import TileViews
+from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from rasterizer.triangle_setup import CORNERS_SWAPPED
+from shading._jit import inline_kernel, kernel
+from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
+                           TG, TR, face_colors_run, flat_run, gouraud_run, illuminate_batch,
+                           interpolate_surface, reset_t, texture_run, unlit_batch,
+                           vertex_colors_run)
+from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
+                               MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
+
+__all__ = ["shade_tile"]
+
+FLAT = SHADING_MODES["flat"]
+GOURAUD = SHADING_MODES["gouraud"]
+PHONG = SHADING_MODES["phong"]
+UNLIT = SHADING_MODES["unlit"]
+_TP = np.uint64(TILE_PIXELS)
+
+
+@inline_kernel
+def _sort_fragments(vis, n_slots, frag):
+    """Covered pixels of the tile sorted by slot (stable: scan order within a slot):
+    pixel indices into ``frag[0:n]``, their slots into ``frag[TP:TP + n]``. Returns n."""
+    counts = np.zeros(n_slots + 1, np.int32)
+    for k in range(_TP):
+        s = vis[k]
+        if s >= 0:
+            counts[np.uint64(s + 1)] += 1
+    for s in range(n_slots):
+        counts[np.uint64(s + 1)] += counts[np.uint64(s)]
+    n = counts[np.uint64(n_slots)]
+    for k in range(_TP):
+        s = vis[k]
+        if s >= 0:
+            at = np.uint64(counts[np.uint64(s)])
+            frag[at] = k
+            frag[_TP + at] = s
+            counts[np.uint64(s)] += 1
+    return n
+
+
+@inline_kernel
+def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
+    """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
+    in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
+    into the tile's depth scratch if wanted.
+
+    Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
+    cancels), then mapped into the source face (corners, corners with the last two
+    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s. The edge
+    functions are exact int64, as in the raster pass and the reference.
+    """
+    px, py, pinvw = pieces.x, pieces.y, pieces.invw
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    bi = pieces.bary_index[t]
+    swapped = bi == CORNERS_SWAPPED
+    clipped = bi >= 0
+    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    if clipped:
+        cb = pieces.clip_bary
+        ub = np.uint64(bi)
+        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
+        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
+        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
+    area = np.float64(pieces.area[t])
+    w = tv.batch
+    at = np.uint64(first)
+    for idx in range(np.uint64(r0), np.uint64(r1)):
+        k = np.uint64(tv.frag[idx])
+        sx = np.int64(tv.x0 + k % TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+        sy = np.int64(tv.y0 + k // TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+        q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * w0
+        q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * w1
+        q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * w2
+        inv_s = 1.0 / (q0 + q1 + q2)
+        if clipped:
+            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
+            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
+            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
+        else:
+            b0 = q0 * inv_s
+            b1 = (q2 if swapped else q1) * inv_s
+            b2 = (q1 if swapped else q2) * inv_s
+        w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
+        if want_depth:
+            tv.depth[k] = area * inv_s
+        at += np.uint64(1)
+
+
+@inline_kernel
+def _shade_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, colors, wants):
+    """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
+    flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
+    modes = shading.modes
+    mode = modes[o, MODE_SHADING]
+    need_surface = mode == PHONG or (wants.normal and mode != FLAT)
+    w = tv.batch
+    r = i0
+    while r < i1:
+        slot = tv.frag[_TP + np.uint64(r)]
+        e = r + 1
+        while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
+        f = np.uint64(pieces.face[t])
+        first, m = r - i0, e - r
+        _barycentrics(t, pieces, tv, r, e, first, wants.depth)
+        if colors is not None:
+            if modes[o, MODE_COLORS] & VERTEX_COLORS:
+                vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
+            if modes[o, MODE_COLORS] & FACE_COLORS:
+                face_colors_run(f, first, m, colors.face_colors, w)
+            if colors.tex_width[o] > 0:
+                texture_run(f, first, m, surface.faces, colors.uv, colors.texels,
+                            colors.tex_offset[o], colors.tex_width[o], colors.tex_height[o], w)
+        if prelit is not None:
+            if mode == FLAT:
+                flat_run(f, first, m, prelit.face_a, prelit.face_s, w)
+                for k in range(np.uint64(first), np.uint64(first + m)):
+                    w[NX + k] = prelit.face_n[f, 0]
+                    w[NY + k] = prelit.face_n[f, 1]
+                    w[NZ + k] = prelit.face_n[f, 2]
+            elif mode == GOURAUD:
+                gouraud_run(f, first, m, surface.faces, prelit.vert_a, prelit.vert_s, w)
+        if need_surface:
+            interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
+                                modes[o, MODE_TWO_SIDED], shading.eye, w)
+        local = surface.face_local[f]
+        for idx in range(np.uint64(r), np.uint64(e)):
+            k = np.uint64(tv.frag[idx])
+            tv.ids[k] = o
+            tv.ids[_TP + k] = local
+        r = e
+
+
+@inline_kernel
+def _store(i0, n, tv, has_t, want_normal):
+    """Colour ``T*A + S`` (``A + S`` when no object has a T factor: the same value) and
+    the normal of batch fragments 0 .. n-1 into the tile scratch at their pixels."""
+    w = tv.batch
+    for k in range(np.uint64(n)):
+        p = np.uint64(3) * np.uint64(tv.frag[np.uint64(i0) + k])
+        if has_t:
+            tv.color[p] = w[TR + k] * w[AR + k] + w[SR + k]
+            tv.color[p + 1] = w[TG + k] * w[AG + k] + w[SG + k]
+            tv.color[p + 2] = w[TB + k] * w[AB + k] + w[SB + k]
+        else:
+            tv.color[p] = w[AR + k] + w[SR + k]
+            tv.color[p + 1] = w[AG + k] + w[SG + k]
+            tv.color[p + 2] = w[AB + k] + w[SB + k]
+        if want_normal:
+            tv.normal[p] = w[NX + k]
+            tv.normal[p + 1] = w[NY + k]
+            tv.normal[p + 2] = w[NZ + k]
+
+
+@inline_kernel
+def _object_of(i, tv, bins, pieces, surface):
+    slot = tv.frag[_TP + np.uint64(i)]
+    t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
+    return surface.face_object[np.uint64(pieces.face[t])]
+
+
+@kernel
+def shade_tile(tile, tiles_x, bins, pieces, surface, shading, prelit, colors, wants, scratch,
+               tid):
+    """Shade pass of one tile, after ``tile_raster.raster_tile`` filled ``scratch.vis``.
+
+    Parameters
+    ----------
+    tile, tiles_x : int
+    bins, pieces, surface, shading : rasterizer.bundles
+    prelit, colors : rasterizer.bundles or None
+        None when no object of the scene needs them (their code is compiled out).
+    wants : rasterizer.bundles.Wants
+    scratch : rasterizer.bundles.Scratch
+        Reads row ``tid`` of ``vis``; writes that row of ``color``, ``normal``, ``depth``
+        and ``ids`` at every covered pixel (other pixels are left as they were).
+    tid : int
+        This thread's row.
+    """
+    start = bins.tile_start[tile]
+    tv = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
+                   scratch.frag[tid], scratch.batch[tid], scratch.color[tid],
+                   scratch.normal[tid], scratch.depth[tid], scratch.ids[tid])
+    n_frag = _sort_fragments(scratch.vis[tid], bins.tile_start[tile + 1] - start, tv.frag)
+    i = 0
+    while i < n_frag:
+        o = _object_of(i, tv, bins, pieces, surface)
+        j = i + 1
+        while j < n_frag and j - i < BATCH and _object_of(j, tv, bins, pieces, surface) == o:
+            j += 1
+        has_t = False
+        if colors is not None:
+            has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_width[o] > 0
+        if has_t:
+            reset_t(j - i, tv.batch)
+        _shade_runs(i, j, o, tv, bins, pieces, surface, shading, prelit, colors, wants)
+        mode = shading.modes[o, MODE_SHADING]
+        if mode == PHONG:
+            illuminate_batch(j - i, o, shading.lights, shading.ambient, shading.materials,
+                             shading.modes[o, MODE_ILLUMINATION], tv.batch)
+        elif mode == UNLIT:
+            unlit_batch(j - i, o, shading.materials, tv.batch)
+        _store(i, j - i, tv, has_t, wants.normal)
+        i = j

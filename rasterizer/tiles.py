@@ -1,0 +1,88 @@
+"""Stage 5: one thread per screen tile, tiles handed out one at a time (their costs differ
+wildly). The only place that knows the order of stage 5's passes:
+
+    raster     rasterizer.tile_raster   coverage + depth per sample -> tile visibility buffer
+    shade      rasterizer.tile_shade    visible pixels by object -> float colour, normal, ids
+    write-out  rasterizer.tile_output   bytes and buffers, only those asked for
+
+``render_tiles`` runs all three; ``depth_tiles`` only the raster pass (a depth-only render,
+for shadow maps). Each pass is one out-of-line call per tile, so the parallel loop stays
+small; every variant (which optional bundles are None) compiles to its own cached code.
+"""
+import numba
+import numpy as np
+
+from rasterizer.limits import TILE_SIZE
+from rasterizer.tile_output import write_background, write_tile
+from rasterizer.tile_raster import raster_tile, tile_bounds
+from rasterizer.tile_shade import shade_tile
+from shading._jit import parallel_kernel
+
+__all__ = ["render_tiles", "depth_tiles"]
+
+#: The single sample of a 1x render: the pixel centre (a read-only global is a constant).
+_CENTRE = np.zeros((1, 2), np.int64)
+
+
+@parallel_kernel
+def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
+                 tiles_x):
+    """Rasterize, shade and write out every tile, at one sample per pixel (the centre).
+
+    Parameters
+    ----------
+    bins, pieces, surface, shading : rasterizer.bundles
+    prelit, colors : rasterizer.bundles or None
+    targets : rasterizer.bundles.Targets
+        Out: every buffer ``wants`` names, and colour.
+    wants : rasterizer.bundles.Wants
+    scratch : rasterizer.bundles.Scratch
+        One row per thread, at one sample per pixel.
+    tiles_x : int
+        Tiles per row.
+    """
+    width, height = targets.color.shape[1], targets.color.shape[0]
+    for index in numba.prange(bins.tile_start.shape[0] - 1):
+        # One index type: Numba types a prange index int64 in the loop and uint64 in the
+        # parallel body, which would compile every pass twice.
+        tile = np.int64(index)
+        if bins.tile_start[tile + 1] == bins.tile_start[tile]:
+            write_background(tile, tiles_x, targets, wants)
+            continue
+        tid = numba.get_thread_id()
+        raster_tile(tile, bins, pieces, tiles_x, width, height, _CENTRE, scratch.zbuf[tid],
+                    scratch.vis[tid])
+        shade_tile(tile, tiles_x, bins, pieces, surface, shading, prelit, colors, wants,
+                   scratch, tid)
+        write_tile(tile, tiles_x, targets, wants, scratch.vis[tid], scratch, tid)
+
+
+@parallel_kernel
+def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
+    """Depth-only render: the nearest z/w (NDC depth) at every sample.
+
+    Parameters
+    ----------
+    bins, pieces : rasterizer.bundles
+    offsets : (S, 2) int64
+        Sample offsets (``rasterizer.conventions.sample_offsets``).
+    scratch : rasterizer.bundles.Scratch
+        Only ``zbuf`` and ``vis`` are used, S samples per pixel.
+    tiles_x : int
+    out_z : (H, W, S) float64
+        Out: z/w per sample, inf where nothing covers it.
+    """
+    height, width = out_z.shape[0], out_z.shape[1]
+    samples = np.uint64(offsets.shape[0])
+    for index in numba.prange(bins.tile_start.shape[0] - 1):
+        tile = np.int64(index)
+        tid = numba.get_thread_id()
+        zbuf = scratch.zbuf[tid]
+        raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf,
+                    scratch.vis[tid])
+        x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
+        for i in range(y0, y1 + 1):
+            for j in range(x0, x1 + 1):
+                k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
+                for s in range(samples):
+                    out_z[i, j, s] = zbuf[k + s]

@@ -1,0 +1,88 @@
+"""Stage 5's raster pass at several samples per pixel, and the depth-only render, against
+hand-computed coverage and the reference renderer's depth test."""
+
+import numpy as np
+import pytest
+import trimesh
+
+import rasterizer as rz
+from conftest import screen_camera, screen_scene, window_to_world
+from rasterizer import reference
+from rasterizer.conventions import SAMPLE_PATTERNS
+from rasterizer.limits import SAMPLE_COUNTS
+from rasterizer.pack import pack_scene
+from rasterizer.pipeline import render_depth
+
+
+def depth_of(scene, width, height, samples):
+    return render_depth(pack_scene(scene), scene.camera.view_projection(width, height),
+                        width, height, samples)
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS)
+def test_a_vertical_edge_through_a_pixel_covers_the_samples_left_of_it(samples):
+    # A big triangle whose right edge is the vertical line x = 2.5 + 3/16 (window units):
+    # in pixel column 2 (centre x = 2.5) exactly the samples with offset dx < 3/16 are
+    # covered (the edge is a right edge: a sample on it is outside); columns 0-1 are full.
+    x_edge = 2.5 + 3 / 16
+    scene = screen_scene([[(-20, -20), (x_edge, -20), (x_edge, 40)]], 8, 8)
+    covered = np.isfinite(depth_of(scene, 8, 8, samples))
+    want = sum(1 for dx, _ in SAMPLE_PATTERNS[samples] if dx < 3)
+    assert np.all(covered[:, :2].sum(axis=2) == samples)
+    assert np.all(covered[:, 2].sum(axis=1) == want)
+    assert not covered[:, 3:].any()
+    assert 0 < want < samples or samples == 1
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS)
+def test_two_triangles_sharing_an_edge_cover_each_sample_once(samples):
+    # A quad split along a diagonal through sample positions: per sample, exactly one of
+    # the two triangles covers it, and together they cover the quad's samples.
+    a, b, c, d = (1.25, 1.0), (13.0, 1.5), (12.5, 14.0), (0.5, 12.75)
+    first = depth_of(screen_scene([[a, b, c]], 16, 16), 16, 16, samples)
+    second = depth_of(screen_scene([[a, c, d]], 16, 16), 16, 16, samples)
+    both = depth_of(screen_scene([[a, b, c], [a, c, d]], 16, 16), 16, 16, samples)
+    one, two = np.isfinite(first), np.isfinite(second)
+    assert not (one & two).any()
+    np.testing.assert_array_equal(one | two, np.isfinite(both))
+    assert (one | two).sum() > 100 * samples
+
+
+def test_a_fully_covered_pixel_has_every_sample():
+    scene = screen_scene([[(-5, -5), (40, -5), (-5, 40)]], 8, 8)
+    for samples in SAMPLE_COUNTS:
+        assert np.isfinite(depth_of(scene, 8, 8, samples)).all()
+
+
+def test_depth_only_equals_the_reference_depth_test():
+    # At one sample per pixel the nearest z/w is the reference's, bit for bit (and inf
+    # where nothing is drawn), on overlapping, clipped and culled geometry.
+    objs = [rz.Object(trimesh.creation.icosphere(3, 1.0), cull="back"),
+            rz.Object(trimesh.creation.box((3, 0.2, 3)), transform=np.diag([1, 1, 1.0, 1]))]
+    cam = rz.Camera.look_at((0.5, 1.5, 2.2), (0, 0, 0), fov_y_deg=70, near=0.8, far=3.0)
+    scene = rz.Scene(cam, objects=objs)
+    W, H = 70, 50
+    buf = reference._Buffers(W, H)
+    view_proj = cam.view_projection(W, H)
+    for k, obj in enumerate(objs):
+        reference.rasterize_object(obj, k, view_proj, W, H, buf)
+    z = depth_of(scene, W, H, 1)[:, :, 0]
+    np.testing.assert_array_equal(z, buf.z)
+    assert np.isfinite(z).mean() > 0.3 and np.isinf(z).any()
+
+
+def test_samples_must_be_a_supported_count():
+    scene = screen_scene([[(0, 0), (4, 0), (0, 4)]], 8, 8)
+    for bad in (3, 0, 32, "4", True):
+        with pytest.raises(ValueError, match=r"samples: must be one of 1, 2, 4, 8, 16"):
+            depth_of(scene, 8, 8, bad)
+
+
+def test_screen_helpers_place_pixels_where_expected():
+    # The hand-placed geometry above relies on window_to_world mapping window (x, y) to
+    # that window position: a tiny triangle around pixel (row 3, col 5)'s centre.
+    tri = [(5.3, 3.3), (5.8, 3.5), (5.4, 3.8)]
+    z = np.isfinite(depth_of(screen_scene([tri], 8, 8), 8, 8, 1)[:, :, 0])
+    assert z.sum() == 1 and z[3, 5]
+    assert window_to_world([(4, 4)], 8, 8).shape == (1, 3)
+    assert screen_camera(8, 8).near == 0.5

@@ -1,0 +1,47 @@
+"""rasterizer.warmup: after it, rendering any variant compiles nothing (a fresh cache, a
+warm-up process, then a second process that renders every variant)."""
+
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHECK = """
+import numba.core.event as ev
+import rasterizer as rz
+from rasterizer.pack import pack_scene
+from rasterizer.pipeline import render_depth
+from rasterizer.warmup import VARIANTS, _scene
+
+compiled = []
+class Listener(ev.Listener):
+    def on_start(self, event):
+        compiled.append(event.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, event):
+        pass
+ev.register("numba:compile", Listener())
+for name, objects in VARIANTS.items():
+    scene = _scene(objects)
+    if name.startswith("depth"):
+        render_depth(pack_scene(scene), scene.camera.view_projection(20, 10), 20, 10, 8)
+    else:
+        rz.render(scene, 33, 17)
+        rz.render(scene, 1, 5, outputs=("color",))      # a 1-pixel-wide image, one output
+print(sorted(set(compiled)))
+"""
+
+
+def test_after_warmup_no_variant_compiles():
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        warm = subprocess.run([sys.executable, "-m", "rasterizer", "warmup"], cwd=ROOT,
+                              env=env, capture_output=True, text=True, timeout=900)
+        assert warm.returncode == 0, warm.stderr
+        assert "compiled 5 variants in" in warm.stdout
+        check = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, env=env,
+                               capture_output=True, text=True, timeout=900)
+        assert check.returncode == 0, check.stderr
+        assert check.stdout.strip() == "[]"
