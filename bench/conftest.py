@@ -51,16 +51,31 @@ def llvmpipe():
     return LlvmpipeRenderer
 
 
+def _ms(seconds):
+    return "-" if seconds is None else f"{seconds * 1e3:.1f}"
+
+
+def _ratio(a, b):
+    return "-" if a is None or b is None else f"{a / b:.2f}"
+
+
 def pytest_terminal_summary(terminalreporter):
+    """One row per scene: colour only and all outputs side by side, ratios of medians
+    measured in the same run; "budget" is colour-only + 1.5 x numpy-fill (the extra
+    buffers may cost no more than their memory traffic)."""
     rows = []
     for group, peers in sorted(_RESULTS.items()):
-        ours = peers.get("ours")
-        if ours is None:
+        if group.endswith(" all") or peers.get("ours") is None:
             continue
-        gl = peers.get("llvmpipe")
-        ref = peers.get("reference")
-        rows.append(f"| {group} | {ours * 1e3:.1f} | "
-                    + (f"{gl * 1e3:.1f} | {ours / gl:.2f}" if gl else "- | -") + " | "
+        ours, gl, ref = peers.get("ours"), peers.get("llvmpipe"), peers.get("reference")
+        every = _RESULTS.get(group + " all", {})
+        ours_all, gl_all, fill = every.get("ours"), every.get("llvmpipe"), every.get("numpy-fill")
+        budget = None if fill is None else ours + 1.5 * fill
+        within = "-" if budget is None or ours_all is None else (
+            "yes" if ours_all <= budget else "no")
+        rows.append(f"| {group} | {_ms(ours)} | {_ms(gl)} | {_ratio(ours, gl)} | "
+                    f"{_ms(ours_all)} | {_ms(gl_all)} | {_ratio(ours_all, gl_all)} | "
+                    f"{_ms(budget)} {within} | "
                     + (f"{ref / ours:.0f}" if ref else "-") + " |")
     tr = terminalreporter
     if _NOTES:
@@ -69,7 +84,9 @@ def pytest_terminal_summary(terminalreporter):
             tr.write_line(line)
     if rows:
         tr.write_sep("=", "ratios (medians, same run)")
-        tr.write_line("| scene | ours ms | llvmpipe ms | ours/llvmpipe | reference/ours |")
-        tr.write_line("| --- | --- | --- | --- | --- |")
+        tr.write_line("| scene | ours ms | llvmpipe ms | ours/llvmpipe | ours all ms | "
+                      "llvmpipe all ms | all: ours/llvmpipe | all budget ms, met | "
+                      "reference/ours |")
+        tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for row in rows:
             tr.write_line(row)

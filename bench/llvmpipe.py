@@ -5,6 +5,11 @@ material, any number of point/directional lights, Phong or Blinn-Phong) in the t
 shading modes, so both renderers do comparable work: flat (lit once per face at its
 centroid, ``flat`` varyings), Gouraud (lit per vertex) and Phong (lit per fragment).
 Timed work: clear + draw + glReadPixels of the colour buffer, mesh already uploaded.
+
+With ``outputs="all"`` (what our renderer produces by default) the fragment shader also
+writes the world normal, object id, face id (``gl_PrimitiveID``) and view depth
+(``1 / gl_FragCoord.w``: clip w is the distance along the view axis) into four more render
+targets, and all five are read back.
 """
 
 import os
@@ -52,33 +57,56 @@ void main() { p = in_pos; n = in_normal; gl_Position = view_proj * vec4(in_pos, 
     "gouraud": "#version 330\n" + _LIGHTING + """
 in vec3 in_pos; in vec3 in_normal;
 uniform mat4 view_proj;
-out vec3 color;
-void main() { color = shade(in_pos, normalize(in_normal));
+out vec3 color; out vec3 n;
+void main() { color = shade(in_pos, normalize(in_normal)); n = in_normal;
               gl_Position = view_proj * vec4(in_pos, 1.0); }
 """,
     "flat": "#version 330\n" + _LIGHTING + """
 in vec3 in_pos; in vec3 in_normal; in vec3 in_centroid;
 uniform mat4 view_proj;
-flat out vec3 color;
-void main() { color = shade(in_centroid, in_normal);
+flat out vec3 color; flat out vec3 n;
+void main() { color = shade(in_centroid, in_normal); n = in_normal;
               gl_Position = view_proj * vec4(in_pos, 1.0); }
 """,
 }
 
+#: Extra fragment outputs for outputs="all" (the colour stays at location 0).
+_ALL_OUTPUTS = """
+layout(location = 1) out vec3 out_normal;
+layout(location = 2) out int out_object;
+layout(location = 3) out int out_face;
+layout(location = 4) out float out_depth;
+void write_buffers(vec3 normal) {
+    out_normal = normal; out_object = 0; out_face = gl_PrimitiveID;
+    out_depth = 1.0 / gl_FragCoord.w;
+}
+"""
+
 _FRAGMENT = {
     "phong": "#version 330\n" + _LIGHTING + """
-in vec3 p; in vec3 n; out vec4 frag;
-void main() { frag = vec4(clamp(shade(p, normalize(n)), 0.0, 1.0), 1.0); }
+in vec3 p; in vec3 n; layout(location = 0) out vec4 frag;
+BUFFERS
+void main() { vec3 nn = normalize(n); frag = vec4(clamp(shade(p, nn), 0.0, 1.0), 1.0);
+              WRITE }
 """,
     "gouraud": """#version 330
-in vec3 color; out vec4 frag;
-void main() { frag = vec4(clamp(color, 0.0, 1.0), 1.0); }
+in vec3 color; in vec3 n; layout(location = 0) out vec4 frag;
+BUFFERS
+void main() { frag = vec4(clamp(color, 0.0, 1.0), 1.0); vec3 nn = normalize(n); WRITE }
 """,
     "flat": """#version 330
-flat in vec3 color; out vec4 frag;
-void main() { frag = vec4(clamp(color, 0.0, 1.0), 1.0); }
+flat in vec3 color; flat in vec3 n; layout(location = 0) out vec4 frag;
+BUFFERS
+void main() { frag = vec4(clamp(color, 0.0, 1.0), 1.0); vec3 nn = n; WRITE }
 """,
 }
+
+
+def _fragment(mode, all_outputs):
+    src = _FRAGMENT[mode]
+    if all_outputs:
+        return src.replace("BUFFERS", _ALL_OUTPUTS).replace("WRITE", "write_buffers(nn);")
+    return src.replace("BUFFERS", "").replace("WRITE", "")
 
 
 def available():
@@ -96,13 +124,14 @@ def available():
 
 
 class LlvmpipeRenderer:
-    """Render one object of a scene with llvmpipe; ``render()`` returns (H, W, 3) uint8.
+    """Render one object of a scene with llvmpipe; ``render()`` returns (H, W, 3) uint8
+    (with ``outputs="all"``: a tuple of colour, normal, object id, face id and depth).
 
     ``LP_NUM_THREADS`` is set to 2 unless already set (llvmpipe reads it on context
     creation); the process should not have created another GL context before.
     """
 
-    def __init__(self, scene, width, height):
+    def __init__(self, scene, width, height, outputs="color"):
         if not isinstance(scene, Scene) or len(scene.objects) != 1:
             raise ValueError("scene: the llvmpipe peer renders scenes with exactly one object")
         os.environ.setdefault("LP_NUM_THREADS", "2")
@@ -113,7 +142,11 @@ class LlvmpipeRenderer:
         mode = obj.shading
         if mode not in _VERTEX:
             raise ValueError(f"shading: llvmpipe peer supports flat/gouraud/phong, got {mode!r}")
-        self.prog = self.ctx.program(vertex_shader=_VERTEX[mode], fragment_shader=_FRAGMENT[mode])
+        if outputs not in ("color", "all"):
+            raise ValueError(f"outputs: 'color' or 'all', got {outputs!r}")
+        self.all_outputs = outputs == "all"
+        self.prog = self.ctx.program(vertex_shader=_VERTEX[mode],
+                                     fragment_shader=_fragment(mode, self.all_outputs))
         world = (np.c_[obj.mesh.vertices, np.ones(len(obj.mesh.vertices))] @ obj.transform.T)[:, :3]
         normals = obj.mesh.normals @ obj.normal_matrix.T
         faces = obj.mesh.faces
@@ -131,7 +164,17 @@ class LlvmpipeRenderer:
             ibo = self.ctx.buffer(faces.astype("i4").tobytes())
             self.vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f", "in_pos", "in_normal")],
                                              index_buffer=ibo)
-        self.fbo = self.ctx.simple_framebuffer((width, height), components=4)
+        size = (width, height)
+        if self.all_outputs:
+            self.targets = [self.ctx.texture(size, 4, dtype="f1"),
+                            self.ctx.texture(size, 3, dtype="f4"),
+                            self.ctx.texture(size, 1, dtype="i4"),
+                            self.ctx.texture(size, 1, dtype="i4"),
+                            self.ctx.texture(size, 1, dtype="f4")]
+            self.fbo = self.ctx.framebuffer(color_attachments=self.targets,
+                                            depth_attachment=self.ctx.depth_renderbuffer(size))
+        else:
+            self.fbo = self.ctx.simple_framebuffer(size, components=4)
         self.fbo.use()
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.background = tuple(scene.background) + (1.0,)
@@ -164,11 +207,21 @@ class LlvmpipeRenderer:
             self.prog["eye"].value = tuple(camera.eye)
 
     def render(self):
-        """Clear, draw, read back: (H, W, 3) uint8 with row 0 at the top."""
+        """Clear, draw, read back: (H, W, 3) uint8 with row 0 at the top (and the other
+        buffers with outputs="all")."""
         self.fbo.clear(*self.background, depth=1.0)
         self.vao.render()
-        data = self.fbo.read(components=3)
-        return np.frombuffer(data, np.uint8).reshape(self.height, self.width, 3)[::-1]
+        h, w = self.height, self.width
+        color = np.frombuffer(self.fbo.read(components=3), np.uint8).reshape(h, w, 3)[::-1]
+        if not self.all_outputs:
+            return color
+        normal = np.frombuffer(self.fbo.read(components=3, attachment=1, dtype="f4"),
+                               np.float32).reshape(h, w, 3)[::-1]
+        ids = [np.frombuffer(self.fbo.read(components=1, attachment=k, dtype="i4"),
+                             np.int32).reshape(h, w)[::-1] for k in (2, 3)]
+        depth = np.frombuffer(self.fbo.read(components=1, attachment=4, dtype="f4"),
+                              np.float32).reshape(h, w)[::-1]
+        return color, normal, ids[0], ids[1], depth
 
     def release(self):
         self.ctx.release()

@@ -1,10 +1,16 @@
 """Ours against Mesa llvmpipe and the reference renderer, same scenes, same run.
 
 Both peers steady state: compiled, mesh packed/uploaded, scratch memory reused; timed work
-is one full frame into a new colour image (ours: colour only, as llvmpipe reads back colour
-only; llvmpipe: clear + draw + glReadPixels).
+is one full frame into new images, compared like for like:
+- colour only: ours renders colour; llvmpipe does clear + draw + glReadPixels of colour;
+- all outputs (what ``rasterizer.render`` and ``Renderer`` give by default): ours fills all
+  five buffers; llvmpipe draws colour, world normal, object id, face id and view depth into
+  five render targets and reads all five back. A third peer, "numpy-fill", times NumPy
+  allocating and filling the four extra buffers: the budget for the extra outputs is
+  colour-only + 1.5 x numpy-fill.
 """
 
+import numpy as np
 import pytest
 
 from bench.scenes import MESHES, load_mesh, mesh_scene
@@ -22,29 +28,48 @@ def _mesh_or_skip(name, subdivisions=0):
     return mesh
 
 
-def _ours(scene, width, height):
+ALL = ("color", "depth", "normal", "object_id", "face_id")
+
+
+def _ours(scene, width, height, outputs=("color",)):
     """Steady state as a long-lived renderer sees it: packed once, scratch reused."""
     packed = pack_scene(scene)
     workspace = Workspace()
-    return lambda: render_packed(packed, scene.camera, width, height, outputs=("color",),
+    return lambda: render_packed(packed, scene.camera, width, height, outputs=outputs,
                                  workspace=workspace)
+
+
+def _numpy_fill(width, height):
+    """What NumPy takes to allocate and fill the four buffers besides colour."""
+    def fill():
+        np.empty((height, width), np.float32).fill(0.0)
+        np.empty((height, width, 3), np.float32).fill(0.0)
+        np.empty((height, width), np.int32).fill(-1)
+        np.empty((height, width), np.int32).fill(-1)
+    return fill
 
 
 # The peer varies fastest (the top decorator), so the two peers of a scene are timed back
 # to back and see the same machine load; 25 rounds because these frames take milliseconds
 # on a shared machine.
-@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe", "numpy-fill"])
+@pytest.mark.parametrize("outputs", ["color", "all"])
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)
-def test_mesh(timed, request, peer, name, mode, size):
+def test_mesh(timed, request, peer, name, mode, size, outputs):
     width, height = size
+    if peer == "numpy-fill" and outputs == "color":
+        pytest.skip("numpy-fill times the extra buffers of the all-outputs case only")
     scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
-    group = f"{name} {mode} {width}x{height}"
+    group = f"{name} {mode} {width}x{height}" + (" all" if outputs == "all" else "")
     if peer == "ours":
-        timed(group, peer, _ours(scene, width, height), rounds=25)
+        timed(group, peer, _ours(scene, width, height, ALL if outputs == "all" else ("color",)),
+              rounds=25)
+    elif peer == "numpy-fill":
+        timed(group, peer, _numpy_fill(width, height), rounds=25)
     else:
-        gl = request.getfixturevalue("llvmpipe")(scene, width, height)
+        gl = request.getfixturevalue("llvmpipe")(scene, width, height, outputs)
         try:
             timed(group, peer, gl.render, rounds=25)
         finally:

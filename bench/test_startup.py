@@ -1,11 +1,13 @@
 """Costs a user pays once per process, and memory: compile time (cold and warm on-disk
-cache), import time, and peak memory of the largest case. Each runs in a fresh process."""
+cache), import time, the new user's first command and ``rasterizer warmup`` with an empty
+cache, and peak memory of the largest case. Each runs in a fresh process."""
 
 import json
 import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +71,29 @@ def test_compile_cold_then_warm(benchmark, note):
          f"{cold['first_render']:.2f} s = {cold['total']:.2f} s")
     note(f"warm cache: import {warm['import']:.2f} s + first render "
          f"{warm['first_render']:.2f} s = {warm['total']:.2f} s (process start to frame)")
+
+
+def _command_seconds(args, cache_dir):
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "rasterizer", *args], env=env, cwd=ROOT,
+                   check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def test_new_user_first_command_and_warmup(benchmark, note):
+    # What a new user's first `rasterizer render --default` costs with an empty cache
+    # (compiling only the variants the default scene needs), and what `rasterizer warmup`
+    # costs to compile every variant; both whole processes, import included.
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
+        first = benchmark.pedantic(
+            _command_seconds, args=(["render", "--default", "-o", os.path.join(out, "d.png"),
+                                     "--quiet"], cache), rounds=1, iterations=1)
+    with tempfile.TemporaryDirectory() as cache:
+        warm_all = _command_seconds(["warmup", "--quiet"], cache)
+    benchmark.extra_info.update(first_render_default=first, warmup=warm_all)
+    note(f"empty cache: `rasterizer render --default` {first:.1f} s in all; "
+         f"`rasterizer warmup` {warm_all:.1f} s")
 
 
 def test_peak_memory_dragon_1_6m_4k(benchmark, note):

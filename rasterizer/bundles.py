@@ -85,14 +85,18 @@ class Colors(NamedTuple):
 
 
 class Targets(NamedTuple):
-    """The frame's buffers (a buffer not asked for is a (1, 1[, 3]) placeholder) and the
-    background colour."""
-    color: np.ndarray           # (H, W, 3) uint8
-    depth: np.ndarray           # (H, W) float32 distance along the view axis, 0 = empty
-    normal: np.ndarray          # (H, W, 3) float32 world unit normal, 0 = empty
-    object_id: np.ndarray       # (H, W) int32, -1 = empty
-    face_id: np.ndarray         # (H, W) int32, -1 = empty
+    """The frame's buffers as flat views (a buffer not asked for is a 1-element
+    placeholder), the background colour and the image size. Pixel (i, j) of a buffer of
+    k channels starts at ``(i * width + j) * k``: flat views are made once per frame, so
+    every row is one base pointer plus a unit stride."""
+    color: np.ndarray           # (H*W*3,) uint8
+    depth: np.ndarray           # (H*W,) float32 distance along the view axis, 0 = empty
+    normal: np.ndarray          # (H*W*3,) float32 world unit normal, 0 = empty
+    object_id: np.ndarray       # (H*W,) int32, -1 = empty
+    face_id: np.ndarray         # (H*W,) int32, -1 = empty
     background: np.ndarray      # (3,) uint8
+    width: int
+    height: int
 
 
 class Wants(NamedTuple):

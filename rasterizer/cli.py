@@ -75,6 +75,30 @@ def _numbered(path, k):
     return f"{stem}_{k:04d}{ext}"
 
 
+def _planned_paths(sf, output):
+    """Every file rendering SceneFile ``sf`` to ``output`` writes."""
+    from rasterizer.writers import frame_paths
+    if sf.animation is None or output.lower().endswith(".gif"):
+        return frame_paths(output, sf.outputs)
+    return [p for k in range(sf.frame_count) for p in frame_paths(_numbered(output, k),
+                                                                  sf.outputs)]
+
+
+def _collisions(jobs):
+    """Error lines for outputs that two scene files would both write (never overwrite
+    one scene's output with another's silently)."""
+    owner, errors = {}, []
+    for path, sf, output in jobs:
+        for target in _planned_paths(sf, output):
+            key = os.path.realpath(target)
+            first = owner.setdefault(key, path)
+            if first != path:
+                errors.append(f"{path} and {first} would both write {target}; give them "
+                              "different render.output values (or render them separately)")
+                break
+    return errors
+
+
 def _render_scene_file(sf, output, use_reference, progress):
     """Render every frame of a SceneFile and write it; returns the number of frames."""
     import rasterizer
@@ -154,14 +178,22 @@ def _cmd_render(args, parser):
         except (ValueError, TypeError, OSError) as exc:
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures += 1
+    jobs = []
+    for path, sf in loaded:
+        output = args.output or sf.output
+        if args.out_dir:
+            output = os.path.join(args.out_dir, os.path.basename(output))
+        jobs.append((path, sf, output))
+    clashes = _collisions(jobs)
+    if clashes:
+        for line in clashes:
+            print(f"rasterizer: error: {line}", file=sys.stderr)
+        return 2
     total = sum(sf.frame_count for _, sf in loaded)
     from tqdm import tqdm
     with tqdm(total=total, unit="frame", file=sys.stderr,
               disable=quiet or not sys.stderr.isatty()) as progress:
-        for path, sf in loaded:
-            output = args.output or sf.output
-            if args.out_dir:
-                output = os.path.join(args.out_dir, os.path.basename(output))
+        for path, sf, output in jobs:
             try:
                 n_frames += _render_scene_file(sf, output, args.reference, progress)
             except (ValueError, TypeError, OSError) as exc:

@@ -1,6 +1,7 @@
 """The result of a render: colour plus the geometry buffers behind it."""
 
 import os
+import warnings
 
 import numpy as np
 
@@ -46,14 +47,24 @@ class Frame:
         """Write the colour image; the format follows the extension (PNG, JPEG, ...).
 
         The file is written beside its destination and renamed into place, so an
-        interrupted save never leaves a truncated image.
+        interrupted save never leaves a truncated image (see
+        ``rasterizer.writers.atomic_file`` for symlinks and special files). A path with no
+        extension gets PNG.
         """
         import imageio.v3 as iio
 
         from rasterizer.writers import atomic_write
         path = os.fspath(path)
         ext = os.path.splitext(path)[1] or ".png"
-        atomic_write(path, iio.imwrite("<bytes>", self.color, extension=ext))
+        try:
+            with warnings.catch_warnings():     # imageio warns before it fails
+                warnings.simplefilter("ignore")
+                data = iio.imwrite("<bytes>", self.color, extension=ext)
+        except Exception as exc:  # imageio raises KeyError, ValueError, ... for unknown formats
+            raise ValueError(f"{path}: cannot write an image with extension {ext!r} "
+                             f"({type(exc).__name__}: {exc}); use .png, .jpg, .bmp, .tif, "
+                             ".webp") from None
+        atomic_write(path, data)
 
     def _repr_png_(self):
         import imageio.v3 as iio

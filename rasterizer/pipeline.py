@@ -143,27 +143,26 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
 
     # 5. raster, shade and write-out, tile by tile
     want = {k: k in outputs for k in OUTPUTS}
-    targets = Targets(
-        np.empty((height, width, 3), np.uint8),
-        np.empty((height, width) if want["depth"] else (1, 1), np.float32),
-        np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
-        np.empty((height, width) if want["object_id"] else (1, 1), np.int32),
-        np.empty((height, width) if want["face_id"] else (1, 1), np.int32),
-        np.floor(p.background * 255.0 + 0.5).astype(np.uint8))
+    buffers = {
+        "color": np.empty((height, width, 3), np.uint8),
+        "depth": np.empty((height, width) if want["depth"] else (1, 1), np.float32),
+        "normal": np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
+        "object_id": np.empty((height, width) if want["object_id"] else (1, 1), np.int32),
+        "face_id": np.empty((height, width) if want["face_id"] else (1, 1), np.int32),
+    }
+    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS),
+                      np.floor(p.background * 255.0 + 0.5).astype(np.uint8), width, height)
     surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
     shading = Shading(p.modes, p.materials, p.lights, p.ambient, np.asarray(eye, np.float64))
     colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
                      p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
     wants = Wants(want["depth"], want["normal"], want["object_id"], want["face_id"])
     with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
+        n_tiles = len(bins.tile_start) - 1
         render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
-                     _scratch(ws, 1), tiles_x)
+                     _scratch(ws, 1), tiles_x, min(n_tiles, 16 * numba.get_num_threads()))
     clock.lap("tiles")
-    return Frame(targets.color,
-                 depth=targets.depth if want["depth"] else None,
-                 normal=targets.normal if want["normal"] else None,
-                 object_id=targets.object_id if want["object_id"] else None,
-                 face_id=targets.face_id if want["face_id"] else None)
+    return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]})
 
 
 def render_depth(packed, view_proj, width, height, samples=1, workspace=None):

@@ -1,17 +1,22 @@
 """Stage 5, write-out pass: one tile's scratch into the frame's buffers, only those asked
-for, each in its own loop over a tile row with selects (covered ? scratch : background),
-which LLVM vectorises. Colour becomes bytes here: ``round(255 * clamp(c, 0, 1))``.
+for. ``clear_tile`` first fills the scratch with what an empty pixel shows (the background
+colour, depth 0, normal 0, ids -1); the shade pass overwrites the covered pixels; then
+``write_tile`` copies each tile row with plain contiguous loops, which LLVM vectorises.
+Colour becomes bytes here: ``round(255 * clamp(c, 0, 1))``.
 
-Flat (H*W*k,) views of the outputs make every row one base pointer plus a unit stride;
-slice assignment would pay an overlap check per call.
+The background colour is kept in scratch as ``byte / 255`` in float32, which converts back
+to exactly that byte. The outputs arrive as flat (H*W*k,) views (``rasterizer.bundles.Targets``), made
+once per frame: every row is one base pointer plus a unit stride (a reshape per row would
+update the array's reference count each time; slice assignment would pay an overlap check
+per call).
 """
 import numpy as np
 
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.tile_raster import tile_bounds
-from shading._jit import inline_kernel, kernel
+from shading._jit import inline_kernel
 
-__all__ = ["write_tile", "write_background"]
+__all__ = ["clear_tile", "write_tile", "write_background"]
 
 _TP = np.uint64(TILE_PIXELS)
 
@@ -23,81 +28,107 @@ def _to_byte(c):
     return np.uint8(np.int32(c * 255.0 + 0.5))    # non-negative: truncation is floor
 
 
-@kernel
-def write_tile(tile, tiles_x, targets, wants, vis, scratch, tid):
-    """Write tile ``tile``: pixels whose ``vis`` entry is >= 0 from row ``tid`` of the
-    scratch (``rasterizer.bundles.Scratch``), the others as background.
+@inline_kernel
+def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
+    """Fill row ``tid`` of the scratch with an empty pixel's values over the used
+    rectangle, for the buffers written out (colour always)."""
+    x0 = (tile % tiles_x) * TILE_SIZE
+    y0 = (tile // tiles_x) * TILE_SIZE
+    ux0, uy0, ux1, uy1 = used
+    color, ids = scratch.color[tid], scratch.ids[tid]
+    bg = targets.background
+    b0 = np.float32(bg[0] / 255.0)
+    b1 = np.float32(bg[1] / 255.0)
+    b2 = np.float32(bg[2] / 255.0)
+    three = np.uint64(3)
+    n = np.uint64(ux1 - ux0 + 1)
+    for i in range(uy0, uy1 + 1):
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
+        for c in range(n):
+            k = three * (row + c)
+            color[k], color[k + 1], color[k + 2] = b0, b1, b2
+        if wants.depth:
+            depth = scratch.depth[tid]
+            for c in range(n):
+                depth[row + c] = 0.0
+        if wants.normal:
+            normal = scratch.normal[tid]
+            for c in range(three * n):
+                normal[three * row + c] = 0.0
+        if wants.object_id or wants.face_id:
+            for c in range(n):
+                ids[row + c] = -1
+                ids[_TP + row + c] = -1
 
-    ``vis`` : (TILE_PIXELS,) int32, one entry per pixel (the raster pass's buffer at one
-    sample per pixel).
-    """
-    height, width = targets.color.shape[0], targets.color.shape[1]
-    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
+
+@inline_kernel
+def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
+    """Tile ``tile`` of the wanted buffers: row ``tid`` of the scratch
+    (``rasterizer.bundles.Scratch``) inside the used rectangle, background outside it."""
+    width = targets.width
+    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, targets.height)
+    ux0, uy0, ux1, uy1 = used
     color, depth, normal = scratch.color[tid], scratch.depth[tid], scratch.normal[tid]
     ids = scratch.ids[tid]
-    out_color, out_depth = targets.color.reshape(-1), targets.depth.reshape(-1)
-    out_normal = targets.normal.reshape(-1)
-    out_object, out_face = targets.object_id.reshape(-1), targets.face_id.reshape(-1)
-    bg0, bg1, bg2 = targets.background[0], targets.background[1], targets.background[2]
-    n = np.uint64(x1 - x0 + 1)
+    out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
+    out_object, out_face = targets.object_id, targets.face_id
+    n = np.uint64(ux1 - ux0 + 1)
     three = np.uint64(3)
     for i in range(y0, y1 + 1):
-        row = np.uint64((i - y0) * TILE_SIZE)       # tile pixel index of (i, x0)
-        out = np.uint64(i * width + x0)             # frame pixel index of (i, x0)
-        for c in range(n):
-            k = row + c
-            hit = vis[k] >= 0
-            o = three * (out + c)
-            out_color[o] = _to_byte(color[three * k]) if hit else bg0
-            out_color[o + 1] = _to_byte(color[three * k + 1]) if hit else bg1
-            out_color[o + 2] = _to_byte(color[three * k + 2]) if hit else bg2
+        if i < uy0 or i > uy1:
+            _background_span(i, x0, x1, targets, wants)
+            continue
+        _background_span(i, x0, ux0 - 1, targets, wants)
+        _background_span(i, ux1 + 1, x1, targets, wants)
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))  # tile pixel index of (i, ux0)
+        out = np.uint64(i * width + ux0)                     # frame pixel index of (i, ux0)
+        for q in range(three * n):
+            out_color[three * out + q] = _to_byte(color[three * row + q])
         if wants.depth:
             for c in range(n):
-                k = row + c
-                out_depth[out + c] = depth[k] if vis[k] >= 0 else np.float32(0.0)
+                out_depth[out + c] = depth[row + c]
         if wants.normal:
-            for c in range(n):
-                k = row + c
-                hit = vis[k] >= 0
-                o = three * (out + c)
-                out_normal[o] = normal[three * k] if hit else np.float32(0.0)
-                out_normal[o + 1] = normal[three * k + 1] if hit else np.float32(0.0)
-                out_normal[o + 2] = normal[three * k + 2] if hit else np.float32(0.0)
+            for q in range(three * n):
+                out_normal[three * out + q] = normal[three * row + q]
         if wants.object_id:
             for c in range(n):
-                k = row + c
-                out_object[out + c] = ids[k] if vis[k] >= 0 else np.int32(-1)
+                out_object[out + c] = ids[row + c]
         if wants.face_id:
             for c in range(n):
-                k = row + c
-                out_face[out + c] = ids[_TP + k] if vis[k] >= 0 else np.int32(-1)
+                out_face[out + c] = ids[_TP + row + c]
 
 
-@kernel
+@inline_kernel
+def _background_span(i, j0, j1, targets, wants):
+    """Background for pixels j0..j1 of row i (nothing if j1 < j0)."""
+    if j1 < j0:
+        return
+    out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
+    out_object, out_face = targets.object_id, targets.face_id
+    bg0, bg1, bg2 = targets.background[0], targets.background[1], targets.background[2]
+    out = np.uint64(i * targets.width + j0)
+    n = np.uint64(j1 - j0 + 1)
+    three = np.uint64(3)
+    for c in range(n):
+        o = three * (out + c)
+        out_color[o], out_color[o + 1], out_color[o + 2] = bg0, bg1, bg2
+    if wants.depth:
+        for c in range(n):
+            out_depth[out + c] = 0.0
+    if wants.normal:
+        for c in range(three * n):
+            out_normal[three * out + c] = 0.0
+    if wants.object_id:
+        for c in range(n):
+            out_object[out + c] = -1
+    if wants.face_id:
+        for c in range(n):
+            out_face[out + c] = -1
+
+
+@inline_kernel
 def write_background(tile, tiles_x, targets, wants):
     """Write tile ``tile`` as background (a tile no piece touches)."""
-    height, width = targets.color.shape[0], targets.color.shape[1]
-    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
-    out_color, out_depth = targets.color.reshape(-1), targets.depth.reshape(-1)
-    out_normal = targets.normal.reshape(-1)
-    out_object, out_face = targets.object_id.reshape(-1), targets.face_id.reshape(-1)
-    bg0, bg1, bg2 = targets.background[0], targets.background[1], targets.background[2]
-    n = np.uint64(x1 - x0 + 1)
-    three = np.uint64(3)
+    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, targets.width, targets.height)
     for i in range(y0, y1 + 1):
-        out = np.uint64(i * width + x0)
-        for c in range(n):
-            o = three * (out + c)
-            out_color[o], out_color[o + 1], out_color[o + 2] = bg0, bg1, bg2
-        if wants.depth:
-            for c in range(n):
-                out_depth[out + c] = 0.0
-        if wants.normal:
-            for c in range(three * n):
-                out_normal[three * out + c] = 0.0
-        if wants.object_id:
-            for c in range(n):
-                out_object[out + c] = -1
-        if wants.face_id:
-            for c in range(n):
-                out_face[out + c] = -1
+        _background_span(i, x0, x1, targets, wants)

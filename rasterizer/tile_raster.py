@@ -66,12 +66,11 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
     r2 = a2 * (sx - X0) + b2 * (sy - Y0)
     step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
     step_y0, step_y1, step_y2 = b0 * SUBPIXEL, b1 * SUBPIXEL, b2 * SUBPIXEL
-    samples = np.uint64(offsets.shape[0])
-    for i in range(ci0, ci1 + 1):
-        e0, e1, e2 = r0, r1, r2
-        row = np.uint64((i - y0) * TILE_SIZE - x0)
-        for j in range(cj0, cj1 + 1):
-            if samples == 1:            # the pixel centre: the tight loop of the 1x case
+    if offsets.shape[0] == 1:       # the pixel centre: the tight loop of the 1x case
+        for i in range(ci0, ci1 + 1):
+            e0, e1, e2 = r0, r1, r2
+            row = np.uint64((i - y0) * TILE_SIZE - x0)
+            for j in range(cj0, cj1 + 1):
                 if ((e0 + bias0) | (e1 + bias1) | (e2 + bias2)) >= 0:
                     z = (np.float64(e0) * z0 + np.float64(e1) * z1
                          + np.float64(e2) * z2) * inv_area
@@ -79,20 +78,31 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
                     if z < zbuf[k]:
                         zbuf[k] = z
                         vis[k] = slot
-            else:
-                for s in range(samples):
-                    # The edge functions at the sample: the centre's plus the offset's share.
-                    dx, dy = offsets[s, 0], offsets[s, 1]
-                    s0 = e0 + a0 * dx + b0 * dy
-                    s1 = e1 + a1 * dx + b1 * dy
-                    s2 = e2 + a2 * dx + b2 * dy
-                    if ((s0 + bias0) | (s1 + bias1) | (s2 + bias2)) >= 0:
-                        z = (np.float64(s0) * z0 + np.float64(s1) * z1
-                             + np.float64(s2) * z2) * inv_area
-                        k = (row + np.uint64(j)) * samples + s
-                        if z < zbuf[k]:
-                            zbuf[k] = z
-                            vis[k] = slot
+                e0 += step_x0
+                e1 += step_x1
+                e2 += step_x2
+            r0 += step_y0
+            r1 += step_y1
+            r2 += step_y2
+        return
+    samples = np.uint64(offsets.shape[0])
+    for i in range(ci0, ci1 + 1):
+        e0, e1, e2 = r0, r1, r2
+        row = np.uint64((i - y0) * TILE_SIZE - x0)
+        for j in range(cj0, cj1 + 1):
+            for s in range(samples):
+                # The edge functions at the sample: the centre's plus the offset's share.
+                dx, dy = offsets[s, 0], offsets[s, 1]
+                s0 = e0 + a0 * dx + b0 * dy
+                s1 = e1 + a1 * dx + b1 * dy
+                s2 = e2 + a2 * dx + b2 * dy
+                if ((s0 + bias0) | (s1 + bias1) | (s2 + bias2)) >= 0:
+                    z = (np.float64(s0) * z0 + np.float64(s1) * z1
+                         + np.float64(s2) * z2) * inv_area
+                    k = (row + np.uint64(j)) * samples + s
+                    if z < zbuf[k]:
+                        zbuf[k] = z
+                        vis[k] = slot
             e0 += step_x0
             e1 += step_x1
             e2 += step_x2
@@ -101,9 +111,10 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
         r2 += step_y2
 
 
-@kernel
+@inline_kernel
 def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
-    """Raster pass of one tile: clear its buffers, then depth-test every piece of its bin.
+    """Raster pass of one tile: clear its buffers where its pieces' bounding boxes reach,
+    then depth-test every piece of its bin.
 
     Parameters
     ----------
@@ -116,16 +127,36 @@ def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
         Sample offsets from the pixel centre in 1/256 pixel
         (``rasterizer.conventions.sample_offsets``); S = 1 with (0, 0) is the centre.
     zbuf : (TILE_PIXELS * S,) float64
-        Out: nearest z/w per sample (inf where nothing).
+        Out: nearest z/w per sample (inf where nothing), inside the used rectangle.
     vis : (TILE_PIXELS * S,) int32
-        Out: bin slot of the piece owning each sample (-1 where nothing).
+        Out: bin slot of the piece owning each sample (-1 where nothing), inside the
+        used rectangle.
+
+    Returns
+    -------
+    ux0, uy0, ux1, uy1 : int
+        The used rectangle: the union of the pieces' bounding boxes within the tile
+        (inclusive pixel bounds; empty, ux0 > ux1, when none reaches it). Outside it the
+        tile is background and the buffers are not touched.
     """
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
-    n = np.uint64(TILE_PIXELS * offsets.shape[0])
-    for k in range(n):
-        zbuf[k] = np.inf
-        vis[k] = -1
     start = bins.tile_start[tile]
-    for slot in range(bins.tile_start[tile + 1] - start):
+    n = bins.tile_start[tile + 1] - start
+    bbox = pieces.bbox
+    ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
+    for slot in range(n):
+        t = np.uint64(bins.bins[np.uint64(start + slot)])
+        ux0 = min(ux0, max(bbox[t, 0], x0))
+        ux1 = max(ux1, min(bbox[t, 1], x1))
+        uy0 = min(uy0, max(bbox[t, 2], y0))
+        uy1 = max(uy1, min(bbox[t, 3], y1))
+    samples = np.uint64(offsets.shape[0])
+    for i in range(uy0, uy1 + 1):
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0)) * samples
+        for k in range(np.uint64(ux1 - ux0 + 1) * samples):
+            zbuf[row + k] = np.inf
+            vis[row + k] = -1
+    for slot in range(n):
         t = np.uint64(bins.bins[np.uint64(start + slot)])
         _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis)
+    return ux0, uy0, ux1, uy1

@@ -2,11 +2,11 @@
 through the batched shading of ``shading.batch``; colours, normals, depth and ids stay in
 tile scratch (float, unclamped) for the write-out pass.
 
-1. Fragments: a counting sort of the tile's covered pixels by bin slot. Slots follow
-   submission order (object, then face), so each object's fragments end up together.
+1. Fragments: the tile's covered pixels in scan order, with their bin slots.
 2. Batches: up to ``BATCH`` consecutive fragments of one object. Within a batch, each run
-   of fragments of one piece gets its perspective-correct barycentrics (and depth), then
-   the per-run shading functions with that piece's face data loaded once.
+   of fragments of one piece gets its perspective-correct barycentrics (and depth) where
+   anything reads them, then the per-run shading functions with that piece's face data
+   loaded once.
 3. Per batch: Phong illumination (or unlit), then ``T*A + S`` into tile scratch.
 
 Which functions run is decided per object by its codes; which exist at all is decided at
@@ -41,24 +41,20 @@ _TP = np.uint64(TILE_PIXELS)
 
 
 @inline_kernel
-def _sort_fragments(vis, n_slots, frag):
-    """Covered pixels of the tile sorted by slot (stable: scan order within a slot):
-    pixel indices into ``frag[0:n]``, their slots into ``frag[TP:TP + n]``. Returns n."""
-    counts = np.zeros(n_slots + 1, np.int32)
-    for k in range(_TP):
-        s = vis[k]
-        if s >= 0:
-            counts[np.uint64(s + 1)] += 1
-    for s in range(n_slots):
-        counts[np.uint64(s + 1)] += counts[np.uint64(s)]
-    n = counts[np.uint64(n_slots)]
-    for k in range(_TP):
-        s = vis[k]
-        if s >= 0:
-            at = np.uint64(counts[np.uint64(s)])
-            frag[at] = k
-            frag[_TP + at] = s
-            counts[np.uint64(s)] += 1
+def _gather_fragments(vis, used, x0, y0, frag):
+    """The covered pixels of the used rectangle in scan order: tile pixel indices into
+    ``frag[0:n]``, their bin slots into ``frag[TP:TP + n]``. Branch-free (every pixel is
+    written, the count advances only for covered ones). Returns n."""
+    ux0, uy0, ux1, uy1 = used
+    n = np.uint64(0)
+    for i in range(uy0, uy1 + 1):
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
+        for c in range(np.uint64(ux1 - ux0 + 1)):
+            k = row + c
+            s = vis[k]
+            frag[n] = k
+            frag[_TP + n] = s
+            n += np.uint64(s >= 0)
     return n
 
 
@@ -113,12 +109,14 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
 
 
 @inline_kernel
-def _shade_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, colors, wants):
+def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
     flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
     modes = shading.modes
     mode = modes[o, MODE_SHADING]
     need_surface = mode == PHONG or (wants.normal and mode != FLAT)
+    # Flat and unlit colours without T do not depend on where in the face a pixel is.
+    need_bary = need_surface or has_t or wants.depth or mode == GOURAUD
     w = tv.batch
     r = i0
     while r < i1:
@@ -129,7 +127,8 @@ def _shade_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, colors, w
         t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
         f = np.uint64(pieces.face[t])
         first, m = r - i0, e - r
-        _barycentrics(t, pieces, tv, r, e, first, wants.depth)
+        if need_bary:
+            _barycentrics(t, pieces, tv, r, e, first, wants.depth)
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
@@ -141,20 +140,66 @@ def _shade_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, colors, w
         if prelit is not None:
             if mode == FLAT:
                 flat_run(f, first, m, prelit.face_a, prelit.face_s, w)
-                for k in range(np.uint64(first), np.uint64(first + m)):
-                    w[NX + k] = prelit.face_n[f, 0]
-                    w[NY + k] = prelit.face_n[f, 1]
-                    w[NZ + k] = prelit.face_n[f, 2]
+                if wants.normal:
+                    for k in range(np.uint64(first), np.uint64(first + m)):
+                        w[NX + k] = prelit.face_n[f, 0]
+                        w[NY + k] = prelit.face_n[f, 1]
+                        w[NZ + k] = prelit.face_n[f, 2]
             elif mode == GOURAUD:
                 gouraud_run(f, first, m, surface.faces, prelit.vert_a, prelit.vert_s, w)
         if need_surface:
             interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
                                 modes[o, MODE_TWO_SIDED], shading.eye, w)
-        local = surface.face_local[f]
+        _store_ids(r, e, o, surface.face_local[f], tv, wants)
+        r = e
+
+
+@inline_kernel
+def _store_ids(r0, r1, o, local, tv, wants):
+    """Object and face ids of fragments r0 .. r1-1, if wanted."""
+    if wants.object_id:
+        for idx in range(np.uint64(r0), np.uint64(r1)):
+            tv.ids[np.uint64(tv.frag[idx])] = o
+    if wants.face_id:
+        for idx in range(np.uint64(r0), np.uint64(r1)):
+            tv.ids[_TP + np.uint64(tv.frag[idx])] = local
+
+
+@inline_kernel
+def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants):
+    """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
+    per piece, computed once per run and stored straight into the tile scratch. The
+    values are those of the general path (A + S of the face, or kd)."""
+    mode = shading.modes[o, MODE_SHADING]
+    materials = shading.materials
+    three = np.uint64(3)
+    r = i0
+    while r < i1:
+        slot = tv.frag[_TP + np.uint64(r)]
+        e = r + 1
+        while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
+        f = np.uint64(pieces.face[t])
+        if wants.depth:
+            _barycentrics(t, pieces, tv, r, e, 0, True)
+        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
+        nx = ny = nz = 0.0
+        if prelit is not None:
+            if mode == FLAT:
+                cr = np.float64(prelit.face_a[f, 0]) + np.float64(prelit.face_s[f, 0])
+                cg = np.float64(prelit.face_a[f, 1]) + np.float64(prelit.face_s[f, 1])
+                cb = np.float64(prelit.face_a[f, 2]) + np.float64(prelit.face_s[f, 2])
+                nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
+        r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
         for idx in range(np.uint64(r), np.uint64(e)):
-            k = np.uint64(tv.frag[idx])
-            tv.ids[k] = o
-            tv.ids[_TP + k] = local
+            p = three * np.uint64(tv.frag[idx])
+            tv.color[p], tv.color[p + 1], tv.color[p + 2] = r32, g32, b32
+        if wants.normal and mode == FLAT:
+            for idx in range(np.uint64(r), np.uint64(e)):
+                p = three * np.uint64(tv.frag[idx])
+                tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
+        _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
 
 
@@ -186,14 +231,16 @@ def _object_of(i, tv, bins, pieces, surface):
     return surface.face_object[np.uint64(pieces.face[t])]
 
 
-@kernel
-def shade_tile(tile, tiles_x, bins, pieces, surface, shading, prelit, colors, wants, scratch,
-               tid):
+@inline_kernel
+def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
+               scratch, tid):
     """Shade pass of one tile, after ``tile_raster.raster_tile`` filled ``scratch.vis``.
 
     Parameters
     ----------
     tile, tiles_x : int
+    used : (ux0, uy0, ux1, uy1)
+        The used rectangle from ``tile_raster.raster_tile``.
     bins, pieces, surface, shading : rasterizer.bundles
     prelit, colors : rasterizer.bundles or None
         None when no object of the scene needs them (their code is compiled out).
@@ -208,24 +255,39 @@ def shade_tile(tile, tiles_x, bins, pieces, surface, shading, prelit, colors, wa
     tv = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
                    scratch.frag[tid], scratch.batch[tid], scratch.color[tid],
                    scratch.normal[tid], scratch.depth[tid], scratch.ids[tid])
-    n_frag = _sort_fragments(scratch.vis[tid], bins.tile_start[tile + 1] - start, tv.frag)
-    i = 0
+    n_frag = _gather_fragments(scratch.vis[tid], used, tv.x0, tv.y0, tv.frag)
+    i = np.uint64(0)
     while i < n_frag:
+        slot = tv.frag[_TP + i]
         o = _object_of(i, tv, bins, pieces, surface)
-        j = i + 1
-        while j < n_frag and j - i < BATCH and _object_of(j, tv, bins, pieces, surface) == o:
-            j += 1
+        j = i + np.uint64(1)
+        while j < n_frag and j - i < BATCH:
+            s = tv.frag[_TP + j]
+            if s != slot:                   # a new piece: same object?
+                if _object_of(j, tv, bins, pieces, surface) != o:
+                    break
+                slot = s
+            j += np.uint64(1)
+        n = np.int64(j - i)
         has_t = False
         if colors is not None:
             has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_width[o] > 0
-        if has_t:
-            reset_t(j - i, tv.batch)
-        _shade_runs(i, j, o, tv, bins, pieces, surface, shading, prelit, colors, wants)
         mode = shading.modes[o, MODE_SHADING]
+        # Unlit, or flat with its normals out of the way: the constant-colour runs.
+        constant = not has_t and (mode == FLAT or (mode == UNLIT and not wants.normal))
+        if constant:
+            _constant_runs(np.int64(i), np.int64(j), o, tv, bins, pieces, surface, shading,
+                           prelit, wants)
+            i = j
+            continue
+        if has_t:
+            reset_t(n, tv.batch)
+        _shade_runs(np.int64(i), np.int64(j), o, has_t, tv, bins, pieces, surface, shading,
+                    prelit, colors, wants)
         if mode == PHONG:
-            illuminate_batch(j - i, o, shading.lights, shading.ambient, shading.materials,
+            illuminate_batch(n, o, shading.lights, shading.ambient, shading.materials,
                              shading.modes[o, MODE_ILLUMINATION], tv.batch)
         elif mode == UNLIT:
-            unlit_batch(j - i, o, shading.materials, tv.batch)
-        _store(i, j - i, tv, has_t, wants.normal)
+            unlit_batch(n, o, shading.materials, tv.batch)
+        _store(np.int64(i), n, tv, has_t, wants.normal)
         i = j

@@ -6,17 +6,18 @@ wildly). The only place that knows the order of stage 5's passes:
     write-out  rasterizer.tile_output   bytes and buffers, only those asked for
 
 ``render_tiles`` runs all three; ``depth_tiles`` only the raster pass (a depth-only render,
-for shadow maps). Each pass is one out-of-line call per tile, so the parallel loop stays
-small; every variant (which optional bundles are None) compiles to its own cached code.
+for shadow maps). Tiles are cut into chunks of consecutive tiles, handed to threads one
+chunk at a time; every variant (which optional bundles are None) compiles to its own
+cached code.
 """
 import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from rasterizer.tile_output import write_background, write_tile
+from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
-from shading._jit import parallel_kernel
+from shading._jit import kernel, parallel_kernel
 
 __all__ = ["render_tiles", "depth_tiles"]
 
@@ -26,7 +27,7 @@ _CENTRE = np.zeros((1, 2), np.int64)
 
 @parallel_kernel
 def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                 tiles_x):
+                 tiles_x, chunks):
     """Rasterize, shade and write out every tile, at one sample per pixel (the centre).
 
     Parameters
@@ -38,23 +39,33 @@ def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
     wants : rasterizer.bundles.Wants
     scratch : rasterizer.bundles.Scratch
         One row per thread, at one sample per pixel.
-    tiles_x : int
-        Tiles per row.
+    tiles_x, chunks : int
+        Tiles per row; work items (consecutive runs of tiles, in row-major order).
     """
-    width, height = targets.color.shape[1], targets.color.shape[0]
-    for index in numba.prange(bins.tile_start.shape[0] - 1):
-        # One index type: Numba types a prange index int64 in the loop and uint64 in the
-        # parallel body, which would compile every pass twice.
-        tile = np.int64(index)
+    for index in numba.prange(chunks):
+        _render_chunk(np.int64(index), chunks, bins, pieces, surface, shading, prelit, colors,
+                      targets, wants, scratch, tiles_x, numba.get_thread_id())
+
+
+@kernel
+def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors, targets,
+                  wants, scratch, tiles_x, tid):
+    """The tiles of one chunk: a run of consecutive tiles (neighbours share pieces, which
+    stay in cache). Chunks are handed to threads one at a time, so threads stay busy.
+    One call per chunk, the passes inlined: an out-of-line call per tile would pay a
+    reference-count update per array of every bundle, on counters both threads share."""
+    width, height = targets.width, targets.height
+    n_tiles = bins.tile_start.shape[0] - 1
+    for tile in range(chunk * n_tiles // chunks, (chunk + 1) * n_tiles // chunks):
         if bins.tile_start[tile + 1] == bins.tile_start[tile]:
             write_background(tile, tiles_x, targets, wants)
             continue
-        tid = numba.get_thread_id()
-        raster_tile(tile, bins, pieces, tiles_x, width, height, _CENTRE, scratch.zbuf[tid],
-                    scratch.vis[tid])
-        shade_tile(tile, tiles_x, bins, pieces, surface, shading, prelit, colors, wants,
+        used = raster_tile(tile, bins, pieces, tiles_x, width, height, _CENTRE,
+                           scratch.zbuf[tid], scratch.vis[tid])
+        clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
+        shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
                    scratch, tid)
-        write_tile(tile, tiles_x, targets, wants, scratch.vis[tid], scratch, tid)
+        write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
 @parallel_kernel
@@ -78,11 +89,12 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
         tile = np.int64(index)
         tid = numba.get_thread_id()
         zbuf = scratch.zbuf[tid]
-        raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf,
-                    scratch.vis[tid])
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
+                                         zbuf, scratch.vis[tid])
         x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
         for i in range(y0, y1 + 1):
             for j in range(x0, x1 + 1):
+                inside = ux0 <= j <= ux1 and uy0 <= i <= uy1
                 k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
                 for s in range(samples):
-                    out_z[i, j, s] = zbuf[k + s]
+                    out_z[i, j, s] = zbuf[k + s] if inside else np.inf

@@ -1,5 +1,7 @@
 """Writing frames to files, atomically: every file is written to a temporary name in its
-target folder and renamed into place, so an interrupted run never leaves a truncated file.
+target folder and renamed into place, so an interrupted run never leaves a truncated file
+(symlinks are written through, special files and hard-linked files in place: see
+:func:`atomic_file`).
 
 File naming for ``write_frame(frame, "out/name.png", outputs)``:
 
@@ -18,12 +20,13 @@ File naming for ``write_frame(frame, "out/name.png", outputs)``:
 import contextlib
 import os
 import signal
+import stat
 import tempfile
 import threading
 
 import numpy as np
 
-__all__ = ["write_frame", "write_gif", "atomic_file", "atomic_write"]
+__all__ = ["write_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write"]
 
 _COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
@@ -44,22 +47,66 @@ def _signals_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+def _umask():
+    """The process's umask (read without changing it where Linux allows)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    with _UMASK_LOCK:                   # elsewhere: set and restore it, under a lock
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+_UMASK_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def atomic_file(path):
-    """A binary file handle that becomes ``path`` only when the block completes: it is a
-    temporary file in the same folder, renamed into place (or deleted on any exception,
-    KeyboardInterrupt included, however many signals arrive). An uncatchable kill can
-    leave a hidden ``.tmp-*`` file, never a truncated ``path``."""
-    path = os.fspath(path)
+    """A binary file handle whose content becomes ``path`` when the block completes.
+
+    A regular file (new, or existing with one name) is written to a temporary file in the
+    same folder and renamed into place, so it is never seen half-written: on any exception,
+    KeyboardInterrupt included, however many signals arrive, the temporary file is deleted
+    (an uncatchable kill can leave a hidden ``.tmp-*`` file, never a truncated ``path``).
+    The result has the mode ``open(path, "w")`` would give: an existing file keeps its
+    mode, a new one gets 0666 less the umask. A symlink is written through to its target
+    (the link stays). What a rename would destroy is written in place instead: a device,
+    FIFO or socket, and a file with several hard links (every name sees the new content;
+    this one case cannot be atomic).
+    """
+    path = os.path.realpath(os.fspath(path)) if os.path.islink(path) else os.fspath(path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path}: is a directory, not a file name")
+    try:
+        st = os.stat(path)
+    except (FileNotFoundError, NotADirectoryError):     # new (or its folder cannot exist)
+        st = None
+    if st is not None and (not stat.S_ISREG(st.st_mode) or st.st_nlink > 1):
+        with open(path, "wb") as fh:
+            yield fh
+        return
     folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise type(exc)(exc.errno, f"{path}: cannot create its folder: {exc.strerror}") from None
+    mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~_umask()
     tmp = None
     try:
         with _signals_deferred():       # a signal lands after ``tmp`` is known, or before
-            fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1],
-                                       dir=folder)
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1],
+                                           dir=folder)
+            except OSError as exc:
+                raise type(exc)(exc.errno, f"{path}: cannot write: {exc.strerror}") from None
         with os.fdopen(fd, "wb") as fh:
             yield fh
+            os.fchmod(fh.fileno(), mode)
         os.replace(tmp, path)
     except BaseException:
         if tmp is not None:
@@ -80,10 +127,20 @@ def _png(image):
     return iio.imwrite("<bytes>", image, extension=".png")
 
 
+def frame_paths(path, outputs=("color",)):
+    """The files :func:`write_frame` writes for ``path`` and ``outputs``, in order."""
+    path = os.fspath(path)
+    stem, ext = os.path.splitext(path)
+    if ext.lower() in (".npz", ".gif"):
+        return [path]
+    return [path] + [f"{stem}_{name}.{e}" for name in ("depth", "normal", "object_id", "face_id")
+                     if name in outputs for e in ("png", "npy")]
+
+
 def write_frame(frame, path, outputs=("color",)):
     """Write the requested buffers of a Frame (see the module docstring for names).
 
-    Returns the list of paths written.
+    Returns the list of paths written (``frame_paths(path, outputs)``).
     """
     import imageio.v3 as iio
     path = os.fspath(path)

@@ -182,3 +182,34 @@ def test_a_burst_of_signals_still_exits_130_cleanly(scenes, delay):
     assert proc.returncode == 130, err
     assert "Traceback" not in err.decode()
     assert sorted(p.name for p in out.iterdir()) == []
+
+
+def test_two_scenes_writing_one_file_are_refused_before_rendering(tmp_path, capsys,
+                                                                   monkeypatch):
+    # a/scene.toml and b/scene.toml both default to scene.png: with --out-dir they would
+    # write one file; two scenes naming the same render.output likewise.
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / "scene.toml").write_text(GOOD)
+    out = tmp_path / "o"
+    code = main(["render", str(tmp_path / "a" / "scene.toml"), str(tmp_path / "b" / "scene.toml"),
+                 "--out-dir", str(out), "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'b' / 'scene.toml'} and {tmp_path / 'a' / 'scene.toml'} would both " \
+           f"write {out / 'scene.png'}" in err
+    assert not out.exists()                              # nothing rendered, nothing written
+    monkeypatch.chdir(tmp_path / "a")       # relative outputs land beside the scene files
+    same = GOOD.replace("height = 32", 'height = 32\noutput = "shared.png"')
+    (tmp_path / "a" / "one.toml").write_text(same)
+    (tmp_path / "a" / "two.toml").write_text(same)
+    assert main(["render", str(tmp_path / "a" / "one.toml"), str(tmp_path / "a" / "two.toml"),
+                 "--quiet"]) == 2
+    assert "would both write" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "shared.png").exists()
+    # different outputs in one folder are fine
+    (tmp_path / "a" / "two.toml").write_text(GOOD.replace(
+        "height = 32", 'height = 32\noutput = "other.png"'))
+    assert main(["render", str(tmp_path / "a" / "one.toml"), str(tmp_path / "a" / "two.toml"),
+                 "--quiet"]) == 0
+    assert (tmp_path / "a" / "shared.png").exists() and (tmp_path / "a" / "other.png").exists()

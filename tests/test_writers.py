@@ -1,5 +1,9 @@
 """Output files: naming, encodings of each buffer, atomic replacement."""
 
+import os
+import stat
+import threading
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
@@ -65,3 +69,66 @@ def test_failed_write_leaves_nothing_and_keeps_an_existing_file(tmp_path):
             raise RuntimeError("disk on fire")
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["x.bin"]
+
+
+# ----------------------------------------------------------------------------- real files
+
+def test_a_symlink_is_written_through_and_kept(tmp_path, frame):
+    target = tmp_path / "real.png"
+    target.write_bytes(b"old")
+    link = tmp_path / "link.png"
+    link.symlink_to(target)
+    frame.save(link)
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    np.testing.assert_array_equal(iio.imread(target), frame.color)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.png", "real.png"]
+
+
+def test_a_hard_linked_file_is_updated_under_every_name(tmp_path, frame):
+    first = tmp_path / "a.png"
+    first.write_bytes(b"old")
+    second = tmp_path / "b.png"
+    os.link(first, second)
+    frame.save(first)
+    assert os.stat(first).st_nlink == 2 and os.path.samefile(first, second)
+    np.testing.assert_array_equal(iio.imread(second), frame.color)
+
+
+def test_a_fifo_is_written_into_not_replaced(tmp_path, frame):
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    frame.save(fifo)
+    reader.join(timeout=30)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    np.testing.assert_array_equal(iio.imread(got[0], extension=".png"), frame.color)
+
+
+def test_new_files_get_the_umask_mode_and_existing_ones_keep_theirs(tmp_path, frame):
+    old = os.umask(0o027)
+    try:
+        frame.save(tmp_path / "new.png")
+        write_frame(frame, tmp_path / "n.png", ("color", "depth"))
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "new.png").st_mode) == 0o640
+    assert stat.S_IMODE(os.stat(tmp_path / "n_depth.npy").st_mode) == 0o640
+    kept = tmp_path / "kept.png"
+    kept.write_bytes(b"old")
+    os.chmod(kept, 0o664)
+    frame.save(kept)
+    assert stat.S_IMODE(os.stat(kept).st_mode) == 0o664
+
+
+def test_bad_targets_are_named(tmp_path, frame):
+    with pytest.raises(ValueError, match=r"x\.xyz: cannot write an image with extension '\.xyz'"):
+        frame.save(tmp_path / "x.xyz")
+    (tmp_path / "dir").mkdir()
+    with pytest.raises(IsADirectoryError, match="dir: is a directory"):
+        frame.save(tmp_path / "dir")
+    blocker = tmp_path / "file.png"
+    blocker.write_bytes(b"")
+    with pytest.raises(OSError, match=r"file\.png/f\.png: cannot create its folder"):
+        frame.save(blocker / "f.png")               # its "folder" is a regular file
