@@ -3,7 +3,8 @@
 - ``TextureVisuals`` (UV + image) -> a textured Material; ``ColorVisuals`` -> vertex or
   face colours (see ``Mesh.from_trimesh``).
 - ``SimpleMaterial`` (OBJ/MTL): diffuse -> kd, ambient -> ka, specular -> ks,
-  glossiness -> shininess, image -> texture.
+  glossiness -> shininess, image -> texture. An exponent below 1 (``Ns 0``, which MeshLab
+  writes for "no highlight") means no specular term, as pyrender and Blender show it.
 - ``PBRMaterial`` (glTF): baseColorFactor -> kd, baseColorTexture -> texture,
   doubleSided -> two_sided.
 - ``trimesh.Scene``: one Object per instance in its graph, with the graph's transform, and
@@ -23,7 +24,7 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from rasterizer.scene import Mesh, Object
-from shading.materials import Material
+from shading.materials import MAX_SHININESS, Material
 from shading.textures import Texture
 
 __all__ = ["load_trimesh", "object_from_trimesh", "objects_from_trimesh_scene",
@@ -106,8 +107,13 @@ def material_from_trimesh(visual, name="mesh"):
         if given(mat.specular):
             result["specular"] = _rgb(mat.specular)
             gloss = getattr(mat, "glossiness", None)
-            if gloss is not None and np.isfinite(gloss) and gloss >= 0:
-                result["shininess"] = float(gloss)
+            if gloss is not None and np.isfinite(gloss) and gloss >= 1:
+                result["shininess"] = min(float(gloss), MAX_SHININESS)
+            elif gloss is not None and np.isfinite(gloss) and 0 <= gloss < 1:
+                # MeshLab and many exporters write Ns 0 for "no highlight"; pyrender (via
+                # trimesh's roughness 1) and Blender show none. alpha = 0 would make the
+                # specular term ks on every lit pixel: drop it instead.
+                result["specular"] = 0.0
     if image is not None:
         if not has_uv:
             warnings.warn(f"{name}: has a texture image but no UV coordinates; "

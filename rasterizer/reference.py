@@ -28,6 +28,7 @@ import numpy as np
 from rasterizer.limits import as_image_size
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import guard_factors
+from rasterizer.pack import check_mesh
 from rasterizer.frame import OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
 from shading.lights import PointLight
@@ -307,6 +308,8 @@ def render(scene, width, height, outputs=OUTPUTS):
         raise TypeError(f"scene: must be a Scene, got {type(scene).__name__}")
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
+    for k, obj in enumerate(scene.objects):      # arrays may have changed since validation
+        check_mesh(obj.mesh, f"scene.objects[{k}].mesh")
     view_proj = scene.camera.view_projection(width, height)
     buf = _Buffers(width, height)
     for obj_index, obj in enumerate(scene.objects):

@@ -14,7 +14,12 @@ from rasterizer.camera import Camera
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 
-__all__ = ["Mesh", "Object", "Scene", "default_scene", "bounding_sphere", "world_vertices"]
+__all__ = ["Mesh", "Object", "Scene", "default_scene", "bounding_sphere", "world_vertices",
+           "MAX_UV"]
+
+#: Largest |u| or |v| accepted: u * texture width must stay exact in float32 and far from
+#: the int64 limit of the texel index.
+MAX_UV = 1e6
 
 
 def _colors(value, name, count):
@@ -82,6 +87,9 @@ class Mesh:
             np.divide(n, length, out=np.zeros_like(n), where=length > 0), dtype=np.float32)
         self.uv = None if uv is None else np.ascontiguousarray(
             as_finite_array(uv, "Mesh.uv", (len(v), 2)), dtype=np.float32)
+        if self.uv is not None and self.uv.size and np.abs(self.uv).max() > MAX_UV:
+            raise ValueError(f"Mesh.uv: coordinates must be within +-{MAX_UV:g} (texture "
+                             f"repeats), got {np.abs(self.uv).max():g}")
         self.vertex_colors = (None if vertex_colors is None
                               else _colors(vertex_colors, "Mesh.vertex_colors", len(v)))
         self.face_colors = (None if face_colors is None

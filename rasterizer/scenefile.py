@@ -75,7 +75,7 @@ PRIMITIVES = {
 MATERIAL = {
     "diffuse": F("rgb", 0.8, "kd, per channel"),
     "specular": F("rgb", 0.0, "ks, per channel"),
-    "shininess": F("number", 32.0, "Phong exponent alpha", minimum=0),
+    "shininess": F("number", 32.0, "Phong exponent alpha", minimum=0, maximum=100000),
     "ambient": F("rgb", None, "ka (default: diffuse)"),
     "texture": F("string", None, "image file multiplying kd and ka (needs UVs)"),
 }

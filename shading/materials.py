@@ -12,7 +12,7 @@ from shading.textures import Texture
 
 __all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES", "MODE_SHADING",
            "MODE_ILLUMINATION", "MODE_TWO_SIDED", "MODE_CULL", "MODE_COLORS", "MODE_WIDTH",
-           "VERTEX_COLORS", "FACE_COLORS"]
+           "VERTEX_COLORS", "FACE_COLORS", "MAX_SHININESS"]
 
 #: Shading mode name -> integer code used inside the kernels.
 SHADING_MODES = {"unlit": 0, "flat": 1, "gouraud": 2, "phong": 3}
@@ -20,6 +20,10 @@ SHADING_MODES = {"unlit": 0, "flat": 1, "gouraud": 2, "phong": 3}
 ILLUMINATION_MODELS = {"phong": 0, "blinn-phong": 1}
 #: Face culling name -> integer code.
 CULL_MODES = {"none": 0, "back": 1}
+
+#: Largest Phong exponent accepted: beyond it the highlight is narrower than any pixel, and
+#: the kernels raise whole exponents to their power by repeated squaring on an integer.
+MAX_SHININESS = 100000.0
 
 #: Columns of the per-object (O, MODE_WIDTH) int32 "modes" array the kernels read.
 MODE_SHADING, MODE_ILLUMINATION, MODE_TWO_SIDED, MODE_CULL, MODE_COLORS = range(5)
@@ -39,7 +43,7 @@ class Material:
     specular : float or (3,) array_like, default 0.0
         ``ks``, per RGB channel, each >= 0.
     shininess : float, default 32
-        Phong exponent ``alpha`` >= 0.
+        Phong exponent ``alpha``, 0 .. ``MAX_SHININESS``.
     ambient : float or (3,) array_like, optional
         ``ka``; defaults to ``diffuse``.
     texture : Texture, image array or path, optional
@@ -51,7 +55,8 @@ class Material:
     def __init__(self, diffuse=0.8, specular=0.0, shininess=32.0, ambient=None, texture=None):
         self.diffuse = as_rgb(diffuse, "Material.diffuse")
         self.specular = as_rgb(specular, "Material.specular")
-        self.shininess = as_scalar(shininess, "Material.shininess", minimum=0.0)
+        self.shininess = as_scalar(shininess, "Material.shininess", minimum=0.0,
+                                   maximum=MAX_SHININESS)
         self.ambient = (self.diffuse.copy() if ambient is None
                         else as_rgb(ambient, "Material.ambient"))
         if texture is not None and not isinstance(texture, Texture):

@@ -138,3 +138,42 @@ def test_missing_and_broken_mesh_files(tmp_path):
     bad.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 99\nend_header\n\x00")
     with pytest.raises(ValueError, match="bad.ply: "):
         rz.Mesh.load(bad)
+
+
+# ----------------------------------------------------------------------------- arrays changed after construction
+
+def test_arrays_changed_after_construction_are_checked_before_rendering():
+    # Mesh arrays are public and writable: an index out of range assigned later used to
+    # crash the process (SIGSEGV) or read garbage; every render checks what it reads.
+    import re
+    cam = rz.Camera.look_at((0, 0, 3))
+    mesh = rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]])
+    mesh.faces[0, 0] = 10 ** 6
+    for render in (rz.render, rz.reference.render):
+        with pytest.raises(ValueError, match=re.escape(
+                "scene.objects[0].mesh.faces: index 1000000 out of range for 3 vertices")):
+            render(rz.Scene(cam, objects=[rz.Object(mesh)]), 16, 16)
+    mesh = rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]])
+    mesh.normals = np.zeros((2, 3), np.float32)
+    with pytest.raises(ValueError, match=re.escape(
+            "scene.objects[0].mesh.normals: must be a float (3, 3) array, got float32 (2, 3)")):
+        rz.render(rz.Scene(cam, objects=[rz.Object(mesh)]), 16, 16)
+    mesh = rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]], uv=np.zeros((3, 2)))
+    mesh.uv = np.zeros((1, 2), np.float32)
+    with pytest.raises(ValueError, match=r"mesh\.uv: must be a float \(3, 2\) array"):
+        rz.render(rz.Scene(cam, objects=[rz.Object(mesh)]), 16, 16)
+    mesh.uv = np.zeros((3, 2), np.float32)
+    mesh.faces = np.array([[0.0, 1.0, 2.0]])
+    with pytest.raises(TypeError, match=r"mesh\.faces: must be an integer \(F, 3\) array"):
+        rz.render(rz.Scene(cam, objects=[rz.Object(mesh)]), 16, 16)
+
+
+def test_limits_that_keep_the_arithmetic_exact():
+    with pytest.raises(ValueError, match=r"Material\.shininess: must be <= 100000, got 9.22337e\+18"):
+        rz.Material(shininess=2.0 ** 63)
+    with pytest.raises(ValueError, match=r"Mesh\.uv: coordinates must be within \+-1e\+06"):
+        rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]], uv=[(0, 0), (1e300, 0), (0, 1)])
+
+
+def test_reference_is_exported():
+    assert rz.reference.render is not None and "reference" in rz.__all__

@@ -1,0 +1,55 @@
+"""trimesh conversions: MTL materials as exporters write them."""
+
+import numpy as np
+
+import rasterizer as rz
+
+OBJ = """mtllib label.mtl
+v -1 -1 0
+v 1 -1 0
+v 1 1 0
+v -1 1 0
+vt 0 0
+vt 1 0
+vt 1 1
+vt 0 1
+vn 0 0 1
+usemtl label
+f 1/1/1 2/2/1 3/3/1
+f 1/1/1 3/3/1 4/4/1
+"""
+
+
+def _label(tmp_path, ns):
+    import imageio.v3 as iio
+    image = np.zeros((8, 8, 3), np.uint8)
+    image[:4] = (200, 30, 30)                   # top half red, bottom half blue: asymmetric
+    image[4:] = (30, 30, 200)
+    iio.imwrite(tmp_path / "label.png", image)
+    (tmp_path / "label.mtl").write_text(
+        f"newmtl label\nKa 0 0 0\nKd 1 1 1\nKs 1 1 1\nNs {ns}\nmap_Kd label.png\n")
+    (tmp_path / "label.obj").write_text(OBJ)
+    return tmp_path / "label.obj"
+
+
+def test_ns_0_means_no_highlight_and_the_label_stays_visible(tmp_path):
+    # MeshLab writes Ks 1 1 1, Ns 0 for "no highlight" (pyrender's fuze.obj): with alpha 0
+    # the specular term would be ks on every lit pixel and the model a white blob.
+    path = _label(tmp_path, 0)
+    cam = rz.Camera.look_at((0, 0, 3), (0, 0, 0), fov_y_deg=40)
+    frame = rz.render(str(path), 64, 64, camera=cam, lights=[rz.PointLight((0, 0, 3), 1.0)],
+                      ambient=0.0)
+    top, bottom = frame.color[20, 32].astype(int), frame.color[44, 32].astype(int)
+    assert top[0] > 150 and top[2] < 60, top            # red, not saturated white
+    assert bottom[2] > 150 and bottom[0] < 60, bottom   # blue
+    covered = frame.object_id >= 0
+    assert covered.sum() > 2000
+    assert not np.any(np.all(frame.color[covered] == 255, axis=1))
+
+
+def test_a_real_exponent_is_kept(tmp_path):
+    from rasterizer.interop import load_trimesh, object_from_trimesh
+    obj = object_from_trimesh(load_trimesh(str(_label(tmp_path, 50))))
+    assert obj.material.shininess == 50 and obj.material.specular.tolist() == [1, 1, 1]
+    zero = object_from_trimesh(load_trimesh(str(_label(tmp_path, 0))))
+    assert zero.material.specular.tolist() == [0, 0, 0]
