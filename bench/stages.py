@@ -6,7 +6,7 @@ import numpy as np
 from rasterizer.limits import TILE_SIZE
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
-STAGES = ("vertex", "clip", "setup", "binning", "raster")
+STAGES = ("vertex", "clip", "setup", "binning", "raster", "shade", "write-out")
 
 
 def stage_times(scene, width, height, rounds=7):

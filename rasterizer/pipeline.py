@@ -88,9 +88,12 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
                   workspace=None):
     """Render an already packed scene from ``camera`` (see :func:`render`).
 
-    ``timings``, if a dict, receives the seconds spent in each stage, plus "pieces" (the
-    number of screen triangles after clipping and culling) and "tile_pieces" (pieces binned
-    to each tile, an array), for the benchmarks. ``workspace``, a
+    ``timings``, if a dict, receives the seconds spent in each stage ("vertex", "clip",
+    "setup", "binning", "tiles") and in stage 5's passes ("raster", "shade", "write-out":
+    the passes are fused per tile, so stage 5 then also runs twice more, stopping after
+    the raster and after the shade pass), plus "pieces" (the number of screen triangles
+    after clipping and culling) and "tile_pieces" (pieces binned to each tile, an array),
+    for the benchmarks. ``workspace``, a
     :class:`Workspace`, keeps the scratch buffers for the next call (the returned Frame's
     buffers are always new).
     """
@@ -157,11 +160,25 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
                      p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
     wants = Wants(want["depth"], want["normal"], want["object_id"], want["face_id"])
+    scratch = _scratch(ws, 1)
+    chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
     with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
-        n_tiles = len(bins.tile_start) - 1
-        render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
-                     _scratch(ws, 1), tiles_x, min(n_tiles, 16 * numba.get_num_threads()))
+        if timings is not None:         # the passes are fused per tile: time them by parts
+            for passes, name in ((1, "raster"), (2, "shade")):
+                start = time.perf_counter()
+                render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
+                             scratch, tiles_x, chunks, passes)
+                timings[f"_{name}"] = time.perf_counter() - start
+            clock.lap(None)
+        render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
+                     tiles_x, chunks)
     clock.lap("tiles")
+    if timings is not None:
+        raster, shade = timings.pop("_raster"), timings.pop("_shade")
+        total = timings["tiles"]
+        timings["raster"] = timings.get("raster", 0.0) + raster
+        timings["shade"] = timings.get("shade", 0.0) + max(shade - raster, 0.0)
+        timings["write-out"] = timings.get("write-out", 0.0) + max(total - shade, 0.0)
     return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]})
 
 
@@ -313,7 +330,9 @@ class _Clock:
         self.last = time.perf_counter()
 
     def lap(self, stage):
+        """Charge the time since the last lap to ``stage`` (None: to nothing)."""
         if self.timings is not None:
             now = time.perf_counter()
-            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
+            if stage is not None:
+                self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
             self.last = now

@@ -14,7 +14,7 @@ import numpy as np
 
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.tile_raster import tile_bounds
-from shading._jit import inline_kernel
+from shading._jit import inline_kernel, kernel
 
 __all__ = ["clear_tile", "write_tile", "write_background"]
 
@@ -28,7 +28,7 @@ def _to_byte(c):
     return np.uint8(np.int32(c * 255.0 + 0.5))    # non-negative: truncation is floor
 
 
-@inline_kernel
+@kernel
 def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     """Fill row ``tid`` of the scratch with an empty pixel's values over the used
     rectangle, for the buffers written out (colour always)."""
@@ -61,7 +61,7 @@ def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
                 ids[_TP + row + c] = -1
 
 
-@inline_kernel
+@kernel
 def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     """Tile ``tile`` of the wanted buffers: row ``tid`` of the scratch
     (``rasterizer.bundles.Scratch``) inside the used rectangle, background outside it."""
@@ -126,7 +126,7 @@ def _background_span(i, j0, j1, targets, wants):
             out_face[out + c] = -1
 
 
-@inline_kernel
+@kernel
 def write_background(tile, tiles_x, targets, wants):
     """Write tile ``tile`` as background (a tile no piece touches)."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, targets.width, targets.height)

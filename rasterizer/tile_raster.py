@@ -111,7 +111,7 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
         r2 += step_y2
 
 
-@inline_kernel
+@kernel
 def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
     """Raster pass of one tile: clear its buffers where its pieces' bounding boxes reach,
     then depth-test every piece of its bin.

@@ -108,7 +108,7 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
         at += np.uint64(1)
 
 
-@inline_kernel
+@kernel
 def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
     flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
@@ -165,7 +165,7 @@ def _store_ids(r0, r1, o, local, tv, wants):
             tv.ids[_TP + np.uint64(tv.frag[idx])] = local
 
 
-@inline_kernel
+@kernel
 def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants):
     """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
     per piece, computed once per run and stored straight into the tile scratch. The
@@ -231,7 +231,7 @@ def _object_of(i, tv, bins, pieces, surface):
     return surface.face_object[np.uint64(pieces.face[t])]
 
 
-@inline_kernel
+@kernel
 def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
                scratch, tid):
     """Shade pass of one tile, after ``tile_raster.raster_tile`` filled ``scratch.vis``.

@@ -27,7 +27,7 @@ _CENTRE = np.zeros((1, 2), np.int64)
 
 @parallel_kernel
 def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                 tiles_x, chunks):
+                 tiles_x, chunks, passes=3):
     """Rasterize, shade and write out every tile, at one sample per pixel (the centre).
 
     Parameters
@@ -41,19 +41,22 @@ def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
         One row per thread, at one sample per pixel.
     tiles_x, chunks : int
         Tiles per row; work items (consecutive runs of tiles, in row-major order).
+    passes : int
+        3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
+        unwritten: only for timing the passes separately.
     """
     for index in numba.prange(chunks):
         _render_chunk(np.int64(index), chunks, bins, pieces, surface, shading, prelit, colors,
-                      targets, wants, scratch, tiles_x, numba.get_thread_id())
+                      targets, wants, scratch, tiles_x, numba.get_thread_id(), passes)
 
 
 @kernel
 def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors, targets,
-                  wants, scratch, tiles_x, tid):
+                  wants, scratch, tiles_x, tid, passes):
     """The tiles of one chunk: a run of consecutive tiles (neighbours share pieces, which
-    stay in cache). Chunks are handed to threads one at a time, so threads stay busy.
-    One call per chunk, the passes inlined: an out-of-line call per tile would pay a
-    reference-count update per array of every bundle, on counters both threads share."""
+    stay in cache). Chunks are handed to threads one at a time, so threads stay busy. Each
+    pass is its own compiled function (a call costs ~5 ns: bundles are passed by
+    reference, no reference counts change), so no function is large to compile."""
     width, height = targets.width, targets.height
     n_tiles = bins.tile_start.shape[0] - 1
     for tile in range(chunk * n_tiles // chunks, (chunk + 1) * n_tiles // chunks):
@@ -62,10 +65,12 @@ def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors,
             continue
         used = raster_tile(tile, bins, pieces, tiles_x, width, height, _CENTRE,
                            scratch.zbuf[tid], scratch.vis[tid])
-        clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
-        shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
-                   scratch, tid)
-        write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
+        if passes >= 2:
+            clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
+            shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
+                       wants, scratch, tid)
+        if passes >= 3:
+            write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
 @parallel_kernel

@@ -295,3 +295,17 @@ def test_packed_scene_renders_many_views():
         cam = rz.Camera.look_at(eye, (0, 0.5, 0), fov_y_deg=40)
         scene.camera = cam
         assert render_packed(packed, cam, 64, 48) == rz.render(scene, 64, 48)
+
+
+def test_timing_the_passes_leaves_the_frame_unchanged():
+    # With timings, stage 5 also runs stopping after the raster and the shade pass; the
+    # frame is the one a plain render gives, and each pass gets its share.
+    scene = rz.default_scene()
+    packed = pack_scene(scene)
+    timings = {}
+    timed = render_packed(packed, scene.camera, 96, 64, timings=timings)
+    assert timed == rz.render(scene, 96, 64)
+    assert {"vertex", "clip", "setup", "binning", "tiles", "raster", "shade",
+            "write-out"} <= set(timings)
+    assert timings["raster"] > 0 and timings["tiles"] > 0
+    assert timings["pieces"] > 0 and timings["tile_pieces"].sum() >= timings["pieces"]

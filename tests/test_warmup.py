@@ -1,5 +1,6 @@
 """rasterizer.warmup: after it, rendering any variant compiles nothing (a fresh cache, a
-warm-up process, then a second process that renders every variant)."""
+warm-up process, then a second process that renders every variant, a 1-pixel-wide image,
+and scenes of no and of one screen triangle)."""
 
 import os
 import subprocess
@@ -30,6 +31,15 @@ for name, objects in VARIANTS.items():
     else:
         rz.render(scene, 33, 17)
         rz.render(scene, 1, 5, outputs=("color",))      # a 1-pixel-wide image, one output
+# No screen triangle, and exactly one (the field views of a one-row record array would
+# look C-contiguous to Numba: another signature, compiled for 40 s).
+empty = rz.Scene(rz.Camera.look_at((0, 0, 5)), objects=[rz.Object(rz.Mesh(
+    [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]]), transform=[[1, 0, 0, 0], [0, 1, 0, 0],
+                                                                [0, 0, 1, 99], [0, 0, 0, 1]])])
+one = rz.Scene(rz.Camera.look_at((0, 0, 5)), objects=[rz.Object(rz.Mesh(
+    [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]]))])
+for scene in (empty, one):
+    rz.render(scene, 16, 16)
 print(sorted(set(compiled)))
 """
 
