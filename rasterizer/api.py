@@ -26,6 +26,16 @@ def default_lights(camera):
     return [PointLight(camera.eye, 0.6), DirectionalLight(down, 0.35)]
 
 
+#: Mesh formats that are text only (a binary file named so gets a clear error, not trimesh's
+#: "No module named 'charset_normalizer'").
+_TEXT_FORMATS = (".obj", ".off")
+
+
+def _looks_binary(path):
+    with open(path, "rb") as fh:
+        return b"\0" in fh.read(8192)
+
+
 def _objects_of(x, options):
     """Objects for anything render() accepts except Scene and paths."""
     import trimesh
@@ -62,8 +72,17 @@ def as_scene(x, width, height, camera=None, lights=None, shading=None, illuminat
              background=None, ambient=None):
     """The Scene that ``render(x, ...)`` renders (see the module docstring)."""
     own_camera = None
+    if camera is not None and not isinstance(camera, Camera):
+        raise TypeError(f"camera: must be a Camera, got {type(camera).__name__} {camera!r}")
+    if lights is not None:
+        if isinstance(lights, (PointLight, DirectionalLight)) or not hasattr(lights, "__iter__"):
+            raise TypeError(f"lights: must be a list of lights, got {type(lights).__name__} "
+                            "(wrap a single light in a list)")
+        lights = list(lights)
     if isinstance(x, (str, os.PathLike)):
         path = os.fspath(x)
+        if os.path.isdir(path):
+            raise ValueError(f"{path}: is a directory, not a mesh or scene file")
         if path.lower().endswith((".toml", ".json")):
             from rasterizer import scenefile
             x = scenefile.load(path).scene
@@ -71,6 +90,9 @@ def as_scene(x, width, height, camera=None, lights=None, shading=None, illuminat
             from rasterizer.interop import load_trimesh
             if not os.path.isfile(path):
                 raise ValueError(f"{path}: file not found")
+            if path.lower().endswith(_TEXT_FORMATS) and _looks_binary(path):
+                raise ValueError(f"{path}: is not a text {os.path.splitext(path)[1]} file "
+                                 "(it holds binary data)")
             try:
                 x = load_trimesh(path)
             except Exception as exc:   # trimesh raises many exception types

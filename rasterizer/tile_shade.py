@@ -108,6 +108,18 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
         at += np.uint64(1)
 
 
+@inline_kernel
+def _next_run(r, i1, tv, bins, pieces):
+    """The run of fragments r .. e-1 (e <= i1) of one piece: returns e, the piece and
+    its source face."""
+    slot = tv.frag[_TP + np.uint64(r)]
+    e = r + 1
+    while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
+        e += 1
+    t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
+    return e, t, np.uint64(pieces.face[t])
+
+
 @kernel
 def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
@@ -120,12 +132,7 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
     w = tv.batch
     r = i0
     while r < i1:
-        slot = tv.frag[_TP + np.uint64(r)]
-        e = r + 1
-        while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
-            e += 1
-        t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
-        f = np.uint64(pieces.face[t])
+        e, t, f = _next_run(r, i1, tv, bins, pieces)
         first, m = r - i0, e - r
         if need_bary:
             _barycentrics(t, pieces, tv, r, e, first, wants.depth)
@@ -175,12 +182,7 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
     three = np.uint64(3)
     r = i0
     while r < i1:
-        slot = tv.frag[_TP + np.uint64(r)]
-        e = r + 1
-        while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
-            e += 1
-        t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
-        f = np.uint64(pieces.face[t])
+        e, t, f = _next_run(r, i1, tv, bins, pieces)
         if wants.depth:
             _barycentrics(t, pieces, tv, r, e, 0, True)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]

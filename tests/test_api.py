@@ -258,3 +258,19 @@ def test_rendering_from_worker_processes():
     with concurrent.futures.ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
         got = list(pool.map(_render_default, [80, 96]))
     np.testing.assert_array_equal(got[1], _render_default(96))
+
+
+def test_wrong_arguments_name_themselves(tmp_path):
+    mesh = rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]])
+    with pytest.raises(TypeError, match=r"camera: must be a Camera, got str 'front'"):
+        rz.render(mesh, 8, 8, camera="front")
+    with pytest.raises(TypeError, match=r"lights: must be a list of lights, got PointLight"):
+        rz.render(mesh, 8, 8, lights=rz.PointLight((0, 0, 3)))
+    with pytest.raises(ValueError, match=r"is a directory, not a mesh or scene file"):
+        rz.render(str(tmp_path), 8, 8)
+    binary = tmp_path / "model.obj"
+    binary.write_bytes(b"\x00\x01\x02binary\x00" * 100)
+    with pytest.raises(ValueError, match=r"model\.obj: is not a text \.obj file"):
+        rz.render(str(binary), 8, 8)
+    frame = rz.render(mesh, 8, 8, lights=(rz.PointLight((0, 0, 3)),))   # any sequence works
+    assert frame.color.shape == (8, 8, 3)

@@ -136,20 +136,26 @@ def test_animation_numbered_frames_and_gif(scenes):
     assert iio.imread(scenes / "a.gif").shape[0] == 3
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
-def test_an_interrupted_render_never_leaves_a_truncated_file(scenes, sig):
-    # A large .npz takes seconds to compress into its temporary file; interrupt then.
-    out = scenes / "out"
+def _writing_big_npz(scenes, out, size):
+    """A CLI process rendering a large .npz, returned once its temporary file exists (a
+    large archive takes seconds to compress: the moment to interrupt it)."""
     proc = subprocess.Popen([sys.executable, "-m", "rasterizer", "render",
                              str(scenes / "good.toml"), "-o", str(out / "big.npz"),
-                             "--width", "3000", "--height", "3000", "--outputs",
+                             "--width", str(size), "--height", str(size), "--outputs",
                              "color,depth,normal,object_id,face_id", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     while not (out.exists() and any(p.name.startswith(".tmp-") for p in out.iterdir())):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "the write never started"
-        time.sleep(0.005)
+        time.sleep(0.002)
+    return proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_an_interrupted_render_never_leaves_a_truncated_file(scenes, sig):
+    out = scenes / "out"
+    proc = _writing_big_npz(scenes, out, 3000)
     proc.send_signal(sig)
     proc.wait(timeout=60)
     left = sorted(p.name for p in out.iterdir())
@@ -165,16 +171,7 @@ def test_a_burst_of_signals_still_exits_130_cleanly(scenes, delay):
     # Two SIGTERMs and a SIGINT within a few milliseconds, while the output is written:
     # exit 130, no temporary file, no traceback (the handler unwinds once, then ignores).
     out = scenes / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "rasterizer", "render",
-                             str(scenes / "good.toml"), "-o", str(out / "big.npz"),
-                             "--width", "2000", "--height", "2000", "--outputs",
-                             "color,depth,normal,object_id,face_id", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
-    while not (out.exists() and any(p.name.startswith(".tmp-") for p in out.iterdir())):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the write never started"
-        time.sleep(0.002)
+    proc = _writing_big_npz(scenes, out, 2000)
     for sig in (signal.SIGTERM, signal.SIGTERM, signal.SIGINT):
         proc.send_signal(sig)
         time.sleep(delay)
