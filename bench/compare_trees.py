@@ -1,0 +1,66 @@
+"""Two checkouts of this project in one process, frames interleaved: speed ratios that the
+shared machine's swings (2x within minutes) cannot distort.
+
+    git worktree add /tmp/old HEAD~3
+    python -m bench.compare_trees /tmp/old . teddy:flat:1920x1080:color,bunny:phong:512x512:all
+
+Each case is mesh:shading:WxH:color|all (mesh from ../shared/meshes, or ``head`` for the
+textured head). Both trees are imported (the first, then its modules are set aside in
+``sys.modules`` and the second imported), each compiles into NUMBA_CACHE_DIR as usual, and
+the frames alternate old, new, old, new...; prints the medians and new/old.
+"""
+
+import math
+import sys
+import time
+
+import numpy as np
+
+
+def load(tree):
+    """Import the rasterizer, shading and bench packages of ``tree``, then set them aside."""
+    sys.path.insert(0, tree)
+    import bench.scenes  # noqa: F401
+    import rasterizer.pipeline  # noqa: F401
+    mods = {k: v for k, v in sys.modules.items()
+            if k.split(".")[0] in ("rasterizer", "shading", "bench")}
+    for k in mods:
+        del sys.modules[k]
+    sys.path.remove(tree)
+    return mods
+
+
+ALL = ("color", "depth", "normal", "object_id", "face_id")
+
+
+def main(argv):
+    old_tree, new_tree, spec = argv[:3]
+    frames = int(argv[3]) if len(argv) > 3 else 9
+    trees = [load(old_tree), load(new_tree)]
+    ratios = []
+    for case in spec.split(","):
+        mesh, shading, size, outs = case.split(":")
+        width, height = map(int, size.split("x"))
+        outputs = ALL if outs == "all" else ("color",)
+        runs = []
+        for mods in trees:
+            sc, pl = mods["bench.scenes"], mods["rasterizer.pipeline"]
+            scene = (sc.textured_scene(width, height) if mesh == "head"
+                     else sc.mesh_scene(sc.load_mesh(mesh), shading, width, height))
+            packed, ws = pl.pack_scene(scene), pl.Workspace()
+            pl.render_packed(packed, scene.camera, width, height, outputs, workspace=ws)
+            runs.append((pl, packed, ws, scene.camera))
+        times = [[], []]
+        for _ in range(frames):
+            for k, (pl, packed, ws, camera) in enumerate(runs):
+                start = time.perf_counter()
+                pl.render_packed(packed, camera, width, height, outputs, workspace=ws)
+                times[k].append(time.perf_counter() - start)
+        a, b = np.median(times[0]) * 1e3, np.median(times[1]) * 1e3
+        ratios.append(b / a)
+        print(f"{case:40s} old {a:7.2f} ms  new {b:7.2f} ms  new/old {b / a:5.2f}", flush=True)
+    print(f"geometric mean new/old {math.exp(sum(map(math.log, ratios)) / len(ratios)):.2f}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
