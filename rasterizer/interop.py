@@ -46,7 +46,8 @@ class _ImageFailures(logging.Handler):
 
 def load_trimesh(path, force=None):
     """``trimesh.load`` that warns when a material names a texture image that cannot be
-    loaded (trimesh itself only logs it at DEBUG level and renders untextured)."""
+    loaded (trimesh itself only logs it at DEBUG level and renders untextured), and when
+    the file holds no triangles at all."""
     import trimesh
     logger = logging.getLogger("trimesh")
     handler, level = _ImageFailures(), logger.level
@@ -60,6 +61,13 @@ def load_trimesh(path, force=None):
     for name in handler.missing:
         warnings.warn(f"{path}: its material names a texture image that could not be loaded "
                       f"({name!r}); rendering with the material's colour", stacklevel=2)
+    geometry = loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded]
+    if sum(len(getattr(g, "faces", ())) for g in geometry) == 0:
+        # trimesh reads a file that is not a mesh (or whose faces use NaN vertices, which
+        # it drops) as an empty mesh, and says nothing
+        warnings.warn(f"{path}: contains no triangles (not a mesh file, or every face was "
+                      "dropped, e.g. for NaN vertices); it renders as background",
+                      stacklevel=2)
     return loaded
 
 

@@ -1,6 +1,7 @@
 """trimesh conversions: MTL materials as exporters write them."""
 
 import numpy as np
+import pytest
 
 import rasterizer as rz
 
@@ -53,3 +54,17 @@ def test_a_real_exponent_is_kept(tmp_path):
     assert obj.material.shininess == 50 and obj.material.specular.tolist() == [1, 1, 1]
     zero = object_from_trimesh(load_trimesh(str(_label(tmp_path, 0))))
     assert zero.material.specular.tolist() == [0, 0, 0]
+
+
+def test_a_file_with_no_triangles_is_named(tmp_path):
+    # a text file renamed .obj, and an OBJ whose only face uses a NaN vertex (trimesh
+    # drops it): both used to render background without a word
+    text = tmp_path / "notes.obj"
+    text.write_text("these are my notes, not a mesh\n")
+    with pytest.warns(UserWarning, match=r"notes\.obj: contains no triangles"):
+        frame = rz.render(str(text), 16, 16)
+    assert np.all(frame.object_id == -1)
+    nan = tmp_path / "nan.obj"
+    nan.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
+    with pytest.warns(UserWarning, match=r"nan\.obj: contains no triangles"):
+        rz.render(str(nan), 16, 16)
