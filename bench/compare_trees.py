@@ -7,7 +7,11 @@ shared machine's swings (2x within minutes) cannot distort.
 Each case is mesh:shading:WxH:color|all (mesh from ../shared/meshes, or ``head`` for the
 textured head). Both trees are imported (the first, then its modules are set aside in
 ``sys.modules`` and the second imported), each compiles into NUMBA_CACHE_DIR as usual, and
-the frames alternate old, new, old, new...; prints the medians and new/old.
+the frames alternate (old, new, then new, old); prints the medians and new/old.
+
+Resolution: on this project's shared machine an A/A run (one commit checked out twice)
+read 1.15-1.30 on 2-4 ms frames, so differences below ~20% are not resolved; run both
+orders (``OLD NEW`` and ``NEW OLD``) and look for agreement.
 """
 
 import math
@@ -51,8 +55,10 @@ def main(argv):
             pl.render_packed(packed, scene.camera, width, height, outputs, workspace=ws)
             runs.append((pl, packed, ws, scene.camera))
         times = [[], []]
-        for _ in range(frames):
-            for k, (pl, packed, ws, camera) in enumerate(runs):
+        for frame in range(frames):
+            # alternate who goes first, so neither tree always follows the other
+            for k in ((0, 1) if frame % 2 == 0 else (1, 0)):
+                pl, packed, ws, camera = runs[k]
                 start = time.perf_counter()
                 pl.render_packed(packed, camera, width, height, outputs, workspace=ws)
                 times[k].append(time.perf_counter() - start)

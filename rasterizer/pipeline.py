@@ -117,23 +117,24 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
 
     # 1. vertices
     world, clip, normal = _transform(p, view_proj, ws)
+    flat, gouraud = p.uses("flat"), p.uses("gouraud")
     # Prelit parts no object uses are (1, 3) placeholders.
-    n_lit_vert = n_vert if p.uses("gouraud") else 1
-    n_lit_face = len(p.faces) if p.uses("flat") else 1
+    n_lit_vert = n_vert if gouraud else 1
+    n_lit_face = len(p.faces) if flat else 1
     prelit = Prelit(*(ws.get(k, (n_lit_face, 3), np.float32)
                       for k in ("face_a", "face_s", "face_n")),
                     *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
-    if p.uses("gouraud"):
+    if gouraud:
         light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
                        p.ambient, eye, prelit.vert_a, prelit.vert_s)
     clock.lap("vertex")
 
     # 2 + 3. clipping and triangle setup
     pieces = _setup(p, clip, width, height, 0, ws, clock)
-    if p.uses("flat"):
+    if flat:
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
                     eye, prelit.face_a, prelit.face_s, prelit.face_n)
-    if not (p.uses("flat") or p.uses("gouraud")):
+    if not (flat or gouraud):
         prelit = None
     clock.lap("setup")
 
@@ -162,23 +163,22 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
     wants = Wants(want["depth"], want["normal"], want["object_id"], want["face_id"])
     scratch = _scratch(ws, 1)
     chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
-    with numba.parallel_chunksize(1):   # tiles differ wildly in cost: hand out one at a time
+    with numba.parallel_chunksize(1):   # chunks differ in cost: hand out one at a time
         if timings is not None:         # the passes are fused per tile: time them by parts
-            for passes, name in ((1, "raster"), (2, "shade")):
+            upto = []                   # seconds to stop after the raster, the shade pass
+            for passes in (1, 2):
                 start = time.perf_counter()
                 render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
                              scratch, tiles_x, chunks, passes)
-                timings[f"_{name}"] = time.perf_counter() - start
+                upto.append(time.perf_counter() - start)
             clock.lap(None)
         render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
                      tiles_x, chunks)
     clock.lap("tiles")
     if timings is not None:
-        raster, shade = timings.pop("_raster"), timings.pop("_shade")
-        total = timings["tiles"]
-        timings["raster"] = timings.get("raster", 0.0) + raster
-        timings["shade"] = timings.get("shade", 0.0) + max(shade - raster, 0.0)
-        timings["write-out"] = timings.get("write-out", 0.0) + max(total - shade, 0.0)
+        for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
+                               ("write-out", timings["tiles"] - upto[1])):
+            timings[stage] = timings.get(stage, 0.0) + max(seconds, 0.0)
     return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]})
 
 

@@ -35,7 +35,8 @@ def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     x0 = (tile % tiles_x) * TILE_SIZE
     y0 = (tile // tiles_x) * TILE_SIZE
     ux0, uy0, ux1, uy1 = used
-    color, ids = scratch.color[tid], scratch.ids[tid]
+    color, depth, normal, ids = (scratch.color[tid], scratch.depth[tid], scratch.normal[tid],
+                                 scratch.ids[tid])
     bg = targets.background
     b0 = np.float32(bg[0] / 255.0)
     b1 = np.float32(bg[1] / 255.0)
@@ -48,11 +49,9 @@ def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
             k = three * (row + c)
             color[k], color[k + 1], color[k + 2] = b0, b1, b2
         if wants.depth:
-            depth = scratch.depth[tid]
             for c in range(n):
                 depth[row + c] = 0.0
         if wants.normal:
-            normal = scratch.normal[tid]
             for c in range(three * n):
                 normal[three * row + c] = 0.0
         if wants.object_id or wants.face_id:

@@ -20,7 +20,7 @@ from vectorising.
 import numpy as np
 
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
-from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from rasterizer.limits import TILE_SIZE
 from shading._jit import inline_kernel, kernel
 
 __all__ = ["raster_tile", "tile_bounds"]

@@ -275,7 +275,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         if colors is not None:
             has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_width[o] > 0
         mode = shading.modes[o, MODE_SHADING]
-        # Unlit, or flat with its normals out of the way: the constant-colour runs.
+        # Flat (its normal is the face's), or unlit when no normal is wanted: one colour
+        # per piece, the constant-colour runs.
         constant = not has_t and (mode == FLAT or (mode == UNLIT and not wants.normal))
         if constant:
             _constant_runs(np.int64(i), np.int64(j), o, tv, bins, pieces, surface, shading,

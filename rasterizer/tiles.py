@@ -1,5 +1,4 @@
-"""Stage 5: one thread per screen tile, tiles handed out one at a time (their costs differ
-wildly). The only place that knows the order of stage 5's passes:
+"""Stage 5, tile by tile. The only place that knows the order of stage 5's passes:
 
     raster     rasterizer.tile_raster   coverage + depth per sample -> tile visibility buffer
     shade      rasterizer.tile_shade    visible pixels by object -> float colour, normal, ids
@@ -7,7 +6,7 @@ wildly). The only place that knows the order of stage 5's passes:
 
 ``render_tiles`` runs all three; ``depth_tiles`` only the raster pass (a depth-only render,
 for shadow maps). Tiles are cut into chunks of consecutive tiles, handed to threads one
-chunk at a time; every variant (which optional bundles are None) compiles to its own
+chunk at a time (tile costs differ wildly); every variant (which optional bundles are None) compiles to its own
 cached code.
 """
 import numba

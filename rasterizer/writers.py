@@ -47,6 +47,9 @@ def _signals_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+_UMASK_LOCK = threading.Lock()
+
+
 def _umask():
     """The process's umask (read without changing it where Linux allows)."""
     try:
@@ -60,9 +63,6 @@ def _umask():
         mask = os.umask(0o022)
         os.umask(mask)
     return mask
-
-
-_UMASK_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
@@ -127,14 +127,22 @@ def _png(image):
     return iio.imwrite("<bytes>", image, extension=".png")
 
 
+#: Buffers written beside the colour image, each as ``stem_name.png`` and ``stem_name.npy``.
+_EXTRA_BUFFERS = ("depth", "normal", "object_id", "face_id")
+
+
+def _buffer_files(stem, name):
+    return f"{stem}_{name}.png", f"{stem}_{name}.npy"
+
+
 def frame_paths(path, outputs=("color",)):
     """The files :func:`write_frame` writes for ``path`` and ``outputs``, in order."""
     path = os.fspath(path)
     stem, ext = os.path.splitext(path)
     if ext.lower() in (".npz", ".gif"):
         return [path]
-    return [path] + [f"{stem}_{name}.{e}" for name in ("depth", "normal", "object_id", "face_id")
-                     if name in outputs for e in ("png", "npy")]
+    return [path] + [f for name in _EXTRA_BUFFERS if name in outputs
+                     for f in _buffer_files(stem, name)]
 
 
 def write_frame(frame, path, outputs=("color",)):
@@ -157,8 +165,7 @@ def write_frame(frame, path, outputs=("color",)):
         raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
                          ".jpg, .npz (or .gif for an animation)")
     atomic_write(path, iio.imwrite("<bytes>", frame.color, extension=ext))
-    written = [path]
-    for name in ("depth", "normal", "object_id", "face_id"):
+    for name in _EXTRA_BUFFERS:
         if name not in outputs:
             continue
         data = getattr(frame, name)
@@ -171,11 +178,11 @@ def write_frame(frame, path, outputs=("color",)):
             image = np.where(covered, np.round((data + 1.0) * 127.5), 0).astype(np.uint8)
         else:
             image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
-        atomic_write(f"{stem}_{name}.png", _png(image))
-        with atomic_file(f"{stem}_{name}.npy") as fh:
+        png, npy = _buffer_files(stem, name)
+        atomic_write(png, _png(image))
+        with atomic_file(npy) as fh:
             np.save(fh, data)
-        written += [f"{stem}_{name}.png", f"{stem}_{name}.npy"]
-    return written
+    return frame_paths(path, outputs)
 
 
 def write_gif(frames, path, fps=24.0):
