@@ -63,8 +63,17 @@ def pytest_terminal_summary(terminalreporter):
     """One row per scene: colour only and all outputs side by side, ratios of medians
     measured in the same run; "budget" is colour-only + 1.5 x numpy-fill (the extra
     buffers may cost no more than their memory traffic)."""
-    rows = []
+    rows, msaa = [], []
     for group, peers in sorted(_RESULTS.items()):
+        if group.startswith("msaa "):
+            g = peers.get
+            msaa.append(f"| {group[5:]} | {_ms(g('ours 1x'))} | {_ms(g('ours 4x'))} | "
+                        f"{_ratio(g('ours 4x'), g('ours 1x'))} | {_ms(g('ours 16x'))} | "
+                        f"{_ratio(g('ours 16x'), g('ours 1x'))} | "
+                        f"{_ratio(g('llvmpipe 4x'), g('llvmpipe 1x'))} | "
+                        f"{_ms(g('ours colour 4x'))} | {_ms(g('llvmpipe 4x'))} | "
+                        f"{_ratio(g('ours colour 4x'), g('llvmpipe 4x'))} |")
+            continue
         if group.endswith(" all") or peers.get("ours") is None:
             continue
         ours, gl, ref = peers.get("ours"), peers.get("llvmpipe"), peers.get("reference")
@@ -89,4 +98,12 @@ def pytest_terminal_summary(terminalreporter):
                       "reference/ours |")
         tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for row in rows:
+            tr.write_line(row)
+    if msaa:
+        tr.write_sep("=", "multisampling (medians, same run)")
+        tr.write_line("| scene | ours 1x all ms | 4x ms | 4x/1x | 16x ms | 16x/1x | "
+                      "llvmpipe 4x/1x | ours colour 4x ms | llvmpipe 4x ms | "
+                      "colour 4x: ours/llvmpipe |")
+        tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for row in msaa:
             tr.write_line(row)

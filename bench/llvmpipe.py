@@ -131,7 +131,7 @@ class LlvmpipeRenderer:
     creation); the process should not have created another GL context before.
     """
 
-    def __init__(self, scene, width, height, outputs="color"):
+    def __init__(self, scene, width, height, outputs="color", samples=1):
         if not isinstance(scene, Scene) or len(scene.objects) != 1:
             raise ValueError("scene: the llvmpipe peer renders scenes with exactly one object")
         os.environ.setdefault("LP_NUM_THREADS", "2")
@@ -145,6 +145,10 @@ class LlvmpipeRenderer:
         if outputs not in ("color", "all"):
             raise ValueError(f"outputs: 'color' or 'all', got {outputs!r}")
         self.all_outputs = outputs == "all"
+        if samples > 1 and self.all_outputs:
+            raise ValueError("samples: multisampling is timed on colour only (integer id "
+                             "targets cannot be resolved by a blit)")
+        self.samples = samples
         self.prog = self.ctx.program(vertex_shader=_VERTEX[mode],
                                      fragment_shader=_fragment(mode, self.all_outputs))
         world = (np.c_[obj.mesh.vertices, np.ones(len(obj.mesh.vertices))] @ obj.transform.T)[:, :3]
@@ -173,6 +177,11 @@ class LlvmpipeRenderer:
                             self.ctx.texture(size, 1, dtype="f4")]
             self.fbo = self.ctx.framebuffer(color_attachments=self.targets,
                                             depth_attachment=self.ctx.depth_renderbuffer(size))
+        elif samples > 1:       # draw multisampled, resolve by a blit, read the resolved one
+            self.fbo = self.ctx.framebuffer(
+                color_attachments=[self.ctx.renderbuffer(size, 4, samples=samples)],
+                depth_attachment=self.ctx.depth_renderbuffer(size, samples=samples))
+            self.resolved = self.ctx.simple_framebuffer(size, components=4)
         else:
             self.fbo = self.ctx.simple_framebuffer(size, components=4)
         self.fbo.use()
@@ -209,10 +218,15 @@ class LlvmpipeRenderer:
     def render(self):
         """Clear, draw, read back: (H, W, 3) uint8 with row 0 at the top (and the other
         buffers with outputs="all")."""
+        self.fbo.use()          # a resolve blit may have left another framebuffer bound
         self.fbo.clear(*self.background, depth=1.0)
         self.vao.render()
         h, w = self.height, self.width
-        color = np.frombuffer(self.fbo.read(components=3), np.uint8).reshape(h, w, 3)[::-1]
+        source = self.fbo
+        if self.samples > 1:
+            self.ctx.copy_framebuffer(self.resolved, self.fbo)
+            source = self.resolved
+        color = np.frombuffer(source.read(components=3), np.uint8).reshape(h, w, 3)[::-1]
         if not self.all_outputs:
             return color
         normal = np.frombuffer(self.fbo.read(components=3, attachment=1, dtype="f4"),

@@ -31,12 +31,12 @@ def _mesh_or_skip(name, subdivisions=0):
 ALL = ("color", "depth", "normal", "object_id", "face_id")
 
 
-def _ours(scene, width, height, outputs=("color",)):
+def _ours(scene, width, height, outputs=("color",), samples=1):
     """Steady state as a long-lived renderer sees it: packed once, scratch reused."""
     packed = pack_scene(scene)
     workspace = Workspace()
     return lambda: render_packed(packed, scene.camera, width, height, outputs=outputs,
-                                 workspace=workspace)
+                                 workspace=workspace, samples=samples)
 
 
 def _numpy_fill(width, height):
@@ -72,6 +72,28 @@ def test_mesh(timed, request, peer, name, mode, size, outputs):
         gl = request.getfixturevalue("llvmpipe")(scene, width, height, outputs)
         try:
             timed(group, peer, gl.render, rounds=25)
+        finally:
+            gl.release()
+
+
+# Multisampling: ours at 1, 4 and 16 samples with the default outputs (the cost ratios
+# the MSAA issue bounds), ours colour-only at 4x against llvmpipe's 4x MSAA (a multisampled
+# framebuffer resolved by a blit, then read back; llvmpipe supports at most 4 samples).
+@pytest.mark.parametrize("peer", ["ours 1x", "ours 4x", "ours 16x",
+                                  "ours colour 4x", "llvmpipe 1x", "llvmpipe 4x"])
+@pytest.mark.parametrize("name", ["bunny", "teapot", "dragon"])
+def test_multisampling(timed, request, peer, name):
+    width, height = 1920, 1080
+    scene = mesh_scene(_mesh_or_skip(name), "phong", width, height)
+    group = f"msaa {name} phong {width}x{height}"
+    samples = int(peer.split()[-1][:-1])
+    if peer.startswith("ours"):
+        outputs = ("color",) if "colour" in peer else ALL
+        timed(group, peer, _ours(scene, width, height, outputs, samples), rounds=15)
+    else:
+        gl = request.getfixturevalue("llvmpipe")(scene, width, height, samples=samples)
+        try:
+            timed(group, peer, gl.render, rounds=15)
         finally:
             gl.release()
 

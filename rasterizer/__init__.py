@@ -6,6 +6,7 @@ Typical use::
     scene = rz.default_scene()
     frame = rz.render(scene, 640, 480)      # or a trimesh, a list of meshes, a file path
     frame.save("out.png")
+    rz.render(scene, 640, 480, samples=4)   # anti-aliased (4x multisampling)
 
 ``rasterizer.reference.render`` is the slow, plainly written oracle with the same
 signature and output; ``rasterizer.warmup()`` compiles every kernel variant ahead of time.
@@ -14,7 +15,7 @@ signature and output; ``rasterizer.warmup()`` compiles every kernel variant ahea
 from rasterizer import reference
 from rasterizer.api import render
 from rasterizer.camera import Camera, opencv_to_opengl_pose, opengl_to_opencv_pose
-from rasterizer.frame import OUTPUTS, Frame
+from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame
 from rasterizer.renderer import Renderer
 from rasterizer.scene import Mesh, Object, Scene, default_scene
 from rasterizer.warmup import warmup
@@ -24,7 +25,7 @@ from shading.textures import Texture
 
 __all__ = [
     "render", "Renderer", "Camera", "Scene", "Object", "Mesh", "Material", "Texture", "PointLight",
-    "DirectionalLight", "Frame", "OUTPUTS", "default_scene", "opencv_to_opengl_pose",
+    "DirectionalLight", "Frame", "OUTPUTS", "DEFAULT_OUTPUTS", "default_scene", "opencv_to_opengl_pose",
     "opengl_to_opencv_pose", "reference", "warmup",
 ]
 

@@ -9,7 +9,7 @@ it frames the content (a 3/4 view from the front right and above, as close as le
 import os
 
 from rasterizer.camera import Camera
-from rasterizer.frame import OUTPUTS
+from rasterizer.frame import DEFAULT_OUTPUTS
 from rasterizer.scene import Mesh, Object, Scene, world_vertices
 from shading.lights import DirectionalLight, PointLight
 
@@ -119,8 +119,8 @@ def as_scene(x, width, height, camera=None, lights=None, shading=None, illuminat
                  (1.0, 1.0, 1.0) if background is None else background)
 
 
-def render(x, width=640, height=480, *, outputs=OUTPUTS, camera=None, lights=None,
-           shading=None, illumination=None, background=None, ambient=None):
+def render(x, width=640, height=480, *, outputs=DEFAULT_OUTPUTS, samples=1, camera=None,
+           lights=None, shading=None, illumination=None, background=None, ambient=None):
     """Render ``x`` with the fast renderer and return a :class:`~rasterizer.Frame`.
 
     Parameters
@@ -131,7 +131,11 @@ def render(x, width=640, height=480, *, outputs=OUTPUTS, camera=None, lights=Non
     width, height : int
         Image size in pixels, 1..16384.
     outputs : sequence of str
-        Buffers to fill besides colour (default: all of ``OUTPUTS``).
+        Buffers to fill besides colour (default: ``DEFAULT_OUTPUTS``, every buffer but
+        ``coverage``).
+    samples : {1, 2, 4, 8, 16}
+        Samples per pixel: anti-aliased edges (multisampling); depth, normal and ids stay
+        those of the pixel centre.
     camera : Camera, optional
         Default: the scene's or trimesh.Scene's own, else one that frames the content.
     lights : list of lights, optional
@@ -150,6 +154,6 @@ def render(x, width=640, height=480, *, outputs=OUTPUTS, camera=None, lights=Non
     width, height = as_image_size(width, height)
     if isinstance(x, Scene) and camera is None and lights is None and shading is None \
             and illumination is None and background is None and ambient is None:
-        return render_scene(x, width, height, outputs)
+        return render_scene(x, width, height, outputs, samples)
     return render_scene(as_scene(x, width, height, camera, lights, shading, illumination,
-                                 background, ambient), width, height, outputs)
+                                 background, ambient), width, height, outputs, samples)

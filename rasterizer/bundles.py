@@ -94,6 +94,7 @@ class Targets(NamedTuple):
     normal: np.ndarray          # (H*W*3,) float32 world unit normal, 0 = empty
     object_id: np.ndarray       # (H*W,) int32, -1 = empty
     face_id: np.ndarray         # (H*W,) int32, -1 = empty
+    coverage: np.ndarray        # (H*W,) float32 fraction of the samples covered
     background: np.ndarray      # (3,) uint8
     width: int
     height: int
@@ -105,30 +106,41 @@ class Wants(NamedTuple):
     normal: bool
     object_id: bool
     face_id: bool
+    coverage: bool
 
 
 class Scratch(NamedTuple):
     """Stage 5's tile-local buffers, one row per thread (``numba.get_thread_id()``), kept
-    between frames by ``rasterizer.pipeline.Workspace``. S samples per pixel,
-    TP = ``rasterizer.limits.TILE_PIXELS``."""
-    zbuf: np.ndarray            # (threads, TP * S) float64 nearest z/w per sample
-    vis: np.ndarray             # (threads, TP * S) int32 bin slot per sample, -1 = none
-    frag: np.ndarray            # (threads, 2 * TP) int32 fragments: pixels, then slots
+    between frames by ``rasterizer.pipeline.Workspace``. R raster entries per pixel
+    (``rasterizer.conventions.raster_offsets``: 1, or S samples and the centre), FC
+    fragment capacity (TP at one sample, TP * R with several), TP =
+    ``rasterizer.limits.TILE_PIXELS``."""
+    zbuf: np.ndarray            # (threads, TP * R) float64 nearest z/w per entry
+    vis: np.ndarray             # (threads, TP * R) int32 bin slot per entry, -1 = none
+    frag: np.ndarray            # (threads, 3 * FC) int32 fragments: pixels, slots, info
     batch: np.ndarray           # (threads, SCRATCH_ROWS * BATCH) float64 (shading.batch)
     color: np.ndarray           # (threads, 3 * TP) float32 shaded colour, unclamped
     normal: np.ndarray          # (threads, 3 * TP) float32 shading normal
     depth: np.ndarray           # (threads, TP) float32 view depth
     ids: np.ndarray             # (threads, 2 * TP) int32 object ids, then face ids
+    coverage: np.ndarray        # (threads, TP) float32 fraction of samples covered
 
 
 class TileViews(NamedTuple):
-    """One thread's rows of ``Scratch`` and where its tile is (built inside the kernels)."""
+    """One thread's rows of ``Scratch``, where its tile is and how it is sampled (built
+    inside the kernels). A fragment's info (multisampling only) is the number of samples
+    its piece covers in its pixel, plus ``tile_shade.CENTRE`` if it covers the centre."""
     x0: int
     y0: int
     start: int                  # the tile's first entry in ``Bins.bins``
+    samples: int                # S, samples per pixel
+    cap: int                    # FC: fragment i's slot is frag[cap + i], its info frag[2cap + i]
+    offsets: np.ndarray         # (R, 2) int64 raster offsets
+    vis: np.ndarray
     frag: np.ndarray
     batch: np.ndarray
     color: np.ndarray
     normal: np.ndarray
     depth: np.ndarray
     ids: np.ndarray
+    coverage: np.ndarray

@@ -40,7 +40,12 @@ def _parser():
     render.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override any key, e.g. objects[0].shading=flat (repeatable)")
     render.add_argument("--outputs", help="comma-separated buffers: color,depth,normal,"
-                                          "object_id,face_id")
+                                          "object_id,face_id,coverage")
+    render.add_argument("--samples", type=int, metavar="N",
+                        help="samples per pixel, 1 2 4 8 or 16 (override render.samples; "
+                             "--default uses 4)")
+    render.add_argument("--alpha", action="store_true",
+                        help="write colour as RGBA with alpha = coverage (render.alpha)")
     render.add_argument("--reference", action="store_true",
                         help="use the slow reference renderer instead of the fast one")
     render.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -67,6 +72,10 @@ def _overrides(args):
     if getattr(args, "outputs", None):
         names = ", ".join(f'"{s.strip()}"' for s in args.outputs.split(",") if s.strip())
         sets.append(f"render.outputs=[{names}]")
+    if getattr(args, "samples", None) is not None:
+        sets.append(f"render.samples={args.samples}")
+    if getattr(args, "alpha", False):
+        sets.append("render.alpha=true")
     return sets
 
 
@@ -106,10 +115,11 @@ def _render_scene_file(sf, output, use_reference, progress):
     from rasterizer.pack import refresh_packed
     from rasterizer.pipeline import Workspace, pack_scene, render_packed
     from rasterizer.writers import write_frame, write_gif
-    outputs = sf.outputs
+    outputs, wanted, samples = sf.outputs, sf.render_outputs, sf.samples
     render = reference.render if use_reference else rasterizer.render
     if sf.animation is None:
-        write_frame(render(sf.scene, sf.width, sf.height, outputs=outputs), output, outputs)
+        write_frame(render(sf.scene, sf.width, sf.height, outputs=wanted, samples=samples),
+                    output, outputs, sf.alpha)
         progress.update(1)
         return 1
     gif = output.lower().endswith(".gif")
@@ -122,15 +132,15 @@ def _render_scene_file(sf, output, use_reference, progress):
     for k in range(sf.frame_count):
         scene = sf.scene_at(k)
         if use_reference:
-            frame = render(scene, sf.width, sf.height, outputs=outputs)
+            frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples)
         else:
             refresh_packed(packed, scene)           # same meshes: only the matrices move
-            frame = render_packed(packed, scene.camera, sf.width, sf.height, outputs,
-                                  workspace=workspace)
+            frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
+                                  workspace=workspace, samples=samples)
         if gif:
             frames.append(frame)
         else:
-            write_frame(frame, _numbered(output, k), outputs)
+            write_frame(frame, _numbered(output, k), outputs, sf.alpha)
         progress.update(1)
     if gif:
         write_gif(frames, output, sf.animation["fps"])
@@ -158,10 +168,12 @@ def _cmd_render(args, parser):
         width, height = args.width or 800, args.height or 600
         output = args.output or os.path.join(args.out_dir or ".", "default.png")
         outputs = [s.strip() for s in (args.outputs or "color").split(",") if s.strip()]
+        samples = 4 if args.samples is None else args.samples
         try:
             render = reference.render if args.reference else rasterizer.render
-            frame = render(rasterizer.default_scene(), width, height, outputs=outputs)
-            write_frame(frame, output, outputs)
+            frame = render(rasterizer.default_scene(), width, height, samples=samples,
+                           outputs=outputs + (["coverage"] if args.alpha else []))
+            write_frame(frame, output, outputs, args.alpha)
             n_frames = 1
         except (ValueError, TypeError, OSError) as exc:
             print(f"rasterizer: error: {exc}", file=sys.stderr)

@@ -5,10 +5,14 @@ import warnings
 
 import numpy as np
 
-__all__ = ["Frame", "OUTPUTS", "check_outputs"]
+__all__ = ["Frame", "OUTPUTS", "DEFAULT_OUTPUTS", "ALPHA_EXTENSIONS", "check_outputs"]
 
 #: Buffer names a render can produce, in Frame order.
-OUTPUTS = ("color", "depth", "normal", "object_id", "face_id")
+OUTPUTS = ("color", "depth", "normal", "object_id", "face_id", "coverage")
+#: What a render fills unless told otherwise (``coverage`` only when asked for).
+DEFAULT_OUTPUTS = OUTPUTS[:5]
+#: Image formats that can hold the alpha channel of ``Frame.rgba``.
+ALPHA_EXTENSIONS = (".png", ".tif", ".tiff", ".webp")
 
 
 class Frame:
@@ -25,26 +29,52 @@ class Frame:
         Index into ``scene.objects``; -1 where no surface.
     face_id : (H, W) int32 or None
         Face index within that object's mesh; -1 where no surface.
+    coverage : (H, W) float32 or None
+        Fraction of the pixel's samples covered by any surface (0 or 1 at one sample per
+        pixel); for compositing (``rgba``). Not in the default outputs.
 
     A buffer not asked for with ``outputs=`` is None; ``color`` is always present.
+    ``background`` is the (3,) uint8 colour empty samples showed (for ``rgba``).
     """
 
-    __slots__ = OUTPUTS
+    __slots__ = OUTPUTS + ("background",)
 
-    def __init__(self, color, depth=None, normal=None, object_id=None, face_id=None):
+    def __init__(self, color, depth=None, normal=None, object_id=None, face_id=None,
+                 coverage=None, background=None):
         self.color = color
         self.depth = depth
         self.normal = normal
         self.object_id = object_id
         self.face_id = face_id
+        self.coverage = coverage
+        self.background = None if background is None else np.asarray(background, np.uint8)
 
     @property
     def shape(self):
         """(height, width)."""
         return self.color.shape[:2]
 
-    def save(self, path):
+    def rgba(self):
+        """(H, W, 4) uint8 colour with straight (not premultiplied) alpha from ``coverage``:
+        alpha = round(255 * coverage), and the background's share taken out of the colour,
+        rgb = (c - (1 - a) * background) / a, so compositing over a new background gives
+        what rendering over it would (to within rounding). Fully empty pixels are (0, 0,
+        0, 0). Needs ``coverage`` among the outputs."""
+        cov = self._need("coverage").astype(np.float64)[:, :, None]
+        if self.background is None:
+            raise ValueError("rgba: the frame does not know its background colour")
+        c = self.color / 255.0
+        bg = self.background / 255.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rgb = np.where(cov > 0, (c - (1.0 - cov) * bg) / cov, 0.0)
+        out = np.empty(self.color.shape[:2] + (4,), np.uint8)
+        out[:, :, :3] = np.floor(np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5)
+        out[:, :, 3] = np.floor(cov[:, :, 0] * 255.0 + 0.5)
+        return out
+
+    def save(self, path, alpha=False):
         """Write the colour image; the format follows the extension (PNG, JPEG, ...).
+        ``alpha=True`` writes ``rgba()`` instead (PNG, TIFF or WebP).
 
         The file is written beside its destination and renamed into place, so an
         interrupted save never leaves a truncated image (see
@@ -56,10 +86,14 @@ class Frame:
         from rasterizer.writers import atomic_write
         path = os.fspath(path)
         ext = os.path.splitext(path)[1] or ".png"
+        image = self.rgba() if alpha else self.color
+        if alpha and ext.lower() not in ALPHA_EXTENSIONS:
+            raise ValueError(f"{path}: {ext} cannot hold an alpha channel; use "
+                             f"{', '.join(ALPHA_EXTENSIONS)}")
         try:
             with warnings.catch_warnings():     # imageio warns before it fails
                 warnings.simplefilter("ignore")
-                data = iio.imwrite("<bytes>", self.color, extension=ext)
+                data = iio.imwrite("<bytes>", image, extension=ext)
         except Exception as exc:  # imageio raises KeyError, ValueError, ... for unknown formats
             raise ValueError(f"{path}: cannot write an image with extension {ext!r} "
                              f"({type(exc).__name__}: {exc}); use .png, .jpg, .bmp, .tif, "
@@ -119,6 +153,8 @@ class Frame:
                 images.append((name, self.normal_image()))
             elif name in ("object_id", "face_id"):
                 images.append((name, self.id_image(name)))
+            elif name == "coverage":
+                images.append((name, np.round(self._need(name) * 255).astype(np.uint8)))
             else:
                 raise ValueError(f"panel: unknown buffer {name!r}; choose from {', '.join(OUTPUTS)}")
         return _Panel(images)

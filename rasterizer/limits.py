@@ -25,7 +25,8 @@ import numpy as np
 from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
 __all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
-           "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "guard_factors"]
+           "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
+           "guard_factors"]
 
 MAX_IMAGE_SIZE = 16384
 GUARD_BAND = 1 << 20
@@ -42,8 +43,10 @@ assert _MAX_COORD <= np.iinfo(np.int32).max, "snapped coordinates must fit int32
 _MAX_DIFF = 2 * _MAX_COORD + SUBPIXEL            # a difference, a half-pixel offset included
 assert 2 * _MAX_DIFF * _MAX_DIFF < 2 ** 63, "edge functions must fit int64"
 assert MAX_IMAGE_SIZE - 1 <= np.iinfo(BBOX_DTYPE).max, "pixel bounds must fit BBOX_DTYPE"
-assert TILE_PIXELS * MAX_SAMPLES <= np.iinfo(np.int32).max
-assert TILE_PIXELS * MAX_SAMPLES * (8 + 4) <= 1 << 20, "tile sample buffers stay <= 1 MiB"
+# A multisampled tile keeps the pixel centre as one more sample (depth and ids are the
+# centre's): MAX_SAMPLES + 1 entries per pixel, and as many fragments at most.
+assert TILE_PIXELS * (MAX_SAMPLES + 1) * 3 <= np.iinfo(np.int32).max
+assert TILE_PIXELS * (MAX_SAMPLES + 1) * (8 + 4) <= 1 << 20, "tile sample buffers stay <= 1 MiB"
 assert all(abs(o) <= 8 for p in SAMPLE_PATTERNS.values() for xy in p for o in xy), \
     "samples lie within half a pixel of the centre (1/16 pixel units)"
 
@@ -56,6 +59,15 @@ def as_image_size(width, height):
         if v < 1 or v > MAX_IMAGE_SIZE:
             raise ValueError(f"{name}: must be between 1 and {MAX_IMAGE_SIZE}, got {v}")
     return int(width), int(height)
+
+
+def check_samples(samples):
+    """Validate a sample count: one of SAMPLE_COUNTS (an int, not a bool or a string)."""
+    if isinstance(samples, bool) or not isinstance(samples, numbers.Integral) \
+            or samples not in SAMPLE_COUNTS:
+        raise ValueError(f"samples: must be one of {', '.join(map(str, SAMPLE_COUNTS))}, "
+                         f"got {samples!r}")
+    return int(samples)
 
 
 def guard_factors(width, height):

@@ -17,8 +17,9 @@ __all__ = ["view"]
 _AS_IS = "(as in the scene)"
 
 
-def view(x, width=480, height=360, **options):
-    """An ipywidgets viewer of ``x`` (anything ``rasterizer.render`` accepts).
+def view(x, width=480, height=360, samples=4, **options):
+    """An ipywidgets viewer of ``x`` (anything ``rasterizer.render`` accepts), drawn with
+    ``samples`` samples per pixel (anti-aliased by default).
 
     Returns the widget (display it, or make it a cell's last expression).
     """
@@ -27,7 +28,7 @@ def view(x, width=480, height=360, **options):
     except ImportError:
         raise ImportError('rasterizer.notebook.view needs ipywidgets: '
                           'pip install "rasterizer[notebook]"') from None
-    renderer = Renderer(width, height, outputs=("color",))
+    renderer = Renderer(width, height, outputs=("color",), samples=samples)
     base = as_scene(x, width, height, **options)
     centre, radius = base.bounding_sphere()
     d = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)

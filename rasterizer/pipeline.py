@@ -33,10 +33,10 @@ from rasterizer.binning import bin_pieces
 from rasterizer.bundles import (Bins, Colors, Pieces, Prelit, Scratch, Shading, Surface,
                                 Targets, Wants)
 from rasterizer.camera import Camera
-from rasterizer.conventions import HALF_SUBPIXEL, sample_offsets
-from rasterizer.frame import OUTPUTS, Frame, check_outputs
-from rasterizer.limits import (MAX_PIECES, SAMPLE_COUNTS, TILE_PIXELS, TILE_SIZE,
-                               as_image_size, guard_factors)
+from rasterizer.conventions import HALF_SUBPIXEL, raster_offsets, sample_offsets
+from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame, check_outputs
+from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size,
+                               check_samples, guard_factors)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.tiles import depth_tiles, render_tiles
@@ -62,7 +62,7 @@ def _parallel_section():
     return _WORKQUEUE_LOCK if layer in (None, "workqueue") else contextlib.nullcontext()
 
 
-def render(scene, width, height, outputs=OUTPUTS):
+def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     """Render ``scene`` at ``width`` x ``height`` with the fast renderer.
 
     Parameters
@@ -71,8 +71,11 @@ def render(scene, width, height, outputs=OUTPUTS):
     width, height : int
         Image size in pixels, 1..16384.
     outputs : sequence of str or comma-separated str
-        Buffers to fill besides colour, from ``OUTPUTS`` (all by default; ask for fewer to
-        save memory and time on large images).
+        Buffers to fill besides colour, from ``OUTPUTS`` (``DEFAULT_OUTPUTS``, all but
+        coverage, by default; ask for fewer to save memory and time on large images).
+    samples : {1, 2, 4, 8, 16}
+        Samples per pixel (multisampling, ``rasterizer.conventions``): edges are
+        anti-aliased, depth, normal and ids stay those of the pixel centre.
 
     Returns
     -------
@@ -81,11 +84,12 @@ def render(scene, width, height, outputs=OUTPUTS):
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"scene: must be a Scene, got {type(scene).__name__}")
-    return render_packed(pack_scene(scene), scene.camera, width, height, outputs)
+    return render_packed(pack_scene(scene), scene.camera, width, height, outputs,
+                         samples=samples)
 
 
-def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
-                  workspace=None):
+def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timings=None,
+                  workspace=None, samples=1):
     """Render an already packed scene from ``camera`` (see :func:`render`).
 
     ``timings``, if a dict, receives the seconds spent in each stage ("vertex", "clip",
@@ -103,11 +107,13 @@ def render_packed(packed, camera, width, height, outputs=OUTPUTS, timings=None,
         raise TypeError(f"camera: must be a Camera, got {type(camera).__name__}")
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
+    samples = check_samples(samples)
     with _parallel_section():
-        return _render_packed(packed, camera, width, height, outputs, timings, workspace)
+        return _render_packed(packed, camera, width, height, outputs, timings, workspace,
+                              samples)
 
 
-def _render_packed(packed, camera, width, height, outputs, timings, workspace):
+def _render_packed(packed, camera, width, height, outputs, timings, workspace, samples):
     clock = _Clock(timings)
     ws = Workspace() if workspace is None else workspace
     p = packed
@@ -129,8 +135,9 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
                        p.ambient, eye, prelit.vert_a, prelit.vert_s)
     clock.lap("vertex")
 
-    # 2 + 3. clipping and triangle setup
-    pieces = _setup(p, clip, width, height, 0, ws, clock)
+    # 2 + 3. clipping and triangle setup (with several samples a pixel is touched by a
+    # triangle that misses its centre)
+    pieces = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws, clock)
     if flat:
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
                     eye, prelit.face_a, prelit.face_s, prelit.face_n)
@@ -153,15 +160,17 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
         "normal": np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
         "object_id": np.empty((height, width) if want["object_id"] else (1, 1), np.int32),
         "face_id": np.empty((height, width) if want["face_id"] else (1, 1), np.int32),
+        "coverage": np.empty((height, width) if want["coverage"] else (1, 1), np.float32),
     }
-    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS),
-                      np.floor(p.background * 255.0 + 0.5).astype(np.uint8), width, height)
+    background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
+    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height)
     surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
     shading = Shading(p.modes, p.materials, p.lights, p.ambient, np.asarray(eye, np.float64))
     colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
                      p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
-    wants = Wants(want["depth"], want["normal"], want["object_id"], want["face_id"])
-    scratch = _scratch(ws, 1)
+    wants = Wants(*(want[k] for k in OUTPUTS[1:]))
+    offsets = raster_offsets(samples)
+    scratch = _scratch(ws, len(offsets))
     chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
     with numba.parallel_chunksize(1):   # chunks differ in cost: hand out one at a time
         if timings is not None:         # the passes are fused per tile: time them by parts
@@ -169,17 +178,18 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace):
             for passes in (1, 2):
                 start = time.perf_counter()
                 render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
-                             scratch, tiles_x, chunks, passes)
+                             scratch, offsets, tiles_x, chunks, passes)
                 upto.append(time.perf_counter() - start)
             clock.lap(None)
         render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                     tiles_x, chunks)
+                     offsets, tiles_x, chunks)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
                                ("write-out", timings["tiles"] - upto[1])):
             timings[stage] = timings.get(stage, 0.0) + max(seconds, 0.0)
-    return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]})
+    return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]},
+                 background=background)
 
 
 def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
@@ -203,9 +213,7 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     if not isinstance(packed, PackedScene):
         raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
     width, height = as_image_size(width, height)
-    if isinstance(samples, bool) or samples not in SAMPLE_COUNTS:
-        raise ValueError(f"samples: must be one of {', '.join(map(str, SAMPLE_COUNTS))}, "
-                         f"got {samples!r}")
+    samples = check_samples(samples)
     view_proj = np.ascontiguousarray(view_proj, np.float64)
     ws = Workspace() if workspace is None else workspace
     clock = _Clock(None)
@@ -282,18 +290,20 @@ def _bin(pieces, width, height, ws):
     return tiles_x, Bins(tile_start, bins)
 
 
-def _scratch(ws, samples):
-    """Stage 5's per-thread tile buffers (``rasterizer.bundles.Scratch``)."""
+def _scratch(ws, entries):
+    """Stage 5's per-thread tile buffers (``rasterizer.bundles.Scratch``) for ``entries``
+    raster entries per pixel (``raster_offsets``); as many fragments per pixel at most."""
     threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
-    return Scratch(ws.get(f"zbuf{samples}", (threads, tp * samples), np.float64),
-                   ws.get(f"vis{samples}", (threads, tp * samples), np.int32),
-                   ws.get("frag", (threads, 2 * tp), np.int32),
+    return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries), np.float64),
+                   ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
+                   ws.get(f"frag{entries}", (threads, 3 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),
                    ws.get("tile_color", (threads, 3 * tp), np.float32),
                    ws.get("tile_normal", (threads, 3 * tp), np.float32),
                    ws.get("tile_depth", (threads, tp), np.float32),
-                   ws.get("tile_ids", (threads, 2 * tp), np.int32))
+                   ws.get("tile_ids", (threads, 2 * tp), np.int32),
+                   ws.get("tile_coverage", (threads, tp), np.float32))
 
 
 class Workspace:

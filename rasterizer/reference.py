@@ -13,7 +13,9 @@ object order then face order:
 5. depth-test them (nearer z wins, ties go to the earlier triangle).
 
 Then every visible pixel is shaded once from its source triangle and perspective-correct
-barycentrics. The fast renderer must reproduce steps 1-5 bit for bit (same formulas, same
+barycentrics. With several samples per pixel, steps 4-5 run at every sample too (and at
+the centre, for depth, normal and ids), and each piece is shaded once per pixel it
+covers a sample of; the colour is the mean over the samples (``_resolve``). The fast renderer must reproduce steps 1-5 bit for bit (same formulas, same
 order of floating-point operations), which is why the arithmetic below is spelled out
 instead of using ``@``.
 
@@ -25,11 +27,11 @@ perspective-correct interpolation -- https://www.comp.nus.edu.sg/~lowkl/publicat
 
 import numpy as np
 
-from rasterizer.limits import as_image_size
-from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.limits import as_image_size, check_samples
+from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL, sample_offsets
 from rasterizer.limits import guard_factors
 from rasterizer.pack import check_mesh
-from rasterizer.frame import OUTPUTS, Frame, check_outputs
+from rasterizer.frame import DEFAULT_OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
 from shading.lights import PointLight
 
@@ -103,14 +105,42 @@ def is_top_left(dx, dy):
 
 
 class _Buffers:
-    """Per-pixel visibility state: nearest depth and who is there."""
+    """Visibility state: at every pixel centre the nearest depth and who is there; with
+    several samples per pixel also, per sample, the nearest depth and which piece (fanned
+    triangle, numbered in drawing order) owns it."""
 
-    def __init__(self, width, height):
+    def __init__(self, width, height, samples=1):
         self.z = np.full((height, width), np.inf)
         self.object_id = np.full((height, width), -1, np.int32)
         self.face_id = np.full((height, width), -1, np.int32)
         self.bary = np.zeros((height, width, 3))    # barycentrics in the source triangle
         self.w = np.zeros((height, width))          # clip w = distance along the view axis
+        self.samples = samples
+        self.offsets = sample_offsets(samples)      # (S, 2) in 1/SUBPIXEL pixel
+        self.owner = np.full((height, width), -1, np.int64)   # piece at the centre
+        self.sample_z = np.full((height, width, samples), np.inf)
+        self.sample_owner = np.full((height, width, samples), -1, np.int64)
+        self.pieces = []    # per piece: (X, Y, 1/w, bary) after reordering, object, face
+
+
+def _edge_functions(X, Y, px, py):
+    """e_k at fixed-point positions (px, py): edge k is opposite vertex k, e_k / area is
+    the screen-space barycentric of vertex k. Exact integers."""
+    (X0, X1, X2), (Y0, Y1, Y2) = X, Y
+    e0 = (X2 - X1) * (py - Y1) - (Y2 - Y1) * (px - X1)
+    e1 = (X0 - X2) * (py - Y2) - (Y0 - Y2) * (px - X2)
+    e2 = (X1 - X0) * (py - Y0) - (Y1 - Y0) * (px - X0)
+    return e0, e1, e2
+
+
+def _inside(X, Y, e):
+    """The top-left rule: inside where every edge function is > 0, or 0 on a top or left
+    edge."""
+    (X0, X1, X2), (Y0, Y1, Y2) = X, Y
+    inside = np.ones(e[0].shape, bool)
+    for ek, dx, dy in zip(e, (X2 - X1, X0 - X2, X1 - X0), (Y2 - Y1, Y0 - Y2, Y1 - Y0)):
+        inside &= (ek > 0) | ((ek == 0) & is_top_left(dx, dy))
+    return inside
 
 
 def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, buf):
@@ -132,41 +162,63 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
         bary[1], bary[2] = bary[2], bary[1]
         area = -area
     (X0, Y0, z0, iw0), (X1, Y1, z1, iw1), (X2, Y2, z2, iw2) = snapped
+    X, Y = (X0, X1, X2), (Y0, Y1, Y2)
+    piece = len(buf.pieces)
+    buf.pieces.append((X, Y, (iw0, iw1, iw2), bary, obj_index, face_index))
+    inv_area = 1.0 / float(area)
 
-    j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
-    j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL) // SUBPIXEL)
-    i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
-    i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL) // SUBPIXEL)
+    def depth(e):
+        f0, f1, f2 = (ek.astype(np.float64) for ek in e)
+        return (f0 * z0 + f1 * z1 + f2 * z2) * inv_area    # z/w is affine in screen space
+
+    if buf.samples > 1:     # every sample, over the box widened by a pixel
+        j0 = max(0, (min(X) - SUBPIXEL) // SUBPIXEL)
+        j1 = min(width - 1, max(X) // SUBPIXEL)
+        i0 = max(0, (min(Y) - SUBPIXEL) // SUBPIXEL)
+        i1 = min(height - 1, max(Y) // SUBPIXEL)
+        if j0 <= j1 and i0 <= i1:
+            region = (slice(i0, i1 + 1), slice(j0, j1 + 1))
+            for k, (dx, dy) in enumerate(buf.offsets):
+                px = np.arange(j0, j1 + 1, dtype=np.int64)[None, :] * SUBPIXEL + HALF_SUBPIXEL + dx
+                py = np.arange(i0, i1 + 1, dtype=np.int64)[:, None] * SUBPIXEL + HALF_SUBPIXEL + dy
+                e = _edge_functions(X, Y, px, py)
+                z = depth(e)
+                win = _inside(X, Y, e) & (z < buf.sample_z[region][:, :, k])
+                buf.sample_z[region][:, :, k][win] = z[win]
+                buf.sample_owner[region][:, :, k][win] = piece
+
+    j0 = max(0, (min(X) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
+    j1 = min(width - 1, (max(X) - HALF_SUBPIXEL) // SUBPIXEL)
+    i0 = max(0, (min(Y) - HALF_SUBPIXEL + SUBPIXEL - 1) // SUBPIXEL)
+    i1 = min(height - 1, (max(Y) - HALF_SUBPIXEL) // SUBPIXEL)
     if j0 > j1 or i0 > i1:
         return
     px = np.arange(j0, j1 + 1, dtype=np.int64)[None, :] * SUBPIXEL + HALF_SUBPIXEL
     py = np.arange(i0, i1 + 1, dtype=np.int64)[:, None] * SUBPIXEL + HALF_SUBPIXEL
-
-    # Edge k is opposite vertex k; e_k / area is the screen-space barycentric of vertex k.
-    e0 = (X2 - X1) * (py - Y1) - (Y2 - Y1) * (px - X1)
-    e1 = (X0 - X2) * (py - Y2) - (Y0 - Y2) * (px - X2)
-    e2 = (X1 - X0) * (py - Y0) - (Y1 - Y0) * (px - X0)
-    inside = np.ones(e0.shape, bool)
-    for e, dx, dy in ((e0, X2 - X1, Y2 - Y1), (e1, X0 - X2, Y0 - Y2), (e2, X1 - X0, Y1 - Y0)):
-        inside &= (e > 0) | ((e == 0) & is_top_left(dx, dy))
-
-    inv_area = 1.0 / float(area)
-    f0, f1, f2 = e0.astype(np.float64), e1.astype(np.float64), e2.astype(np.float64)
-    z = (f0 * z0 + f1 * z1 + f2 * z2) * inv_area       # z/w is affine in screen space
+    e = _edge_functions(X, Y, px, py)
+    z = depth(e)
     region = (slice(i0, i1 + 1), slice(j0, j1 + 1))
-    win = inside & (z < buf.z[region])                  # strict: ties keep the earlier one
+    win = _inside(X, Y, e) & (z < buf.z[region])        # strict: ties keep the earlier one
     if not win.any():
         return
     buf.z[region][win] = z[win]
     buf.object_id[region][win] = obj_index
     buf.face_id[region][win] = face_index
-    # Perspective-correct barycentrics: weight each vertex by l_k / w_k, then normalise.
-    q0, q1, q2 = f0[win] * inv_area * iw0, f1[win] * inv_area * iw1, f2[win] * inv_area * iw2
+    buf.owner[region][win] = piece
+    f0, f1, f2 = (ek[win].astype(np.float64) for ek in e)
+    b, w = _perspective(f0, f1, f2, inv_area, (iw0, iw1, iw2), bary)
+    buf.bary[region][win] = b
+    buf.w[region][win] = w
+
+
+def _perspective(f0, f1, f2, inv_area, iw, bary):
+    """Perspective-correct barycentrics in the source triangle, and clip w, from the edge
+    functions (float64 arrays): weight each vertex by l_k / w_k, then normalise."""
+    q0, q1, q2 = f0 * inv_area * iw[0], f1 * inv_area * iw[1], f2 * inv_area * iw[2]
     s = q0 + q1 + q2
     b = (q0[:, None] * np.asarray(bary[0]) + q1[:, None] * np.asarray(bary[1])
          + q2[:, None] * np.asarray(bary[2])) / s[:, None]
-    buf.bary[region][win] = b
-    buf.w[region][win] = 1.0 / s
+    return b, 1.0 / s
 
 
 def rasterize_object(obj, obj_index, view_proj, width, height, buf):
@@ -289,7 +341,70 @@ def shade_object(obj, scene, pix_faces, bary):
 
 # ----------------------------------------------------------------------------- entry point
 
-def render(scene, width, height, outputs=OUTPUTS):
+def _fragments(buf):
+    """With several samples per pixel: every (pixel, piece) pair where the piece covers a
+    sample or the centre. Returns flat pixel index, piece, the number of samples it covers,
+    and its shading position in 1/SUBPIXEL pixel (float): the centre if it covers the
+    centre, else the mean of the samples it covers."""
+    h, w, n = buf.sample_owner.shape
+    owners = np.concatenate([buf.sample_owner, buf.owner[:, :, None]], axis=2)
+    owners = owners.reshape(h * w, n + 1)
+    cols = np.arange(w, dtype=np.int64)[None, :].repeat(h, 0).reshape(-1)
+    rows = np.arange(h, dtype=np.int64)[:, None].repeat(w, 1).reshape(-1)
+    out = []
+    for k in range(n + 1):
+        piece = owners[:, k]
+        first = (piece >= 0) & ~np.any(owners[:, :k] == piece[:, None], axis=1)
+        pix = np.nonzero(first)[0]
+        piece = piece[pix]
+        mine = owners[pix, :n] == piece[:, None]               # samples it covers
+        count = mine.sum(axis=1)
+        at_centre = owners[pix, n] == piece
+        mean = (mine[:, :, None] * buf.offsets[None]).sum(axis=1) / np.maximum(count, 1)[:, None]
+        sx = cols[pix] * SUBPIXEL + HALF_SUBPIXEL + np.where(at_centre, 0.0, mean[:, 0])
+        sy = rows[pix] * SUBPIXEL + HALF_SUBPIXEL + np.where(at_centre, 0.0, mean[:, 1])
+        out.append((pix, piece, count, sx, sy, at_centre))
+    return [np.concatenate(parts) for parts in zip(*out)]
+
+
+def _resolve(scene, buf, background):
+    """Multisampled colour: each covering piece shaded once per pixel, the pixel the mean
+    of its samples' clamped colours (background where none covers one). (H, W, 3) float64."""
+    h, w, n = buf.sample_owner.shape
+    pix, piece, count, sx, sy, at_centre = _fragments(buf)
+    acc = np.zeros((h * w, 3))
+    uncovered = (buf.sample_owner < 0).sum(axis=2).reshape(-1)
+    acc += (uncovered / n)[:, None] * (background / 255.0)[None, :]
+    obj_of = np.array([p[4] for p in buf.pieces], np.int64)
+    for obj_index, obj in enumerate(scene.objects):
+        sel = np.nonzero(obj_of[piece] == obj_index)[0]
+        if not len(sel):
+            continue
+        bary = np.empty((len(sel), 3))
+        faces = np.empty(len(sel), np.int64)
+        for m, f in enumerate(sel):
+            (X, Y, iw, b, _, face) = buf.pieces[piece[f]]
+            if at_centre[f]:                        # exactly the one-sample arithmetic
+                e = _edge_functions(X, Y, np.int64(sx[f]), np.int64(sy[f]))
+                fe = [np.float64(ek) for ek in e]
+            else:   # the edge functions are affine: the centre's plus the offset's share
+                cx = (pix[f] % w) * SUBPIXEL + HALF_SUBPIXEL
+                cy = (pix[f] // w) * SUBPIXEL + HALF_SUBPIXEL
+                e = _edge_functions(X, Y, np.int64(cx), np.int64(cy))
+                dx, dy = sx[f] - cx, sy[f] - cy
+                a = (-(Y[2] - Y[1]), -(Y[0] - Y[2]), -(Y[1] - Y[0]))
+                c = (X[2] - X[1], X[0] - X[2], X[1] - X[0])
+                fe = [np.float64(e[k]) + np.float64(a[k]) * dx + np.float64(c[k]) * dy
+                      for k in range(3)]
+            area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
+            bb, _ = _perspective(*(np.array([v]) for v in fe), 1.0 / float(area), iw, b)
+            bary[m], faces[m] = bb[0], face
+        rgb, _ = shade_object(obj, scene, faces, bary)
+        np.add.at(acc, pix[sel], (count[sel] / n)[:, None] * rgb)
+    return acc.reshape(h, w, 3)
+
+
+def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     """Render ``scene`` at ``width`` x ``height`` following the conventions literally.
 
     Parameters
@@ -298,7 +413,10 @@ def render(scene, width, height, outputs=OUTPUTS):
     width, height : int
         Image size in pixels, 1..16384.
     outputs : sequence of str
-        Which of ``Frame``'s buffers to fill besides colour (all by default).
+        Which of ``Frame``'s buffers to fill besides colour (``DEFAULT_OUTPUTS`` unless
+        told; ``coverage`` on request).
+    samples : {1, 2, 4, 8, 16}
+        Samples per pixel (``rasterizer.conventions`` for the positions and the rules).
 
     Returns
     -------
@@ -308,15 +426,17 @@ def render(scene, width, height, outputs=OUTPUTS):
         raise TypeError(f"scene: must be a Scene, got {type(scene).__name__}")
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
+    samples = check_samples(samples)
     for k, obj in enumerate(scene.objects):      # arrays may have changed since validation
         check_mesh(obj.mesh, f"scene.objects[{k}].mesh")
     view_proj = scene.camera.view_projection(width, height)
-    buf = _Buffers(width, height)
+    buf = _Buffers(width, height, samples)
     for obj_index, obj in enumerate(scene.objects):
         rasterize_object(obj, obj_index, view_proj, width, height, buf)
 
+    background = np.floor(scene.background * 255.0 + 0.5).astype(np.uint8)
     color = np.empty((height, width, 3), np.uint8)
-    color[...] = np.floor(scene.background * 255.0 + 0.5).astype(np.uint8)
+    color[...] = background
     normal = np.zeros((height, width, 3), np.float32)
     for obj_index, obj in enumerate(scene.objects):
         mask = buf.object_id == obj_index
@@ -325,8 +445,15 @@ def render(scene, width, height, outputs=OUTPUTS):
         rgb, n = shade_object(obj, scene, buf.face_id[mask], buf.bary[mask])
         color[mask] = np.floor(rgb * 255.0 + 0.5).astype(np.uint8)
         normal[mask] = n
+    if samples > 1:
+        color = np.floor(_resolve(scene, buf, background) * 255.0 + 0.5).astype(np.uint8)
+        coverage = (buf.sample_owner >= 0).mean(axis=2).astype(np.float32)
+    else:
+        coverage = (buf.object_id >= 0).astype(np.float32)
     return Frame(color,
                  depth=buf.w.astype(np.float32) if "depth" in outputs else None,
                  normal=normal if "normal" in outputs else None,
                  object_id=buf.object_id if "object_id" in outputs else None,
-                 face_id=buf.face_id if "face_id" in outputs else None)
+                 face_id=buf.face_id if "face_id" in outputs else None,
+                 coverage=coverage if "coverage" in outputs else None,
+                 background=background)

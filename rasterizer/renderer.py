@@ -3,10 +3,10 @@ between calls (dataset generation, turntables, interactive viewers)."""
 
 import threading
 
-from rasterizer.limits import as_image_size
+from rasterizer.limits import as_image_size, check_samples
 from rasterizer.api import as_scene, default_lights
 from rasterizer.camera import Camera
-from rasterizer.frame import OUTPUTS, check_outputs
+from rasterizer.frame import DEFAULT_OUTPUTS, check_outputs
 from rasterizer.pack import pack_scene, refresh_packed
 from rasterizer.pipeline import Workspace, render_packed
 from rasterizer.scene import Scene
@@ -19,16 +19,18 @@ class Renderer:
     """Render views of one scene (or mesh) at a fixed size, reusing work between calls.
 
     ``renderer.render(x, camera=...)`` gives the same Frame as
-    ``rasterizer.render(x, width, height, camera=...)``. The content ``x`` is converted and
+    ``rasterizer.render(x, width, height, camera=..., outputs=..., samples=...)`` with
+    the Renderer's outputs and samples per pixel. The content ``x`` is converted and
     packed once and kept while the same object is passed again; a Scene's transforms,
     materials and lights are re-read on every call (its meshes are assumed unchanged).
     Calls on one Renderer are serialised by a lock; use one Renderer per thread to render
     in parallel.
     """
 
-    def __init__(self, width, height, outputs=OUTPUTS):
+    def __init__(self, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         self.width, self.height = as_image_size(width, height)
         self.outputs = check_outputs(outputs)
+        self.samples = check_samples(samples)
         self._lock = threading.Lock()
         self._workspace = Workspace()
         self._source = self._options = self._scene = self._packed = None
@@ -62,7 +64,7 @@ class Renderer:
                                   scene.background)
                 refresh_packed(self._packed, refreshed)
             return render_packed(self._packed, camera, self.width, self.height, self.outputs,
-                                 workspace=self._workspace)
+                                 workspace=self._workspace, samples=self.samples)
 
     def orbit(self, x, n=36, degrees=360.0, axis=(0.0, 1.0, 0.0), camera=None, **options):
         """Yield ``n`` Frames with the camera turned ``k * degrees / n`` about ``axis``

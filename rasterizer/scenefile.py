@@ -22,6 +22,7 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
+from rasterizer.limits import SAMPLE_COUNTS
 from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, world_vertices
 from shading.lights import DirectionalLight, PointLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
@@ -117,6 +118,9 @@ SPEC = {
                                     ".png/.jpg colour, .npz all buffers, .gif animation"),
         "outputs": F("strings", ["color"], "buffers to write: " + ", ".join(OUTPUTS),
                      choices=list(OUTPUTS)),
+        "samples": F("choice", 1, "samples per pixel (multisampling anti-aliasing)",
+                     choices=list(SAMPLE_COUNTS)),
+        "alpha": F("boolean", False, "write colour as RGBA, alpha = coverage (a .png output)"),
     }),
     "camera": F("table", REQUIRED, "the viewpoint", fields={
         "eye": F("vec3", None, "camera position (required unless frame = \"all\")"),
@@ -201,8 +205,9 @@ def _value(v, field, source, path):
             _fail(source, path, f"must be a string, got {v!r}")
         return v
     if kind == "choice":
-        if v not in field["choices"]:
-            close = difflib.get_close_matches(str(v), field["choices"], n=1)
+        # Type-exact: true is not 1, 4.0 and "4" are not 4.
+        if not any(v == c and type(v) is type(c) for c in field["choices"]):
+            close = difflib.get_close_matches(str(v), list(map(str, field["choices"])), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             _fail(source, path, f"must be one of {', '.join(map(repr, field['choices']))}, "
                                 f"got {v!r}{hint}")
@@ -453,6 +458,11 @@ class SceneFile:
     output : str
         Output path (relative paths are relative to the current directory).
     outputs : list of str
+        Buffers to write (``render_outputs`` are those to render).
+    samples : int
+        Samples per pixel.
+    alpha : bool
+        Colour is written as RGBA with alpha = coverage.
     animation : dict or None
     data : dict
         The validated document, defaults filled in.
@@ -464,8 +474,13 @@ class SceneFile:
         r = data["render"]
         self.width, self.height = r["width"], r["height"]
         self.outputs = r["outputs"] or ["color"]
+        self.samples = r["samples"]
+        self.alpha = r["alpha"]
         stem = Path(source).stem if source and source != "<scene>" else "scene"
         self.output = r["output"] or f"{stem}.png"
+        if self.alpha and not self.output.lower().endswith(".png"):
+            _fail(source, "render.alpha", "needs a .png output (the image with an alpha "
+                  f"channel), got render.output = {self.output!r}")
         self.animation = data["animation"]
         objects = [_build_object(o, i, base_dir, source) for i, o in enumerate(data["objects"])]
         lights = [_build_light(light, i, source) for i, light in enumerate(data["lights"])]
@@ -473,6 +488,11 @@ class SceneFile:
                                              source)
         self.scene = Scene(camera, lights, data["ambient"], objects, r["background"])
         self._base_transforms = [o.transform.copy() for o in objects]
+
+    @property
+    def render_outputs(self):
+        """The buffers to render: ``outputs``, and coverage for ``alpha``."""
+        return list(self.outputs) + (["coverage"] if self.alpha else [])
 
     @property
     def frame_count(self):
@@ -680,7 +700,7 @@ def reference_markdown():
             name = f"{prefix}{key}"
             kind = field["kind"]
             if kind == "choice":
-                kind = " \\| ".join(f'"{c}"' for c in field["choices"])
+                kind = " \\| ".join(json.dumps(c) for c in field["choices"])
             elif kind == "tables":
                 kind = "array of tables"
             lines.append(f"| `{name}` | {kind} | {_default_text(field)} | {field['doc']} |")

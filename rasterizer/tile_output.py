@@ -1,6 +1,8 @@
 """Stage 5, write-out pass: one tile's scratch into the frame's buffers, only those asked
 for. ``clear_tile`` first fills the scratch with what an empty pixel shows (the background
-colour, depth 0, normal 0, ids -1); the shade pass overwrites the covered pixels; then
+colour, depth 0, normal 0, ids -1); the shade pass overwrites the covered pixels (or, with
+several samples, scales the background by the uncovered share and adds each piece's
+share; it also writes the coverage); then
 ``write_tile`` copies each tile row with plain contiguous loops, which LLVM vectorises.
 Colour becomes bytes here: ``round(255 * clamp(c, 0, 1))``.
 
@@ -71,6 +73,7 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     ids = scratch.ids[tid]
     out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
     out_object, out_face = targets.object_id, targets.face_id
+    coverage, out_coverage = scratch.coverage[tid], targets.coverage
     n = np.uint64(ux1 - ux0 + 1)
     three = np.uint64(3)
     for i in range(y0, y1 + 1):
@@ -95,6 +98,9 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
         if wants.face_id:
             for c in range(n):
                 out_face[out + c] = ids[_TP + row + c]
+        if wants.coverage:
+            for c in range(n):
+                out_coverage[out + c] = coverage[row + c]
 
 
 @inline_kernel
@@ -123,6 +129,9 @@ def _background_span(i, j0, j1, targets, wants):
     if wants.face_id:
         for c in range(n):
             out_face[out + c] = -1
+    if wants.coverage:
+        for c in range(n):
+            targets.coverage[out + c] = 0.0
 
 
 @kernel

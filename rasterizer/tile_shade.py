@@ -2,7 +2,12 @@
 through the batched shading of ``shading.batch``; colours, normals, depth and ids stay in
 tile scratch (float, unclamped) for the write-out pass.
 
-1. Fragments: the tile's covered pixels in scan order, with their bin slots.
+1. Fragments: the tile's covered pixels in scan order, with their bin slots. With several
+   samples per pixel, a fragment is a (pixel, piece) pair for each piece covering any of
+   the pixel's samples or its centre, with the number of samples it covers; it is shaded
+   at the centre if it covers it, else at the mean of its samples, and its clamped colour
+   is added in with weight (its samples) / S over the background's share. Only the
+   centre's fragment writes depth, normal and ids.
 2. Batches: up to ``BATCH`` consecutive fragments of one object. Within a batch, each run
    of fragments of one piece gets its perspective-correct barycentrics (and depth) where
    anything reads them, then the per-run shading functions with that piece's face data
@@ -31,7 +36,11 @@ from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB,
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
                                MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
 
-__all__ = ["shade_tile"]
+__all__ = ["shade_tile", "CENTRE"]
+
+#: Fragment info flag: the fragment's piece covers the pixel centre (multisampling).
+CENTRE = 1 << 8
+_COUNT = CENTRE - 1
 
 FLAT = SHADING_MODES["flat"]
 GOURAUD = SHADING_MODES["gouraud"]
@@ -41,10 +50,11 @@ _TP = np.uint64(TILE_PIXELS)
 
 
 @inline_kernel
-def _gather_fragments(vis, used, x0, y0, frag):
-    """The covered pixels of the used rectangle in scan order: tile pixel indices into
-    ``frag[0:n]``, their bin slots into ``frag[TP:TP + n]``. Branch-free (every pixel is
-    written, the count advances only for covered ones). Returns n."""
+def _gather_fragments(vis, used, x0, y0, frag, coverage, want_coverage):
+    """One sample per pixel: the covered pixels of the used rectangle in scan order: tile
+    pixel indices into ``frag[0:n]``, their bin slots into ``frag[TP:TP + n]``.
+    Branch-free (every pixel is written, the count advances only for covered ones).
+    Returns n."""
     ux0, uy0, ux1, uy1 = used
     n = np.uint64(0)
     for i in range(uy0, uy1 + 1):
@@ -55,6 +65,69 @@ def _gather_fragments(vis, used, x0, y0, frag):
             frag[n] = k
             frag[_TP + n] = s
             n += np.uint64(s >= 0)
+        if want_coverage:
+            for c in range(np.uint64(ux1 - ux0 + 1)):
+                coverage[row + c] = np.float32(1.0) if vis[row + c] >= 0 else np.float32(0.0)
+    return n
+
+
+@kernel
+def _gather_samples(tv, used, want_coverage):
+    """Several samples per pixel: the fragments of the used rectangle, pixel by pixel in
+    scan order, a pixel's pieces in the order of their first sample (the centre last):
+    pixel, slot and info into ``frag`` (rows of ``tv.cap``). Scales the background
+    already in the colour scratch by the share of samples nothing covers, and writes
+    the coverage if wanted. Returns the number of fragments."""
+    ux0, uy0, ux1, uy1 = used
+    vis, frag, color = tv.vis, tv.frag, tv.color
+    samples = np.uint64(tv.samples)
+    stride = samples + np.uint64(1)
+    cap = np.uint64(tv.cap)
+    inv = np.float32(1.0 / tv.samples)
+    three = np.uint64(3)
+    n = np.uint64(0)
+    for i in range(uy0, uy1 + 1):
+        row = np.uint64((i - tv.y0) * TILE_SIZE + (ux0 - tv.x0))
+        for c in range(np.uint64(ux1 - ux0 + 1)):
+            k = row + c
+            base = k * stride
+            centre = vis[base + samples]
+            same = 0
+            for s in range(samples):
+                same += vis[base + s] == centre
+            if same == samples:             # one piece (or nothing) everywhere
+                cov = np.float32(0.0)
+                if centre >= 0:
+                    frag[n], frag[cap + n] = k, centre
+                    frag[2 * cap + n] = tv.samples | CENTRE
+                    n += np.uint64(1)
+                    color[three * k] = color[three * k + 1] = color[three * k + 2] = 0.0
+                    cov = np.float32(1.0)
+            else:
+                covered = 0
+                for s in range(samples):
+                    covered += vis[base + s] >= 0
+                share = np.float32(tv.samples - covered) * inv
+                for q in range(three):
+                    color[three * k + q] *= share
+                for s in range(stride):
+                    slot = vis[base + s]
+                    if slot < 0:
+                        continue
+                    seen = False
+                    for r in range(s):
+                        seen |= vis[base + r] == slot
+                    if seen:
+                        continue
+                    count = 0
+                    for r in range(s, samples):
+                        count += vis[base + r] == slot
+                    frag[n], frag[cap + n] = k, slot
+                    frag[2 * cap + n] = count | (CENTRE if centre == slot else 0)
+                    n += np.uint64(1)
+                cov = np.float32(covered) * inv
+            if want_coverage:
+                tv.coverage[k] = cov
     return n
 
 
@@ -108,13 +181,86 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
         at += np.uint64(1)
 
 
+@kernel
+def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
+    """``_barycentrics`` for multisampled fragments: at the pixel centre (the same
+    arithmetic) when the piece covers it, else at the mean position of the samples it
+    covers (the centre's exact edge functions plus the mean offset's share, in float64).
+    Depth only for fragments at the centre (the pixel's depth is the centre's)."""
+    px, py, pinvw = pieces.x, pieces.y, pieces.invw
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    a0, a1, a2 = np.float64(Y1 - Y2), np.float64(Y2 - Y0), np.float64(Y0 - Y1)
+    c0, c1, c2 = np.float64(X2 - X1), np.float64(X0 - X2), np.float64(X1 - X0)
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    bi = pieces.bary_index[t]
+    swapped = bi == CORNERS_SWAPPED
+    clipped = bi >= 0
+    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    if clipped:
+        cb = pieces.clip_bary
+        ub = np.uint64(bi)
+        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
+        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
+        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
+    area = np.float64(pieces.area[t])
+    w = tv.batch
+    cap = np.uint64(tv.cap)
+    samples = np.uint64(tv.samples)
+    stride = samples + np.uint64(1)
+    at = np.uint64(first)
+    for idx in range(np.uint64(r0), np.uint64(r1)):
+        k = np.uint64(tv.frag[idx])
+        info = tv.frag[2 * cap + idx]
+        sx = np.int64(tv.x0 + k % TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+        sy = np.int64(tv.y0 + k // TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+        f0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1))
+        f1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2))
+        f2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0))
+        if not info & CENTRE:
+            slot = tv.frag[cap + idx]
+            sum_x = sum_y = 0
+            for s in range(samples):
+                if tv.vis[k * stride + s] == slot:
+                    sum_x += tv.offsets[s, 0]
+                    sum_y += tv.offsets[s, 1]
+            count = np.float64(info & _COUNT)
+            dx, dy = np.float64(sum_x) / count, np.float64(sum_y) / count
+            f0 = f0 + a0 * dx + c0 * dy
+            f1 = f1 + a1 * dx + c1 * dy
+            f2 = f2 + a2 * dx + c2 * dy
+        q0, q1, q2 = f0 * w0, f1 * w1, f2 * w2
+        inv_s = 1.0 / (q0 + q1 + q2)
+        if clipped:
+            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
+            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
+            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
+        else:
+            b0 = q0 * inv_s
+            b1 = (q2 if swapped else q1) * inv_s
+            b2 = (q1 if swapped else q2) * inv_s
+        w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
+        if want_depth and info & CENTRE:
+            tv.depth[k] = area * inv_s
+        at += np.uint64(1)
+
+
+@inline_kernel
+def _bary(t, pieces, tv, r0, r1, first, want_depth):
+    if tv.samples > 1:
+        _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth)
+    else:
+        _barycentrics(t, pieces, tv, r0, r1, first, want_depth)
+
+
 @inline_kernel
 def _next_run(r, i1, tv, bins, pieces):
     """The run of fragments r .. e-1 (e <= i1) of one piece: returns e, the piece and
     its source face."""
-    slot = tv.frag[_TP + np.uint64(r)]
+    cap = np.uint64(tv.cap)
+    slot = tv.frag[cap + np.uint64(r)]
     e = r + 1
-    while e < i1 and tv.frag[_TP + np.uint64(e)] == slot:
+    while e < i1 and tv.frag[cap + np.uint64(e)] == slot:
         e += 1
     t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
     return e, t, np.uint64(pieces.face[t])
@@ -135,7 +281,7 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         first, m = r - i0, e - r
         if need_bary:
-            _barycentrics(t, pieces, tv, r, e, first, wants.depth)
+            _bary(t, pieces, tv, r, e, first, wants.depth)
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
@@ -163,7 +309,19 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
 
 @inline_kernel
 def _store_ids(r0, r1, o, local, tv, wants):
-    """Object and face ids of fragments r0 .. r1-1, if wanted."""
+    """Object and face ids of fragments r0 .. r1-1, if wanted (multisampled: of those at
+    the centre)."""
+    if tv.samples > 1:
+        if wants.object_id or wants.face_id:
+            cap2 = np.uint64(2 * tv.cap)
+            for idx in range(np.uint64(r0), np.uint64(r1)):
+                if tv.frag[cap2 + idx] & CENTRE:
+                    k = np.uint64(tv.frag[idx])
+                    if wants.object_id:
+                        tv.ids[k] = o
+                    if wants.face_id:
+                        tv.ids[_TP + k] = local
+        return
     if wants.object_id:
         for idx in range(np.uint64(r0), np.uint64(r1)):
             tv.ids[np.uint64(tv.frag[idx])] = o
@@ -184,7 +342,7 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         if wants.depth:
-            _barycentrics(t, pieces, tv, r, e, 0, True)
+            _bary(t, pieces, tv, r, e, 0, True)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
@@ -193,6 +351,11 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
                 cg = np.float64(prelit.face_a[f, 1]) + np.float64(prelit.face_s[f, 1])
                 cb = np.float64(prelit.face_a[f, 2]) + np.float64(prelit.face_s[f, 2])
                 nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
+        if tv.samples > 1:
+            _add_constant(r, e, cr, cg, cb, nx, ny, nz, wants.normal and mode == FLAT, tv)
+            _store_ids(r, e, o, surface.face_local[f], tv, wants)
+            r = e
+            continue
         r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
         for idx in range(np.uint64(r), np.uint64(e)):
             p = three * np.uint64(tv.frag[idx])
@@ -203,6 +366,58 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
                 tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
         _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
+
+
+@inline_kernel
+def _clamp(c):
+    return min(max(c, 0.0), 1.0)
+
+
+@inline_kernel
+def _add_constant(r0, r1, cr, cg, cb, nx, ny, nz, want_normal, tv):
+    """Multisampled constant colour: add each fragment's share of the clamped colour."""
+    cap2 = np.uint64(2 * tv.cap)
+    three = np.uint64(3)
+    inv = 1.0 / tv.samples
+    cr, cg, cb = _clamp(cr), _clamp(cg), _clamp(cb)
+    for idx in range(np.uint64(r0), np.uint64(r1)):
+        info = tv.frag[cap2 + idx]
+        share = np.float64(info & _COUNT) * inv
+        p = three * np.uint64(tv.frag[idx])
+        tv.color[p] += np.float32(share * cr)
+        tv.color[p + 1] += np.float32(share * cg)
+        tv.color[p + 2] += np.float32(share * cb)
+        if want_normal and info & CENTRE:
+            tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
+
+
+@kernel
+def _add_batch(i0, n, tv, has_t, want_normal):
+    """Multisampled ``_store``: add each fragment's share of its clamped colour; the
+    normal of the fragments at the centre."""
+    w = tv.batch
+    cap2 = np.uint64(2 * tv.cap)
+    inv = 1.0 / tv.samples
+    for k in range(np.uint64(n)):
+        idx = np.uint64(i0) + k
+        info = tv.frag[cap2 + idx]
+        share = np.float64(info & _COUNT) * inv
+        p = np.uint64(3) * np.uint64(tv.frag[idx])
+        if has_t:
+            cr = w[TR + k] * w[AR + k] + w[SR + k]
+            cg = w[TG + k] * w[AG + k] + w[SG + k]
+            cb = w[TB + k] * w[AB + k] + w[SB + k]
+        else:
+            cr = w[AR + k] + w[SR + k]
+            cg = w[AG + k] + w[SG + k]
+            cb = w[AB + k] + w[SB + k]
+        tv.color[p] += np.float32(share * _clamp(cr))
+        tv.color[p + 1] += np.float32(share * _clamp(cg))
+        tv.color[p + 2] += np.float32(share * _clamp(cb))
+        if want_normal and info & CENTRE:
+            tv.normal[p] = w[NX + k]
+            tv.normal[p + 1] = w[NY + k]
+            tv.normal[p + 2] = w[NZ + k]
 
 
 @inline_kernel
@@ -228,14 +443,14 @@ def _store(i0, n, tv, has_t, want_normal):
 
 @inline_kernel
 def _object_of(i, tv, bins, pieces, surface):
-    slot = tv.frag[_TP + np.uint64(i)]
+    slot = tv.frag[np.uint64(tv.cap) + np.uint64(i)]
     t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
     return surface.face_object[np.uint64(pieces.face[t])]
 
 
 @kernel
 def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
-               scratch, tid):
+               scratch, tid, offsets):
     """Shade pass of one tile, after ``tile_raster.raster_tile`` filled ``scratch.vis``.
 
     Parameters
@@ -252,19 +467,29 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         and ``ids`` at every covered pixel (other pixels are left as they were).
     tid : int
         This thread's row.
+    offsets : (R, 2) int64
+        The raster pass's offsets (``rasterizer.conventions.raster_offsets``).
     """
     start = bins.tile_start[tile]
+    samples = offsets.shape[0] - 1 if offsets.shape[0] > 1 else 1
+    frag = scratch.frag[tid]
     tv = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
-                   scratch.frag[tid], scratch.batch[tid], scratch.color[tid],
-                   scratch.normal[tid], scratch.depth[tid], scratch.ids[tid])
-    n_frag = _gather_fragments(scratch.vis[tid], used, tv.x0, tv.y0, tv.frag)
+                   samples, frag.shape[0] // 3, offsets, scratch.vis[tid], frag,
+                   scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
+                   scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
+    if samples > 1:
+        n_frag = _gather_samples(tv, used, wants.coverage)
+    else:
+        n_frag = _gather_fragments(tv.vis, used, tv.x0, tv.y0, tv.frag, tv.coverage,
+                                   wants.coverage)
+    cap = np.uint64(tv.cap)
     i = np.uint64(0)
     while i < n_frag:
-        slot = tv.frag[_TP + i]
+        slot = tv.frag[cap + i]
         o = _object_of(i, tv, bins, pieces, surface)
         j = i + np.uint64(1)
         while j < n_frag and j - i < BATCH:
-            s = tv.frag[_TP + j]
+            s = tv.frag[cap + j]
             if s != slot:                   # a new piece: same object?
                 if _object_of(j, tv, bins, pieces, surface) != o:
                     break
@@ -292,5 +517,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
                              shading.modes[o, MODE_ILLUMINATION], tv.batch)
         elif mode == UNLIT:
             unlit_batch(n, o, shading.materials, tv.batch)
-        _store(np.int64(i), n, tv, has_t, wants.normal)
+        if samples > 1:
+            _add_batch(np.int64(i), n, tv, has_t, wants.normal)
+        else:
+            _store(np.int64(i), n, tv, has_t, wants.normal)
         i = j

@@ -20,14 +20,10 @@ from shading._jit import kernel, parallel_kernel
 
 __all__ = ["render_tiles", "depth_tiles"]
 
-#: The single sample of a 1x render: the pixel centre (a read-only global is a constant).
-_CENTRE = np.zeros((1, 2), np.int64)
-
-
 @parallel_kernel
 def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                 tiles_x, chunks, passes=3):
-    """Rasterize, shade and write out every tile, at one sample per pixel (the centre).
+                 offsets, tiles_x, chunks, passes=3):
+    """Rasterize, shade and write out every tile.
 
     Parameters
     ----------
@@ -37,7 +33,10 @@ def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
         Out: every buffer ``wants`` names, and colour.
     wants : rasterizer.bundles.Wants
     scratch : rasterizer.bundles.Scratch
-        One row per thread, at one sample per pixel.
+        One row per thread, sized for ``offsets``.
+    offsets : (R, 2) int64
+        What the raster pass tests per pixel (``rasterizer.conventions.raster_offsets``):
+        the centre alone, or S samples and then the centre.
     tiles_x, chunks : int
         Tiles per row; work items (consecutive runs of tiles, in row-major order).
     passes : int
@@ -46,12 +45,13 @@ def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
     """
     for index in numba.prange(chunks):
         _render_chunk(np.int64(index), chunks, bins, pieces, surface, shading, prelit, colors,
-                      targets, wants, scratch, tiles_x, numba.get_thread_id(), passes)
+                      targets, wants, scratch, offsets, tiles_x, numba.get_thread_id(),
+                      passes)
 
 
 @kernel
 def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors, targets,
-                  wants, scratch, tiles_x, tid, passes):
+                  wants, scratch, offsets, tiles_x, tid, passes):
     """The tiles of one chunk: a run of consecutive tiles (neighbours share pieces, which
     stay in cache). Chunks are handed to threads one at a time, so threads stay busy. Each
     pass is its own compiled function (a call costs ~5 ns: bundles are passed by
@@ -62,12 +62,12 @@ def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors,
         if bins.tile_start[tile + 1] == bins.tile_start[tile]:
             write_background(tile, tiles_x, targets, wants)
             continue
-        used = raster_tile(tile, bins, pieces, tiles_x, width, height, _CENTRE,
+        used = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
                            scratch.zbuf[tid], scratch.vis[tid])
         if passes >= 2:
             clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
             shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
-                       wants, scratch, tid)
+                       wants, scratch, tid, offsets)
         if passes >= 3:
             write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 

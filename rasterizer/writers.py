@@ -13,6 +13,10 @@ File naming for ``write_frame(frame, "out/name.png", outputs)``:
     object_id  out/name_object_id.png  16-bit, id + 1 (0 = no surface)
                out/name_object_id.npy  int32, -1 = no surface
     face_id    out/name_face_id.png / .npy  likewise
+    coverage   out/name_coverage.png  8-bit, round(255 * fraction of samples covered)
+               out/name_coverage.npy  float32
+
+``alpha=True`` writes the colour image as RGBA (``Frame.rgba``: alpha = coverage).
 
 ``out/name.npz`` instead writes every requested buffer into one NumPy archive.
 """
@@ -25,6 +29,8 @@ import tempfile
 import threading
 
 import numpy as np
+
+from rasterizer.frame import ALPHA_EXTENSIONS
 
 __all__ = ["write_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write"]
 
@@ -128,7 +134,7 @@ def _png(image):
 
 
 #: Buffers written beside the colour image, each as ``stem_name.png`` and ``stem_name.npy``.
-_EXTRA_BUFFERS = ("depth", "normal", "object_id", "face_id")
+_EXTRA_BUFFERS = ("depth", "normal", "object_id", "face_id", "coverage")
 
 
 def _buffer_files(stem, name):
@@ -145,8 +151,9 @@ def frame_paths(path, outputs=("color",)):
                      for f in _buffer_files(stem, name)]
 
 
-def write_frame(frame, path, outputs=("color",)):
-    """Write the requested buffers of a Frame (see the module docstring for names).
+def write_frame(frame, path, outputs=("color",), alpha=False):
+    """Write the requested buffers of a Frame (see the module docstring for names);
+    ``alpha`` writes the colour as RGBA (needs the frame's coverage).
 
     Returns the list of paths written (``frame_paths(path, outputs)``).
     """
@@ -157,14 +164,18 @@ def write_frame(frame, path, outputs=("color",)):
     if ext == ".npz":
         arrays = {name: getattr(frame, name) for name in outputs
                   if getattr(frame, name) is not None}
-        arrays["color"] = frame.color
+        arrays["color"] = frame.rgba() if alpha else frame.color
         with atomic_file(path) as fh:
             np.savez_compressed(fh, **arrays)
         return [path]
     if ext not in _COLOR_EXTENSIONS:
         raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
                          ".jpg, .npz (or .gif for an animation)")
-    atomic_write(path, iio.imwrite("<bytes>", frame.color, extension=ext))
+    if alpha and ext not in ALPHA_EXTENSIONS:
+        raise ValueError(f"output: {path!r} cannot hold an alpha channel; use "
+                         f"{', '.join(ALPHA_EXTENSIONS)}")
+    atomic_write(path, iio.imwrite("<bytes>", frame.rgba() if alpha else frame.color,
+                                   extension=ext))
     for name in _EXTRA_BUFFERS:
         if name not in outputs:
             continue
@@ -176,6 +187,8 @@ def write_frame(frame, path, outputs=("color",)):
         elif name == "normal":
             covered = np.any(data != 0, axis=2, keepdims=True)
             image = np.where(covered, np.round((data + 1.0) * 127.5), 0).astype(np.uint8)
+        elif name == "coverage":
+            image = np.floor(data.astype(np.float64) * 255.0 + 0.5).astype(np.uint8)
         else:
             image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
         png, npy = _buffer_files(stem, name)

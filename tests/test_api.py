@@ -98,7 +98,8 @@ def test_options_override_modes_background_and_camera():
     colours = {tuple(c) for c in flat.color[flat.object_id == 0]}
     assert len(colours) <= len(np.unique(flat.face_id[flat.object_id == 0])) + 2
     scene = rz.default_scene()
-    assert rz.render(scene, 64, 48) == rz.render(scene, 64, 48, outputs=rz.OUTPUTS)
+    assert rz.render(scene, 64, 48) == rz.render(scene, 64, 48, outputs=rz.DEFAULT_OUTPUTS)
+    assert rz.DEFAULT_OUTPUTS == tuple(k for k in rz.OUTPUTS if k != "coverage")
     assert all(o.shading == "unlit" for o in as_scene(scene, 64, 48, shading="unlit").objects)
     assert all(o.shading != "unlit" for o in scene.objects)          # not mutated
 

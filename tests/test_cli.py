@@ -48,8 +48,12 @@ def scenes(tmp_path):
 def test_render_default_writes_the_default_scene(tmp_path, capsys):
     out = tmp_path / "default.png"
     assert main(["render", "--default", "-o", str(out), "--width", "64", "--height", "48"]) == 0
-    np.testing.assert_array_equal(iio.imread(out), rz.render(rz.default_scene(), 64, 48).color)
+    np.testing.assert_array_equal(iio.imread(out),      # anti-aliased: 4 samples per pixel
+                                  rz.render(rz.default_scene(), 64, 48, samples=4).color)
     assert "1 scene, 1 frames" in capsys.readouterr().out
+    assert main(["render", "--default", "-o", str(out), "--width", "64", "--height", "48",
+                 "--samples", "1"]) == 0
+    np.testing.assert_array_equal(iio.imread(out), rz.render(rz.default_scene(), 64, 48).color)
 
 
 def test_a_failing_scene_does_not_stop_the_others(scenes, capsys):
@@ -83,6 +87,32 @@ def test_overrides_and_outputs_from_the_command_line(scenes):
     assert iio.imread(scenes / "o.png").shape == (10, 20, 3)
     assert np.load(scenes / "o_depth.npy").shape == (10, 20)
     assert (scenes / "o_object_id.png").exists() and not (scenes / "o_normal.png").exists()
+
+
+def test_samples_and_alpha_from_the_scene_file_and_the_command_line(scenes):
+    # render.samples in the file, --samples overriding it; --alpha writes RGBA whose alpha
+    # is the coverage, and the coverage buffer on request.
+    sf = scenefile.load(scenes / "good.toml")
+    (scenes / "four.toml").write_text(GOOD.replace("height = 32", "height = 32\nsamples = 4"))
+    assert main(["render", str(scenes / "four.toml"), "-o", str(scenes / "a.png"),
+                 "--quiet"]) == 0
+    four = rz.render(sf.scene, 48, 32, samples=4, outputs=("coverage",))
+    np.testing.assert_array_equal(iio.imread(scenes / "a.png"), four.color)
+    assert main(["render", str(scenes / "four.toml"), "-o", str(scenes / "b.png"),
+                 "--samples", "16", "--alpha", "--outputs", "color,coverage", "--quiet"]) == 0
+    sixteen = rz.render(sf.scene, 48, 32, samples=16, outputs=("coverage",))
+    rgba = iio.imread(scenes / "b.png")
+    assert rgba.shape == (32, 48, 4)
+    np.testing.assert_array_equal(rgba, sixteen.rgba())
+    np.testing.assert_array_equal(rgba[:, :, 3], np.floor(sixteen.coverage * 255 + 0.5))
+    assert 0 < ((rgba[:, :, 3] > 0) & (rgba[:, :, 3] < 255)).sum()
+    np.testing.assert_array_equal(np.load(scenes / "b_coverage.npy"), sixteen.coverage)
+    proc = cli("render", scenes / "four.toml", "-o", scenes / "c.png", "--samples", "3")
+    assert proc.returncode == 1
+    assert "four.toml: render.samples: must be one of 1, 2, 4, 8, 16, got 3" in proc.stderr
+    proc = cli("render", scenes / "four.toml", "-o", scenes / "c.jpg", "--alpha")
+    assert proc.returncode == 1 and "cannot hold an alpha channel" in proc.stderr
+    assert not (scenes / "c.png").exists() and not (scenes / "c.jpg").exists()
 
 
 def test_progress_is_silent_without_a_terminal_and_shown_on_one(scenes):

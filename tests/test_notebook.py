@@ -27,7 +27,7 @@ def test_viewer_renders_and_follows_its_controls():
     import imageio.v3 as iio
     flat = iio.imread(image.value)
     expect = rz.render(trimesh.creation.torus(1.0, 0.3), 120, 90, camera=box.camera(),
-                       shading="flat")
+                       shading="flat", samples=4)          # the viewer anti-aliases
     np.testing.assert_array_equal(flat[..., :3], expect.color)
 
 

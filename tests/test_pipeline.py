@@ -140,6 +140,147 @@ def test_random_triangle_soups_match_reference(verts, n_faces, seed, shading, cu
     assert_matches_reference(rz.Scene(cam, two_lights(), 0.1, [obj]), 33, 27)
 
 
+# ----------------------------------------------------------------------------- multisampling
+
+ALL = ("depth", "normal", "object_id", "face_id", "coverage")
+
+
+def assert_multisampled_matches_reference(scene, width, height, samples):
+    """At ``samples`` per pixel: ids and coverage identical to the reference's, colour
+    within 1/255 on 99.99% of pixels (2/255 everywhere); depth, normal and ids identical
+    to the fast renderer's one-sample frame."""
+    fast = rz.render(scene, width, height, outputs=ALL, samples=samples)
+    ref = reference.render(scene, width, height, outputs=ALL, samples=samples)
+    one = rz.render(scene, width, height, outputs=ALL)
+    np.testing.assert_array_equal(fast.object_id, ref.object_id)
+    np.testing.assert_array_equal(fast.face_id, ref.face_id)
+    np.testing.assert_array_equal(fast.coverage, ref.coverage)
+    diff = np.abs(fast.color.astype(int) - ref.color.astype(int)).max(axis=2)
+    assert diff.max() <= 2, f"colour differs by {diff.max()}/255"
+    assert (diff <= 1).mean() >= 0.9999
+    for name in ("depth", "normal", "object_id", "face_id"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(one, name))
+    assert (fast.color != one.color).any()              # there are edges to anti-alias
+    lean = rz.render(scene, width, height, outputs=("color",), samples=samples)
+    np.testing.assert_array_equal(lean.color, fast.color)
+    return fast
+
+
+@pytest.mark.parametrize("samples", [2, 4, 8, 16])
+def test_multisampled_primitives_match_reference(samples):
+    mat = rz.Material(diffuse=(0.7, 0.5, 0.3), specular=0.5, shininess=30)
+    objs = []
+    for k, (tm, shading) in enumerate([(trimesh.creation.icosphere(3), "phong"),
+                                       (trimesh.creation.torus(1.0, 0.3), "gouraud"),
+                                       (trimesh.creation.box((1, 1, 1)), "flat"),
+                                       (trimesh.creation.cylinder(0.4, 1.0), "unlit")]):
+        m = np.eye(4)
+        m[:3, 3] = (k * 1.4 - 2.1, 0.2 * k, -0.5 * k)
+        objs.append(rz.Object(tm, mat, m, shading=shading, two_sided=k == 1,
+                              illumination="blinn-phong" if k % 2 else "phong",
+                              cull="back" if k == 2 else "none"))
+    cam = fit_camera(np.concatenate([o.mesh.vertices + o.transform[:3, 3] for o in objs]))
+    assert_multisampled_matches_reference(rz.Scene(cam, two_lights(), 0.15, objs,
+                                                   (0.2, 0.3, 0.4)), 96, 72, samples)
+
+
+@pytest.mark.parametrize("samples", [4, 16])
+def test_multisampled_textures_and_colours_match_reference(samples):
+    rng = np.random.default_rng(5)
+    sphere = trimesh.creation.uv_sphere(1.0, count=[16, 16])
+    uv = np.column_stack([np.arctan2(sphere.vertices[:, 1], sphere.vertices[:, 0]) / (2 * np.pi),
+                          sphere.vertices[:, 2] * 0.5 + 0.5]) * 3.0
+    textured = rz.Object(rz.Mesh(sphere.vertices, sphere.faces, uv=uv),
+                         rz.Material(diffuse=0.9, specular=0.3,
+                                     texture=rng.uniform(0, 1, (16, 24, 3))))
+    box = trimesh.creation.box((2, 2, 2))
+    vcol = rz.Object(rz.Mesh(box.vertices, box.faces,
+                             vertex_colors=rng.integers(0, 255, (8, 3), dtype=np.uint8)),
+                     shading="gouraud")
+    vcol.transform[:3, 3] = (2.5, 0, 0)
+    fcol = rz.Object(rz.Mesh(box.vertices, box.faces, face_colors=rng.uniform(0, 1, (12, 3))),
+                     shading="flat")
+    fcol.transform[:3, 3] = (-2.5, 0, 0)
+    cam = rz.Camera.look_at((1, 3, 7), (0, 0, 0), fov_y_deg=50)
+    assert_multisampled_matches_reference(
+        rz.Scene(cam, two_lights(), 0.1, [textured, vcol, fcol], (1.0, 1.0, 1.0)), 120, 64,
+        samples)
+
+
+def test_multisampled_clipped_geometry_matches_reference():
+    box = rz.Object(trimesh.creation.box((4, 4, 4)), shading="phong", two_sided=True)
+    floor = rz.Object(rz.Mesh([(-1e3, -1, 1e3), (1e3, -1, 1e3), (1e3, -1, -1e3), (-1e3, -1, -1e3)],
+                              [[0, 1, 2], [0, 2, 3]]), shading="gouraud")
+    ball = rz.Object(trimesh.creation.icosphere(2, 0.3), shading="phong")
+    ball.transform[:3, 3] = (1.5, -0.6, -1.2)
+    cam = rz.Camera.look_at((0.5, 0.1, 0.3), (2, -0.5, -1), fov_y_deg=110, near=0.02, far=3.0)
+    assert_multisampled_matches_reference(
+        rz.Scene(cam, [rz.PointLight((0, 1.5, 0), 0.9)], 0.1, [floor, box, ball]), 80, 60, 8)
+
+
+def test_multisampled_teapot_matches_reference():
+    obj = rz.Object(trimesh.load(mesh_path("teapot.obj"), force="mesh"), shading="phong",
+                    two_sided=True)
+    scene = rz.Scene(fit_camera(obj.mesh.vertices), two_lights(), 0.1, [obj])
+    assert_multisampled_matches_reference(scene, 96, 96, 4)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(verts=st.lists(st.tuples(finite, finite, st.floats(-6, 1.5, width=32)), min_size=3,
+                      max_size=20),
+       n_faces=st.integers(1, 16), seed=st.integers(0, 2**31 - 1),
+       shading=st.sampled_from(["flat", "gouraud", "phong", "unlit"]),
+       samples=st.sampled_from([2, 4, 8, 16]))
+def test_multisampled_random_triangle_soups_match_reference(verts, n_faces, seed, shading,
+                                                             samples):
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(0, len(verts), (n_faces, 3))
+    obj = rz.Object(rz.Mesh(verts, faces), rz.Material(0.8, 0.4, 12), shading=shading,
+                    two_sided=bool(seed % 2))
+    cam = rz.Camera.look_at((0, 0, 2), (0, 0, -1), fov_y_deg=70, near=0.1, far=8)
+    scene = rz.Scene(cam, two_lights(), 0.1, [obj], (0.5, 0.5, 0.5))
+    fast = rz.render(scene, 33, 27, outputs=ALL, samples=samples)
+    ref = reference.render(scene, 33, 27, outputs=ALL, samples=samples)
+    np.testing.assert_array_equal(fast.object_id, ref.object_id)
+    np.testing.assert_array_equal(fast.coverage, ref.coverage)
+    assert np.abs(fast.color.astype(int) - ref.color.astype(int)).max() <= 2
+    one = rz.render(scene, 33, 27, outputs=ALL)
+    for name in ("depth", "normal", "object_id", "face_id"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(one, name))
+
+
+@pytest.mark.parametrize("samples", [4, 16])
+def test_multisampled_bit_identical_across_runs_and_thread_counts(samples):
+    scene = rz.default_scene()
+    scene.objects.append(rz.Object(trimesh.creation.icosphere(5, 0.3), shading="phong"))
+    first = rz.render(scene, 200, 150, outputs=ALL, samples=samples)
+    assert rz.render(scene, 200, 150, outputs=ALL, samples=samples) == first
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        single = rz.render(scene, 200, 150, outputs=ALL, samples=samples)
+    finally:
+        numba.set_num_threads(before)
+    assert single == first
+
+
+def test_bad_sample_counts_are_refused_everywhere():
+    scene = rz.default_scene()
+    for bad in (3, 0, 32, "4", 4.0, True, None):
+        for call, args in ((rz.render, (scene, 8, 8)), (reference.render, (scene, 8, 8)),
+                           (rz.Renderer, (8, 8))):
+            with pytest.raises(ValueError, match=r"samples: must be one of 1, 2, 4, 8, 16, "
+                                                 r"got " + repr(bad).replace(".", r"\.")):
+                call(*args, samples=bad)
+
+
+def test_renderer_with_samples_equals_one_off_renders():
+    scene = rz.default_scene()
+    renderer = rz.Renderer(64, 48, samples=8)
+    assert renderer.render(scene) == rz.render(scene, 64, 48, samples=8)
+    assert renderer.render(scene) != rz.render(scene, 64, 48)
+
+
 # ----------------------------------------------------------------------------- determinism
 
 def test_bit_identical_across_runs_and_thread_counts():

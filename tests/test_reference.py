@@ -7,9 +7,12 @@ the conventions and the fast one must obey them too.
 import math
 
 import numpy as np
+import pytest
 
 import rasterizer as rz
-from conftest import screen_camera, screen_scene
+from conftest import screen_camera, screen_scene, window_to_world
+from rasterizer.conventions import SAMPLE_PATTERNS
+from rasterizer.limits import SAMPLE_COUNTS
 
 
 def coverage(render, triangles, width, height, **kw):
@@ -90,6 +93,88 @@ def test_tiled_rectangle_with_random_interior_vertices_covers_each_centre_once(r
     cov = coverage(render, tris, 14, 14)
     np.testing.assert_array_equal(cov[:12, :12], np.ones((12, 12), int))
     assert cov[12:].sum() == 0 and cov[:, 12:].sum() == 0
+
+
+# ----------------------------------------------------------------------------- multisampling
+
+def msaa(render, triangles, width, height, samples, **kw):
+    """Colour (red channel) and coverage of unlit white triangles on black."""
+    frame = render(screen_scene(triangles, width, height, **kw), width, height,
+                   outputs=("object_id", "coverage"), samples=samples)
+    return frame.color[:, :, 0].astype(int), frame.coverage, frame
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS[1:])
+def test_an_edge_through_a_pixel_covers_the_samples_on_its_side(render, samples):
+    # The right edge x = 2.5 + 3/16 of a big triangle: in column 2 exactly the samples with
+    # dx < 3/16 are inside (a right edge: a sample on it is outside); the resolved colour
+    # is that share of white, columns 0-1 are white, 3+ black. The ids are those of the
+    # centre (inside), identical to one sample per pixel.
+    x_edge = 2.5 + 3 / 16
+    tri = [[(-20, -20), (x_edge, -20), (x_edge, 40)]]
+    red, cov, frame = msaa(render, tri, 8, 8, samples)
+    k = sum(1 for dx, _ in SAMPLE_PATTERNS[samples] if dx < 3)
+    assert 0 < k < samples
+    np.testing.assert_array_equal(cov[:, 2], np.full(8, k / samples, np.float32))
+    np.testing.assert_array_equal(red[:, 2], np.full(8, math.floor(255 * k / samples + 0.5)))
+    assert (red[:, :2] == 255).all() and (cov[:, :2] == 1).all()
+    assert (red[:, 3:] == 0).all() and (cov[:, 3:] == 0).all()
+    one = render(screen_scene(tri, 8, 8), 8, 8, outputs=("object_id",))
+    np.testing.assert_array_equal(frame.object_id, one.object_id)
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS[1:])
+def test_a_horizontal_top_edge_owns_the_samples_on_it(render, samples):
+    # The top edge y = 3.5 + dy/16 through a sample row: samples exactly on it are inside
+    # (top-left rule per sample), those above it outside.
+    dy = SAMPLE_PATTERNS[samples][0][1]
+    y_edge = 3.5 + dy / 16
+    tri = [[(-20, y_edge), (40, y_edge), (-20, 40)]]
+    _, cov, _ = msaa(render, tri, 8, 8, samples)
+    k = sum(1 for _, sy in SAMPLE_PATTERNS[samples] if sy >= dy)
+    np.testing.assert_array_equal(cov[3, :4], np.full(4, k / samples, np.float32))
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS)
+def test_two_triangles_sharing_an_edge_cover_every_sample_once(render, samples):
+    # Per sample, exactly one of two triangles sharing a diagonal covers it: their
+    # coverages add up to the pair's, which is 1 inside the quad (no gap, no overlap).
+    a, b, c, d = (1.25, 1.0), (13.0, 1.5), (12.5, 14.0), (0.5, 12.75)
+    _, one, _ = msaa(render, [[a, b, c]], 16, 16, samples)
+    _, two, _ = msaa(render, [[a, c, d]], 16, 16, samples)
+    red, both, _ = msaa(render, [[a, b, c], [a, c, d]], 16, 16, samples)
+    np.testing.assert_array_equal(one + two, both)
+    assert (both[3:12, 3:12] == 1).all() and (red[3:12, 3:12] == 255).all()
+    assert samples == 1 or ((one > 0) & (one < 1)).sum() > 0   # the diagonal splits pixels
+
+
+@pytest.mark.parametrize("samples", SAMPLE_COUNTS[1:])
+def test_full_coverage_by_one_flat_triangle_resolves_to_the_one_sample_image(render,
+                                                                              samples):
+    scene = screen_scene([[(-30, -30), (60, -20), (-20, 70)]], 12, 10, shading="flat")
+    scene.lights = [rz.PointLight((0.3, 0.5, 1.0), (0.9, 0.7, 0.5))]
+    many = render(scene, 12, 10, samples=samples)
+    assert many == render(scene, 12, 10)
+
+
+def test_a_piece_missing_the_centre_is_shaded_at_the_mean_of_its_samples(render):
+    # A sliver from x = 1.55 to 1.78 (snapped: 397/256 to 456/256) covers, in pixel column
+    # 1 at 16x, the samples with dx in {1, 2, 3, 4}/16 but not the centre (x = 1.5). Its
+    # unlit vertex colours ramp from 0 at its left edge to 1 at its right, so shaded at
+    # the mean of its samples (x = 1.5 + 2.5/16) it is 0.4576 there and the pixel
+    # resolves to round(255 * 4/16 * 0.4576) = 29; shaded at the centre (outside the
+    # sliver) the ramp would extrapolate below 0, clamp, and give 0.
+    xs, ys = (1.55, 1.78, 1.78, 1.55), (-5, -5, 20, 20)
+    mesh = rz.Mesh(window_to_world(list(zip(xs, ys)), 4, 4), [[0, 1, 2], [0, 2, 3]],
+                   vertex_colors=np.array([[0, 0, 0], [255] * 3, [255] * 3, [0, 0, 0]],
+                                          np.uint8))
+    scene = rz.Scene(screen_camera(4, 4), objects=[rz.Object(mesh, rz.Material(diffuse=1.0),
+                                                             shading="unlit")])
+    frame = render(scene, 4, 4, outputs=("object_id", "coverage"), samples=16)
+    assert (frame.object_id == -1).all()                # no centre covered
+    np.testing.assert_array_equal(frame.coverage[:, 1], np.full(4, 0.25, np.float32))
+    np.testing.assert_array_equal(frame.color[:, 1], np.full((4, 3), 29))
+    assert (frame.color[:, [0, 2, 3]] == 0).all()
 
 
 # ----------------------------------------------------------------------------- depth

@@ -126,6 +126,16 @@ def test_frame_all_fits_every_object_in_view(tmp_path):
      r"s.toml: render.background: every channel must be <= 1, got [0.0, 0.0, 2.0]"),
     (("width = 64", 'width = 64\noutputs = ["color", "albedo"]'),
      "s.toml: render.outputs[1]: must be one of 'color', 'depth'"),
+    (("width = 64", "width = 64\nsamples = 3"),
+     "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got 3"),
+    (("width = 64", 'width = 64\nsamples = "4"'),
+     "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got '4'"),
+    (("width = 64", "width = 64\nsamples = 4.0"),
+     "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got 4.0"),
+    (("width = 64", "width = 64\nsamples = true"),
+     "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got True"),
+    (("width = 64", 'width = 64\nalpha = true\noutput = "x.jpg"'),
+     "s.toml: render.alpha: needs a .png output"),
 ])
 def test_each_error_names_file_key_and_problem(tmp_path, edit, message):
     old, new = edit
