@@ -117,13 +117,16 @@ class Scratch(NamedTuple):
     ``rasterizer.limits.TILE_PIXELS``."""
     zbuf: np.ndarray            # (threads, TP * R) float64 nearest z/w per entry
     vis: np.ndarray             # (threads, TP * R) int32 bin slot per entry, -1 = none
-    frag: np.ndarray            # (threads, 3 * FC) int32 fragments: pixels, slots, info
+    frag: np.ndarray            # (threads, 6 * FC) int32 fragments (pixels, slots, info),
+                                # as gathered, then sorted by slot
     batch: np.ndarray           # (threads, SCRATCH_ROWS * BATCH) float64 (shading.batch)
     color: np.ndarray           # (threads, 3 * TP) float32 shaded colour, unclamped
     normal: np.ndarray          # (threads, 3 * TP) float32 shading normal
     depth: np.ndarray           # (threads, TP) float32 view depth
     ids: np.ndarray             # (threads, 2 * TP) int32 object ids, then face ids
     coverage: np.ndarray        # (threads, TP) float32 fraction of samples covered
+    edge_table: np.ndarray      # (threads, 3 * R) int64 a piece's per-sample edge shares
+    depth_table: np.ndarray     # (threads, R) float64 a piece's per-sample z/w shares
 
 
 class TileViews(NamedTuple):

@@ -297,13 +297,15 @@ def _scratch(ws, entries):
     tp = TILE_PIXELS
     return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries), np.float64),
                    ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
-                   ws.get(f"frag{entries}", (threads, 3 * tp * entries), np.int32),
+                   ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),
                    ws.get("tile_color", (threads, 3 * tp), np.float32),
                    ws.get("tile_normal", (threads, 3 * tp), np.float32),
                    ws.get("tile_depth", (threads, tp), np.float32),
                    ws.get("tile_ids", (threads, 2 * tp), np.int32),
-                   ws.get("tile_coverage", (threads, tp), np.float32))
+                   ws.get("tile_coverage", (threads, tp), np.float32),
+                   ws.get(f"edge_table{entries}", (threads, 3 * entries), np.int64),
+                   ws.get(f"depth_table{entries}", (threads, entries), np.float64))
 
 
 class Workspace:

@@ -133,6 +133,12 @@ def _edge_functions(X, Y, px, py):
     return e0, e1, e2
 
 
+def _edge_steps(X, Y):
+    """How each edge function changes per 1/SUBPIXEL step in x and in y (it is affine)."""
+    (X0, X1, X2), (Y0, Y1, Y2) = X, Y
+    return (Y1 - Y2, Y2 - Y0, Y0 - Y1), (X2 - X1, X0 - X2, X1 - X0)
+
+
 def _inside(X, Y, e):
     """The top-left rule: inside where every edge function is > 0, or 0 on a top or left
     edge."""
@@ -178,11 +184,14 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
         i1 = min(height - 1, max(Y) // SUBPIXEL)
         if j0 <= j1 and i0 <= i1:
             region = (slice(i0, i1 + 1), slice(j0, j1 + 1))
+            px = np.arange(j0, j1 + 1, dtype=np.int64)[None, :] * SUBPIXEL + HALF_SUBPIXEL
+            py = np.arange(i0, i1 + 1, dtype=np.int64)[:, None] * SUBPIXEL + HALF_SUBPIXEL
+            zc = depth(_edge_functions(X, Y, px, py))   # z/w at the centre ...
             for k, (dx, dy) in enumerate(buf.offsets):
-                px = np.arange(j0, j1 + 1, dtype=np.int64)[None, :] * SUBPIXEL + HALF_SUBPIXEL + dx
-                py = np.arange(i0, i1 + 1, dtype=np.int64)[:, None] * SUBPIXEL + HALF_SUBPIXEL + dy
-                e = _edge_functions(X, Y, px, py)
-                z = depth(e)
+                e = _edge_functions(X, Y, px + dx, py + dy)
+                # ... plus the plane's change over the sample's offset
+                share = [np.float64(a * dx + b * dy) for a, b in zip(*_edge_steps(X, Y))]
+                z = zc + (share[0] * z0 + share[1] * z1 + share[2] * z2) * inv_area
                 win = _inside(X, Y, e) & (z < buf.sample_z[region][:, :, k])
                 buf.sample_z[region][:, :, k][win] = z[win]
                 buf.sample_owner[region][:, :, k][win] = piece
@@ -392,8 +401,7 @@ def _resolve(scene, buf, background):
                 cy = (pix[f] // w) * SUBPIXEL + HALF_SUBPIXEL
                 e = _edge_functions(X, Y, np.int64(cx), np.int64(cy))
                 dx, dy = sx[f] - cx, sy[f] - cy
-                a = (-(Y[2] - Y[1]), -(Y[0] - Y[2]), -(Y[1] - Y[0]))
-                c = (X[2] - X[1], X[0] - X[2], X[1] - X[0])
+                a, c = _edge_steps(X, Y)
                 fe = [np.float64(e[k]) + np.float64(a[k]) * dx + np.float64(c[k]) * dy
                       for k in range(3)]
             area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])

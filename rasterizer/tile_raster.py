@@ -4,7 +4,9 @@ tile-local visibility buffer (which of the tile's pieces owns each sample).
 For every piece of the tile's bin, in submission order: step the three integer edge
 functions over its bounding box clipped to the tile (top-left rule as a -1 bias on edges
 that are neither top nor left), evaluate them at each sample position, and depth-test with
-strict "<" (the earlier piece wins ties). The buffers hold ``samples`` entries per pixel,
+strict "<" (the earlier piece wins ties). With several samples, z/w at a sample is the
+plane's at the pixel centre plus the plane's change over the sample's offset (both
+renderers compute it so). The buffers hold ``samples`` entries per pixel,
 sample s of tile pixel k at ``k * samples + s``; ``samples`` = 1 is the pixel centre.
 The visibility buffer stores the piece's *slot* in the bin (0 .. n-1, -1 = nothing): slots
 are in submission order, so sorting fragments by slot groups them by object.
@@ -41,7 +43,8 @@ def _top_left_bias(dx, dy):
 
 
 @inline_kernel
-def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
+def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_table,
+                  depth_table):
     """Depth-test piece t (bin slot ``slot``) at every sample of its bounding box within
     the tile [x0, x1] x [y0, y1]."""
     bbox = pieces.bbox
@@ -85,24 +88,49 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
             r1 += step_y1
             r2 += step_y2
         return
+    # Several samples: per piece, each sample's share of the edge functions (the top-left
+    # bias folded in) and of z. A pixel where no sample can be inside is skipped, and one
+    # where every sample is inside needs no coverage test.
     samples = np.uint64(offsets.shape[0])
+    emin0 = emin1 = emin2 = np.int64(2 ** 62)
+    emax0 = emax1 = emax2 = -np.int64(2 ** 62)
+    three = np.uint64(3)
+    for s in range(samples):
+        dx, dy = offsets[s, 0], offsets[s, 1]
+        o0 = a0 * dx + b0 * dy + bias0
+        o1 = a1 * dx + b1 * dy + bias1
+        o2 = a2 * dx + b2 * dy + bias2
+        edge_table[three * s], edge_table[three * s + 1], edge_table[three * s + 2] = o0, o1, o2
+        emin0, emin1, emin2 = min(emin0, o0), min(emin1, o1), min(emin2, o2)
+        emax0, emax1, emax2 = max(emax0, o0), max(emax1, o1), max(emax2, o2)
+        depth_table[s] = (np.float64(a0 * dx + b0 * dy) * z0 + np.float64(a1 * dx + b1 * dy) * z1
+                          + np.float64(a2 * dx + b2 * dy) * z2) * inv_area
     for i in range(ci0, ci1 + 1):
         e0, e1, e2 = r0, r1, r2
         row = np.uint64((i - y0) * TILE_SIZE - x0)
         for j in range(cj0, cj1 + 1):
-            for s in range(samples):
-                # The edge functions at the sample: the centre's plus the offset's share.
-                dx, dy = offsets[s, 0], offsets[s, 1]
-                s0 = e0 + a0 * dx + b0 * dy
-                s1 = e1 + a1 * dx + b1 * dy
-                s2 = e2 + a2 * dx + b2 * dy
-                if ((s0 + bias0) | (s1 + bias1) | (s2 + bias2)) >= 0:
-                    z = (np.float64(s0) * z0 + np.float64(s1) * z1
-                         + np.float64(s2) * z2) * inv_area
-                    k = (row + np.uint64(j)) * samples + s
-                    if z < zbuf[k]:
-                        zbuf[k] = z
-                        vis[k] = slot
+            if ((e0 + emax0) | (e1 + emax1) | (e2 + emax2)) >= 0:
+                # z/w at the centre, then at each sample along the plane
+                zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
+                base = (row + np.uint64(j)) * samples
+                # Branch-free per sample (edge pixels have unpredictable coverage):
+                # every entry is rewritten, with its old value where the piece loses.
+                if ((e0 + emin0) | (e1 + emin1) | (e2 + emin2)) >= 0:
+                    for s in range(samples):
+                        z = zc + depth_table[s]
+                        old = zbuf[base + s]
+                        win = z < old
+                        zbuf[base + s] = z if win else old
+                        vis[base + s] = slot if win else vis[base + s]
+                else:
+                    for s in range(samples):
+                        inside = ((e0 + edge_table[three * s]) | (e1 + edge_table[three * s + 1])
+                                  | (e2 + edge_table[three * s + 2])) >= 0
+                        z = zc + depth_table[s]
+                        old = zbuf[base + s]
+                        win = inside and z < old
+                        zbuf[base + s] = z if win else old
+                        vis[base + s] = slot if win else vis[base + s]
             e0 += step_x0
             e1 += step_x1
             e2 += step_x2
@@ -112,7 +140,8 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis):
 
 
 @kernel
-def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
+def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis, edge_table,
+                depth_table):
     """Raster pass of one tile: clear its buffers where its pieces' bounding boxes reach,
     then depth-test every piece of its bin.
 
@@ -131,6 +160,9 @@ def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
     vis : (TILE_PIXELS * S,) int32
         Out: bin slot of the piece owning each sample (-1 where nothing), inside the
         used rectangle.
+    edge_table : (3 * S,) int64
+    depth_table : (S,) float64
+        Scratch: a piece's per-sample shares of its edge functions and of z/w.
 
     Returns
     -------
@@ -158,5 +190,6 @@ def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis):
             vis[row + k] = -1
     for slot in range(n):
         t = np.uint64(bins.bins[np.uint64(start + slot)])
-        _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis)
+        _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis,
+                      edge_table, depth_table)
     return ux0, uy0, ux1, uy1

@@ -2,7 +2,8 @@
 through the batched shading of ``shading.batch``; colours, normals, depth and ids stay in
 tile scratch (float, unclamped) for the write-out pass.
 
-1. Fragments: the tile's covered pixels in scan order, with their bin slots. With several
+1. Fragments: the tile's covered pixels with their bin slots, sorted by slot (a piece's
+   fragments are one run). With several
    samples per pixel, a fragment is a (pixel, piece) pair for each piece covering any of
    the pixel's samples or its centre, with the number of samples it covers; it is shaded
    at the centre if it covers it, else at the mean of its samples, and its clamped colour
@@ -441,6 +442,26 @@ def _store(i0, n, tv, has_t, want_normal):
             tv.normal[p + 2] = w[NZ + k]
 
 
+@kernel
+def _sort_by_slot(src, dst, n, cap, with_info, n_slots):
+    """Counting sort of fragments 0 .. n-1 (rows of ``cap``: pixel, slot, info) by slot,
+    stable, from ``src`` into ``dst``: a piece's fragments become one run (its face data
+    loaded once), and slots in submission order keep objects together."""
+    first = np.zeros(n_slots + 1, np.int64)
+    cap = np.uint64(cap)
+    for i in range(np.uint64(n)):
+        first[src[cap + i] + 1] += 1
+    for k in range(n_slots):
+        first[k + 1] += first[k]
+    for i in range(np.uint64(n)):
+        slot = src[cap + i]
+        at = np.uint64(first[slot])
+        first[slot] += 1
+        dst[at], dst[cap + at] = src[i], slot
+        if with_info:
+            dst[2 * cap + at] = src[2 * cap + i]
+
+
 @inline_kernel
 def _object_of(i, tv, bins, pieces, surface):
     slot = tv.frag[np.uint64(tv.cap) + np.uint64(i)]
@@ -473,15 +494,21 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     start = bins.tile_start[tile]
     samples = offsets.shape[0] - 1 if offsets.shape[0] > 1 else 1
     frag = scratch.frag[tid]
-    tv = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
-                   samples, frag.shape[0] // 3, offsets, scratch.vis[tid], frag,
-                   scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
-                   scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
+    cap = frag.shape[0] // 6
+    gathered = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
+                         samples, cap, offsets, scratch.vis[tid], frag[:3 * cap],
+                         scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
+                         scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
     if samples > 1:
-        n_frag = _gather_samples(tv, used, wants.coverage)
+        n_frag = _gather_samples(gathered, used, wants.coverage)
     else:
-        n_frag = _gather_fragments(tv.vis, used, tv.x0, tv.y0, tv.frag, tv.coverage,
-                                   wants.coverage)
+        n_frag = _gather_fragments(gathered.vis, used, gathered.x0, gathered.y0,
+                                   gathered.frag, gathered.coverage, wants.coverage)
+    tv = TileViews(gathered.x0, gathered.y0, start, samples, cap, offsets, gathered.vis,
+                   frag[3 * cap:], gathered.batch, gathered.color, gathered.normal,
+                   gathered.depth, gathered.ids, gathered.coverage)
+    _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1,
+                  bins.tile_start[tile + 1] - start)
     cap = np.uint64(tv.cap)
     i = np.uint64(0)
     while i < n_frag:

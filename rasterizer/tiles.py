@@ -63,7 +63,8 @@ def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors,
             write_background(tile, tiles_x, targets, wants)
             continue
         used = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
-                           scratch.zbuf[tid], scratch.vis[tid])
+                           scratch.zbuf[tid], scratch.vis[tid], scratch.edge_table[tid],
+                           scratch.depth_table[tid])
         if passes >= 2:
             clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
             shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
@@ -94,7 +95,8 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
         tid = numba.get_thread_id()
         zbuf = scratch.zbuf[tid]
         ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
-                                         zbuf, scratch.vis[tid])
+                                         zbuf, scratch.vis[tid], scratch.edge_table[tid],
+                                         scratch.depth_table[tid])
         x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
         for i in range(y0, y1 + 1):
             for j in range(x0, x1 + 1):
