@@ -4,8 +4,8 @@ shared machine's swings (2x within minutes) cannot distort.
     git worktree add /tmp/old HEAD~3
     python -m bench.compare_trees /tmp/old . teddy:flat:1920x1080:color,bunny:phong:512x512:all
 
-Each case is mesh:shading:WxH:color|all (mesh from ../shared/meshes, or ``head`` for the
-textured head). Both trees are imported (the first, then its modules are set aside in
+Each case is mesh:shading:WxH:color|all[:samples] (mesh from ../shared/meshes, or
+``head`` for the textured head). Both trees are imported (the first, then its modules are set aside in
 ``sys.modules`` and the second imported), each compiles into NUMBA_CACHE_DIR as usual, and
 the frames alternate (old, new, then new, old); prints the medians and new/old.
 
@@ -43,16 +43,18 @@ def main(argv):
     trees = [load(old_tree), load(new_tree)]
     ratios = []
     for case in spec.split(","):
-        mesh, shading, size, outs = case.split(":")
+        mesh, shading, size, outs, *more = case.split(":")
         width, height = map(int, size.split("x"))
         outputs = ALL if outs == "all" else ("color",)
+        # an optional fifth field: samples per pixel (both trees must support it)
+        kw = {"samples": int(more[0])} if more else {}
         runs = []
         for mods in trees:
             sc, pl = mods["bench.scenes"], mods["rasterizer.pipeline"]
             scene = (sc.textured_scene(width, height) if mesh == "head"
                      else sc.mesh_scene(sc.load_mesh(mesh), shading, width, height))
             packed, ws = pl.pack_scene(scene), pl.Workspace()
-            pl.render_packed(packed, scene.camera, width, height, outputs, workspace=ws)
+            pl.render_packed(packed, scene.camera, width, height, outputs, workspace=ws, **kw)
             runs.append((pl, packed, ws, scene.camera))
         times = [[], []]
         for frame in range(frames):
@@ -60,7 +62,7 @@ def main(argv):
             for k in ((0, 1) if frame % 2 == 0 else (1, 0)):
                 pl, packed, ws, camera = runs[k]
                 start = time.perf_counter()
-                pl.render_packed(packed, camera, width, height, outputs, workspace=ws)
+                pl.render_packed(packed, camera, width, height, outputs, workspace=ws, **kw)
                 times[k].append(time.perf_counter() - start)
         a, b = np.median(times[0]) * 1e3, np.median(times[1]) * 1e3
         ratios.append(b / a)

@@ -14,8 +14,9 @@ Why they hold together, for 16 samples at 16384 pixels too:
 - an edge function is a sum of two products of coordinate differences: below 2^63, so the
   int64 edge functions cannot overflow, also at a sample offset of half a pixel;
 - a pixel column or row fits BBOX_DTYPE;
-- a tile's per-sample buffers (TILE_SIZE^2 * MAX_SAMPLES entries) stay a few hundred KiB
-  (per-sample data never leaves the tile, so 16x costs no frame-sized memory).
+- a tile's per-sample buffers (TILE_SIZE^2 * (MAX_SAMPLES + 1) entries: the samples and
+  the centre) stay below 1 MiB per thread (per-sample data never leaves the tile, so 16x
+  costs no frame-sized memory).
 """
 
 import numbers

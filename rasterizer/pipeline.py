@@ -6,19 +6,22 @@
     3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
     5 tiles      per tile, three passes (rasterizer.tiles):
-      raster     coverage + depth per sample -> tile visibility buffer (bin slot per sample)
+      raster     coverage + depth per sample (S samples and the centre, or the centre
+                 alone) -> tile visibility buffer (bin slot per entry)
                                                             rasterizer.tile_raster
-      shade      visible pixels grouped by object, batched  rasterizer.tile_shade
+      shade      fragments (pixel, piece) sorted by piece, batched by object
                  (flat / Gouraud / Phong / unlit; texture, vertex and face colours)
-                 -> float colour, normal, depth, ids in tile scratch     shading.batch
+                 -> float colour (resolved: each fragment's share), normal, depth, ids,
+                 coverage in tile scratch                   rasterizer.tile_shade, shading.batch
       write-out  bytes and the buffers asked for            rasterizer.tile_output
 
 Contract: Python validates, packs and allocates; every stage is a Numba kernel taking
 inputs, then preallocated ``out_`` arrays, then scalars; stage 5 takes NamedTuple bundles
 (``rasterizer.bundles``). Every limit is in ``rasterizer.limits``. Coverage and depth are
-bit-identical to ``rasterizer.reference``; colour comes from one batched path whatever the
-outputs asked for. ``render_depth`` runs stages 1-4 and the raster pass only (a
-depth-only render at 1..16 samples per pixel, for shadow maps).
+bit-identical to ``rasterizer.reference`` at every sample count; colour comes from one
+batched path whatever the outputs asked for. Per-sample data never leaves the tile.
+``render_depth`` runs stages 1-4 and the raster pass only (a depth-only render at 1..16
+samples per pixel, for shadow maps). Multisampling rules: ``rasterizer.conventions``.
 """
 
 import contextlib

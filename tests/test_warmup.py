@@ -1,6 +1,6 @@
 """rasterizer.warmup: after it, rendering any variant compiles nothing (a fresh cache, a
-warm-up process, then a second process that renders every variant, a 1-pixel-wide image,
-and scenes of no and of one screen triangle)."""
+warm-up process, then a second process that renders every variant, multisampled too, a
+1-pixel-wide image, and scenes of no and of one screen triangle)."""
 
 import os
 import subprocess
@@ -31,6 +31,8 @@ for name, objects in VARIANTS.items():
     else:
         rz.render(scene, 33, 17)
         rz.render(scene, 1, 5, outputs=("color",))      # a 1-pixel-wide image, one output
+        for samples in (4, 16):                         # multisampling and coverage: the
+            rz.render(scene, 9, 7, outputs=("coverage",), samples=samples)   # same code
 # No screen triangle, and exactly one (the field views of a one-row record array would
 # look C-contiguous to Numba: another signature, compiled for 40 s).
 empty = rz.Scene(rz.Camera.look_at((0, 0, 5)), objects=[rz.Object(rz.Mesh(
