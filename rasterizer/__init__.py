@@ -19,13 +19,13 @@ from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame
 from rasterizer.renderer import Renderer
 from rasterizer.scene import Mesh, Object, Scene, default_scene
 from rasterizer.warmup import warmup
-from shading.lights import DirectionalLight, PointLight
+from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import Material
 from shading.textures import Texture
 
 __all__ = [
     "render", "Renderer", "Camera", "Scene", "Object", "Mesh", "Material", "Texture", "PointLight",
-    "DirectionalLight", "Frame", "OUTPUTS", "DEFAULT_OUTPUTS", "default_scene", "opencv_to_opengl_pose",
+    "DirectionalLight", "SpotLight", "Frame", "OUTPUTS", "DEFAULT_OUTPUTS", "default_scene", "opencv_to_opengl_pose",
     "opengl_to_opencv_pose", "reference", "warmup",
 ]
 

@@ -11,7 +11,7 @@ import os
 from rasterizer.camera import Camera
 from rasterizer.frame import DEFAULT_OUTPUTS
 from rasterizer.scene import Mesh, Object, Scene, world_vertices
-from shading.lights import DirectionalLight, PointLight
+from shading.lights import DirectionalLight, PointLight, SpotLight
 
 __all__ = ["render", "as_scene", "default_lights", "VIEW_DIRECTION"]
 
@@ -75,7 +75,8 @@ def as_scene(x, width, height, camera=None, lights=None, shading=None, illuminat
     if camera is not None and not isinstance(camera, Camera):
         raise TypeError(f"camera: must be a Camera, got {type(camera).__name__} {camera!r}")
     if lights is not None:
-        if isinstance(lights, (PointLight, DirectionalLight)) or not hasattr(lights, "__iter__"):
+        if isinstance(lights, (PointLight, DirectionalLight, SpotLight)) \
+                or not hasattr(lights, "__iter__"):
             raise TypeError(f"lights: must be a list of lights, got {type(lights).__name__} "
                             "(wrap a single light in a list)")
         lights = list(lights)

@@ -25,6 +25,8 @@ clipping -- Blinn & Newell, "Clipping using homogeneous coordinates" (SIGGRAPH 1
 perspective-correct interpolation -- https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
 """
 
+import math
+
 import numpy as np
 
 from rasterizer.limits import as_image_size, check_samples
@@ -33,7 +35,7 @@ from rasterizer.limits import guard_factors
 from rasterizer.pack import check_mesh
 from rasterizer.frame import DEFAULT_OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
-from shading.lights import PointLight
+from shading.lights import DirectionalLight, SpotLight, spot_factor
 
 __all__ = ["render"]
 
@@ -256,20 +258,38 @@ def _normalize(v):
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
 
+def light_factor(light, p, s):
+    """f = att * spot of a light at points p (N, 3), s the unit vectors to it: 1 for a
+    directional light; 1 / (kc + kl*d + kq*d^2) for point and spot lights, a spot light's
+    times its cone (``shading.lights.spot_factor``)."""
+    if isinstance(light, DirectionalLight):
+        return np.ones(len(p))
+    d = np.linalg.norm(light.position[None, :] - p, axis=1)
+    kc, kl, kq = light.attenuation
+    f = 1.0 / (kc + kl * d + kq * d * d)
+    if isinstance(light, SpotLight):
+        cos_angle = -np.sum(s * light.direction[None, :], axis=1)
+        f = f * spot_factor(cos_angle, math.cos(math.radians(light.inner_angle)),
+                            math.cos(math.radians(light.outer_angle)))
+    return f
+
+
 def illuminate(p, n, eye, scene, material, model):
-    """A = ka*Ia + sum kd*Il*max(0, s.n) and S = sum ks*Il*spec at points p with unit
-    normals n, both (N, 3). Returns A, S as (N, 3) float64 (unclamped)."""
+    """A = ka*Ia + sum f*kd*Il*max(0, s.n) and S = sum f*ks*Il*spec at points p with unit
+    normals n, both (N, 3), f = ``light_factor``. Returns A, S as (N, 3) float64
+    (unclamped)."""
     v = _normalize(eye[None, :] - p)
     A = np.broadcast_to(material.ambient * scene.ambient, p.shape).astype(np.float64)
     S = np.zeros_like(A)
     for light in scene.lights:
-        if isinstance(light, PointLight):
-            s = _normalize(light.position[None, :] - p)
-        else:
+        if isinstance(light, DirectionalLight):
             s = np.broadcast_to(-light.direction, p.shape)
+        else:
+            s = _normalize(light.position[None, :] - p)
+        f = light_factor(light, p, s)
         sn = np.sum(s * n, axis=1)
         lit = sn > 0.0
-        A = A + material.diffuse * light.intensity * np.where(lit, sn, 0.0)[:, None]
+        A = A + material.diffuse * light.intensity * np.where(lit, sn * f, 0.0)[:, None]
         if model == "blinn-phong":
             h = s + v
             hlen = np.linalg.norm(h, axis=1)
@@ -277,7 +297,7 @@ def illuminate(p, n, eye, scene, material, model):
         else:
             r = 2.0 * sn[:, None] * n - s
             c = np.sum(r * v, axis=1)
-        spec = np.where(lit, np.maximum(0.0, c) ** material.shininess, 0.0)
+        spec = np.where(lit, np.maximum(0.0, c) ** material.shininess * f, 0.0)
         S = S + material.specular * light.intensity * spec[:, None]
     return A, S
 

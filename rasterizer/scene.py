@@ -11,7 +11,7 @@ import numpy as np
 
 from shading._validate import as_bool, as_choice, as_finite_array, as_matrix4, as_rgb
 from rasterizer.camera import Camera
-from shading.lights import DirectionalLight, PointLight
+from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 
 __all__ = ["Mesh", "Object", "Scene", "default_scene", "bounding_sphere", "world_vertices",
@@ -225,7 +225,7 @@ class Scene:
     Parameters
     ----------
     camera : Camera
-    lights : sequence of PointLight / DirectionalLight
+    lights : sequence of PointLight / DirectionalLight / SpotLight
     ambient : float or (3,) array_like
         Scene ambient intensity ``Ia`` (default 0.1).
     objects : sequence of Object
@@ -242,9 +242,9 @@ class Scene:
         self.camera = camera
         self.lights = list(lights)
         for i, light in enumerate(self.lights):
-            if not isinstance(light, (PointLight, DirectionalLight)):
-                raise TypeError(f"Scene.lights[{i}]: must be a PointLight or DirectionalLight, "
-                                f"got {type(light).__name__}")
+            if not isinstance(light, (PointLight, DirectionalLight, SpotLight)):
+                raise TypeError(f"Scene.lights[{i}]: must be a PointLight, DirectionalLight or "
+                                f"SpotLight, got {type(light).__name__}")
         self.ambient = as_rgb(ambient, "Scene.ambient")
         self.objects = list(objects)
         for i, obj in enumerate(self.objects):

@@ -24,7 +24,7 @@ from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
 from rasterizer.limits import SAMPLE_COUNTS
 from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, world_vertices
-from shading.lights import DirectionalLight, PointLight
+from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 from shading.textures import Texture
 
@@ -102,10 +102,16 @@ OBJECT = {
 }
 
 LIGHT = {
-    "type": F("choice", REQUIRED, "light kind", choices=["point", "directional"]),
-    "position": F("vec3", None, "world position (point lights)"),
-    "direction": F("vec3", None, "direction the light travels (directional lights)"),
+    "type": F("choice", REQUIRED, "light kind", choices=["point", "directional", "spot"]),
+    "position": F("vec3", None, "world position (point and spot lights)"),
+    "direction": F("vec3", None, "direction the light travels (directional and spot lights)"),
     "intensity": F("rgb", 1.0, "Il, scalar or RGB"),
+    "attenuation": F("vec3", None, "[kc, kl, kq]: intensity / (kc + kl*d + kq*d^2) at "
+                                   "distance d (point and spot lights; default [1, 0, 0])"),
+    "inner_angle": F("number", None, "spot lights: full strength within this many degrees "
+                                     "of the axis (default 0)", minimum=0, maximum=90),
+    "outer_angle": F("number", None, "spot lights: no light beyond this many degrees of "
+                                     "the axis (default 45)", minimum=0, maximum=90),
 }
 
 SPEC = {
@@ -398,20 +404,37 @@ def _build_object(obj, index, base_dir, source):
         _fail(source, path, str(exc))
 
 
+#: Which optional keys each light kind takes.
+_LIGHT_KEYS = {"point": ("position", "attenuation"),
+               "directional": ("direction",),
+               "spot": ("position", "direction", "attenuation", "inner_angle", "outer_angle")}
+_REQUIRED_LIGHT_KEYS = {"point": ("position",), "directional": ("direction",),
+                        "spot": ("position", "direction")}
+
+
 def _build_light(light, index, source):
     path = f"lights[{index}]"
-    key = "position" if light["type"] == "point" else "direction"
-    other = "direction" if key == "position" else "position"
-    if light[key] is None:
-        _fail(source, f"{path}.{key}", f"required for a {light['type']} light")
-    if light[other] is not None:
-        _fail(source, f"{path}.{other}", f"not used by a {light['type']} light")
+    kind = light["type"]
+    for key in _REQUIRED_LIGHT_KEYS[kind]:
+        if light[key] is None:
+            _fail(source, f"{path}.{key}", f"required for a {kind} light")
+    for key in ("position", "direction", "attenuation", "inner_angle", "outer_angle"):
+        if light[key] is not None and key not in _LIGHT_KEYS[kind]:
+            _fail(source, f"{path}.{key}", f"not used by a {kind} light")
+    extra = {k: light[k] for k in ("attenuation", "inner_angle", "outer_angle")
+             if light[k] is not None}
     try:
-        if light["type"] == "point":
-            return PointLight(light["position"], light["intensity"])
+        if kind == "point":
+            return PointLight(light["position"], light["intensity"], **extra)
+        if kind == "spot":
+            return SpotLight(light["position"], light["direction"], light["intensity"], **extra)
         return DirectionalLight(light["direction"], light["intensity"])
     except ValueError as exc:
-        _fail(source, path, str(exc))
+        msg = str(exc)
+        for key in ("attenuation", "inner_angle", "outer_angle", "direction"):
+            if f".{key}:" in msg:           # "SpotLight.inner_angle: ..." -> that key's path
+                _fail(source, f"{path}.{key}", msg.split(": ", 1)[1])
+        _fail(source, path, msg)
 
 
 def _build_camera(cam, objects, width, height, source):

@@ -25,8 +25,8 @@ import math
 import numpy as np
 
 from shading._jit import inline_kernel, kernel
-from shading.illumination import BLINN_PHONG
-from shading.lights import POINT
+from shading.illumination import BLINN_PHONG, light_falloff
+from shading.lights import DIRECTIONAL
 from shading.textures import sample_bilinear
 
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
@@ -40,9 +40,9 @@ BATCH = 64
 #: vector, A and S, the specular term's working rows, and T.
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 26
+SCRATCH_ROWS = 27
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE, TR, TG, TB) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
+ POWER, BASE, TR, TG, TB, FALL) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 
 
 @inline_kernel
@@ -103,7 +103,8 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
     whole = int(alpha)
     by_squaring = whole == alpha and whole <= 1024      # as shading.illumination.specular_power
     for li in range(lights.shape[0]):
-        point = lights[li, 0] == POINT
+        positional = lights[li, 0] != DIRECTIONAL
+        falloff = lights[li, 15] != 0.0
         lx, ly, lz = lights[li, 1], lights[li, 2], lights[li, 3]
         dr = materials[uo, 0] * lights[li, 4]
         dg = materials[uo, 1] * lights[li, 5]
@@ -111,7 +112,8 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
         for k in range(un):
             px, py, pz = w[PX + k], w[PY + k], w[PZ + k]
             nx, ny, nz = w[NX + k], w[NY + k], w[NZ + k]
-            if point:
+            f = 1.0
+            if positional:
                 sx, sy, sz = lx - px, ly - py, lz - pz
                 slen2 = sx * sx + sy * sy + sz * sz
                 inv = 1.0 / math.sqrt(slen2) if slen2 != 0.0 else 1.0
@@ -119,14 +121,18 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
                 sy *= inv
                 sz *= inv
                 lit = slen2 != 0.0
+                if falloff:         # attenuation and spot cone (shading.illumination)
+                    f = light_falloff(lights, li, sx, sy, sz, math.sqrt(slen2))
             else:
                 sx, sy, sz = lx, ly, lz
                 lit = True
             sn = sx * nx + sy * ny + sz * nz
             lit = lit & (sn > 0.0)
-            w[AR + k] = w[AR + k] + dr * sn if lit else w[AR + k]
-            w[AG + k] = w[AG + k] + dg * sn if lit else w[AG + k]
-            w[AB + k] = w[AB + k] + db * sn if lit else w[AB + k]
+            snf = sn * f
+            w[AR + k] = w[AR + k] + dr * snf if lit else w[AR + k]
+            w[AG + k] = w[AG + k] + dg * snf if lit else w[AG + k]
+            w[AB + k] = w[AB + k] + db * snf if lit else w[AB + k]
+            w[FALL + k] = f
             if model == BLINN_PHONG:
                 hx, hy, hz = sx + w[VX + k], sy + w[VY + k], sz + w[VZ + k]
                 hlen2 = hx * hx + hy * hy + hz * hz
@@ -159,7 +165,7 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
         sg = materials[uo, 7] * lights[li, 5]
         sb = materials[uo, 8] * lights[li, 6]
         for k in range(un):
-            spec = w[POWER + k] if w[COS + k] > 0.0 else zero
+            spec = (w[POWER + k] if w[COS + k] > 0.0 else zero) * w[FALL + k]
             lit = w[LIT + k] != 0.0
             w[SR + k] = w[SR + k] + sr * spec if lit else w[SR + k]
             w[SG + k] = w[SG + k] + sg * spec if lit else w[SG + k]

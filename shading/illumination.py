@@ -2,8 +2,9 @@
 
 Per colour channel, everything in world space (see README "Conventions")::
 
-    A = ka*Ia + sum_l kd*Il*max(0, s.n)          (ambient + diffuse, multiplied by texture)
-    S = sum_l ks*Il*spec                          (specular, added after the texture)
+    A = ka*Ia + sum_l f_l*kd*Il*max(0, s.n)      (ambient + diffuse, multiplied by texture)
+    S = sum_l f_l*ks*Il*spec                      (specular, added after the texture)
+    f_l = att_l * spot_l                          (light_falloff; 1 for the classic lights)
     Phong:       spec = max(0, r.v)^alpha,  r = 2(s.n)n - s
     Blinn-Phong: spec = max(0, n.h)^alpha,  h = (s+v)/|s+v|
     spec = 0 wherever s.n <= 0
@@ -17,11 +18,11 @@ import math
 import numpy as np
 
 from shading._jit import inline_kernel
-from shading.lights import POINT
+from shading.lights import DIRECTIONAL, SPOT
 from shading.materials import ILLUMINATION_MODELS
 
-__all__ = ["illuminate", "specular_power", "face_toward", "pack_material", "MATERIAL_WIDTH",
-           "BLINN_PHONG"]
+__all__ = ["illuminate", "specular_power", "face_toward", "light_falloff", "pack_material",
+           "MATERIAL_WIDTH", "BLINN_PHONG"]
 
 BLINN_PHONG = ILLUMINATION_MODELS["blinn-phong"]
 #: Columns of a packed material row: kd rgb, ka rgb, ks rgb, shininess.
@@ -61,6 +62,25 @@ def specular_power(c, alpha):
 
 
 @inline_kernel
+def light_falloff(lights, li, sx, sy, sz, dist):
+    """f = att * spot of point or spot light ``li`` for a surface point at distance
+    ``dist`` from it, (sx, sy, sz) the unit vector from the point to the light:
+    att = 1 / (kc + kl*d + kq*d^2); spot = smoothstep of the angle off the axis between
+    the outer and inner cone (``shading.lights.spot_factor``)."""
+    f = 1.0 / (lights[li, 10] + lights[li, 11] * dist + lights[li, 12] * dist * dist)
+    if lights[li, 0] == SPOT:
+        c = -(sx * lights[li, 7] + sy * lights[li, 8] + sz * lights[li, 9])
+        cos_outer, cos_inner = lights[li, 13], lights[li, 14]
+        span = cos_inner - cos_outer
+        if span > 0.0:
+            t = min(max((c - cos_outer) / span, 0.0), 1.0)
+        else:
+            t = 1.0 if c > cos_outer else 0.0
+        f *= t * t * (3.0 - 2.0 * t)
+    return f
+
+
+@inline_kernel
 def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o, model):
     """Evaluate A (ambient + diffuse) and S (specular) at one surface point.
 
@@ -72,9 +92,10 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
         Unit world-space normal (already flipped for two-sided lighting).
     ex, ey, ez : float
         World-space eye position.
-    lights : (L, 7) float64
-        Rows of :func:`shading.lights.pack_lights`: kind, position (point) or unit vector
-        to the light (directional), RGB intensity.
+    lights : (L, LIGHT_WIDTH) float64
+        Rows of :func:`shading.lights.pack_lights`: kind, position (point, spot) or unit
+        vector to the light (directional), RGB intensity, spot axis and cone,
+        attenuation.
     ambient : (3,) float64
         Scene ambient intensity ``Ia``.
     materials : (O, 10) float64
@@ -106,7 +127,8 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
         vz *= inv
     alpha = materials[o, 9]
     for li in range(lights.shape[0]):
-        if lights[li, 0] == POINT:
+        f = 1.0
+        if lights[li, 0] != DIRECTIONAL:
             sx = lights[li, 1] - px
             sy = lights[li, 2] - py
             sz = lights[li, 3] - pz
@@ -117,6 +139,8 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
             sx *= inv
             sy *= inv
             sz *= inv
+            if lights[li, 15] != 0.0:
+                f = light_falloff(lights, li, sx, sy, sz, math.sqrt(slen2))
         else:
             sx = lights[li, 1]
             sy = lights[li, 2]
@@ -124,9 +148,9 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
         sn = sx * nx + sy * ny + sz * nz
         if sn <= 0.0:
             continue
-        ar += materials[o, 0] * lights[li, 4] * sn
-        ag += materials[o, 1] * lights[li, 5] * sn
-        ab += materials[o, 2] * lights[li, 6] * sn
+        ar += materials[o, 0] * lights[li, 4] * (sn * f)
+        ag += materials[o, 1] * lights[li, 5] * (sn * f)
+        ab += materials[o, 2] * lights[li, 6] * (sn * f)
         if model == BLINN_PHONG:
             hx = sx + vx
             hy = sy + vy
@@ -140,7 +164,7 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
             ry = 2.0 * sn * ny - sy
             rz = 2.0 * sn * nz - sz
             c = rx * vx + ry * vy + rz * vz
-        spec = specular_power(c, alpha)
+        spec = specular_power(c, alpha) * f
         sr += materials[o, 6] * lights[li, 4] * spec
         sg += materials[o, 7] * lights[li, 5] * spec
         sb += materials[o, 8] * lights[li, 6] * spec

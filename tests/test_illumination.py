@@ -188,3 +188,68 @@ def test_illuminate_kernel_by_hand():
         want_s = 0.3 * np.array([1.0, 0.5, 0.25]) * spec
         np.testing.assert_allclose([a_r, a_g, a_b], want_a, rtol=1e-12)
         np.testing.assert_allclose([s_r, s_g, s_b], want_s, rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------- falloff
+
+def wall_scene(light, width, shading="phong"):
+    """A white diffuse wall at z = -1 filling the view of a camera at the origin looking
+    down -z (pixel column j sees x = (j + 0.5) / (width / 2) - 1 on the row y = 0 of an odd
+    height)."""
+    from conftest import screen_camera, window_to_world
+    quad = window_to_world([(-50, -50), (50 + width, -50), (50 + width, 50 + width),
+                            (-50, 50 + width)], width, width)
+    wall = rz.Object(rz.Mesh(quad, [[0, 2, 1], [0, 3, 2]], normals=[(0, 0, 1.0)] * 4),
+                     rz.Material(diffuse=1.0, ambient=0.0, specular=0.0), shading=shading)
+    return rz.Scene(screen_camera(width, width), [light], 0.0, [wall])
+
+
+def test_point_light_attenuation_by_hand(render):
+    # The wall point in front of the camera is 0.5 from the light, lit head-on:
+    # 1 / (1 + 2*0.5 + 4*0.25) = 1/3 of kd*Il -> round(255/3) = 85. Off-centre, the pixel
+    # seeing (x, 0, -1): d = sqrt(0.25 + x^2), s.n = 0.5 / d.
+    light = rz.PointLight((0, 0, -0.5), 1.0, attenuation=(1, 2, 4))
+    frame = render(wall_scene(light, 21), 21, 21)
+    assert tuple(frame.color[10, 10]) == (85, 85, 85)
+    for j in (3, 14, 20):
+        x = (j + 0.5) / 10.5 - 1
+        d = np.hypot(0.5, x)
+        want = (0.5 / d) / (1 + 2 * d + 4 * d * d)
+        assert abs(int(frame.color[10, j, 0]) - 255 * want) <= 0.51, j
+
+
+def test_spot_light_cone_by_hand(render):
+    # A spot at the origin shining down -z, inner 10 and outer 30 degrees: the wall pixel
+    # seeing (x, 0, -1) is off the axis by atan(|x|); inside the inner cone it gets s.n =
+    # 1/sqrt(1 + x^2), outside the outer cone nothing, between the smoothstep of the cosine.
+    light = rz.SpotLight((0, 0, 0), (0, 0, -1), 1.0, inner_angle=10, outer_angle=30)
+    frame = render(wall_scene(light, 41), 41, 41)
+    ci, co = np.cos(np.radians(10)), np.cos(np.radians(30))
+    seen = set()
+    for j in range(41):
+        x = (j + 0.5) / 20.5 - 1
+        c = 1 / np.sqrt(1 + x * x)
+        t = np.clip((c - co) / (ci - co), 0, 1)
+        want = c * t * t * (3 - 2 * t)
+        assert abs(int(frame.color[20, j, 0]) - 255 * want) <= 0.51, j
+        seen.add("inside" if t == 1 else "outside" if t == 0 else "between")
+    assert seen == {"inside", "outside", "between"}
+
+
+@pytest.mark.parametrize("bad,message", [
+    (lambda: rz.PointLight((0, 0, 0), attenuation=(1, -1, 0)),
+     r"PointLight.attenuation: must be >= 0 and not all 0, got \[1.0, -1.0, 0.0\]"),
+    (lambda: rz.PointLight((0, 0, 0), attenuation=(0, 0, 0)), "not all 0"),
+    (lambda: rz.SpotLight((0, 0, 0), (0, 0, -1), inner_angle=40, outer_angle=30),
+     r"SpotLight.inner_angle: must be <= outer_angle \(30\), got 40"),
+    (lambda: rz.SpotLight((0, 0, 0), (0, 0, -1), outer_angle=90),
+     "SpotLight.outer_angle: must be < 90 degrees, got 90"),
+    (lambda: rz.SpotLight((0, 0, 0), (0, 0, 0)), r"SpotLight.direction: must be non-zero"),
+    (lambda: rz.DirectionalLight((0, 0, -1), shadow_resolution=8),
+     r"DirectionalLight.shadow_resolution: must be an integer in 16..16384, got 8"),
+    (lambda: rz.SpotLight((0, 0, 0), (0, 0, -1), shadow_resolution=20000),
+     "16..16384, got 20000"),
+])
+def test_bad_light_parameters_name_the_field(bad, message):
+    with pytest.raises(ValueError, match=message):
+        bad()

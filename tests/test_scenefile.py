@@ -61,6 +61,18 @@ def test_minimal_scene_builds_with_defaults(tmp_path):
     assert sf.frame_count == 1
 
 
+def test_spot_lights_and_attenuation(tmp_path):
+    doc = BASE.replace('type = "point"\nposition = [3, 4, 5]',
+                       'type = "spot"\nposition = [3, 4, 5]\ndirection = [-3, -4, -5]\n'
+                       'inner_angle = 5\nouter_angle = 25\nattenuation = [1, 0.1, 0.01]')
+    assert doc != BASE
+    light = load_text(tmp_path, doc).scene.lights[0]
+    assert isinstance(light, rz.SpotLight)
+    assert (light.inner_angle, light.outer_angle) == (5.0, 25.0)
+    np.testing.assert_array_equal(light.attenuation, [1, 0.1, 0.01])
+    np.testing.assert_allclose(light.direction, -np.array([3, 4, 5]) / np.sqrt(50))
+
+
 def test_transform_order_is_translate_rotate_scale(tmp_path):
     sf = load_text(tmp_path, BASE + 'translate = [1, 2, 3]\nrotate = [0, 90, 0]\nscale = 2\n')
     m = sf.scene.objects[0].transform
@@ -126,6 +138,16 @@ def test_frame_all_fits_every_object_in_view(tmp_path):
      r"s.toml: render.background: every channel must be <= 1, got [0.0, 0.0, 2.0]"),
     (("width = 64", 'width = 64\noutputs = ["color", "albedo"]'),
      "s.toml: render.outputs[1]: must be one of 'color', 'depth'"),
+    (('position = [3, 4, 5]', 'position = [3, 4, 5]\nattenuation = [1, -0.5, 0]'),
+     r"s.toml: lights[0].attenuation: must be >= 0 and not all 0, got [1.0, -0.5, 0.0]"),
+    (('position = [3, 4, 5]', 'position = [3, 4, 5]\ninner_angle = 10'),
+     "s.toml: lights[0].inner_angle: not used by a point light"),
+    (('type = "point"\nposition = [3, 4, 5]',
+      'type = "spot"\nposition = [3, 4, 5]\ndirection = [0, -1, 0]\ninner_angle = 40\n'
+      'outer_angle = 30'),
+     "s.toml: lights[0].inner_angle: must be <= outer_angle (30), got 40"),
+    (('type = "point"\nposition = [3, 4, 5]', 'type = "spot"\nposition = [3, 4, 5]'),
+     "s.toml: lights[0].direction: required for a spot light"),
     (("width = 64", "width = 64\nsamples = 3"),
      "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got 3"),
     (("width = 64", 'width = 64\nsamples = "4"'),
