@@ -52,12 +52,16 @@ class Surface(NamedTuple):
 
 
 class Shading(NamedTuple):
-    """Per-object codes and coefficients, lights and eye (world space)."""
+    """Per-object codes and coefficients, lights and eye (world space), shadow maps.
+    A light's column 16 is its first map row, -1 without shadows."""
     modes: np.ndarray           # (O, 5) int32 columns shading.materials.MODE_*
     materials: np.ndarray       # (O, 10) float64 rows of shading.illumination.pack_material
-    lights: np.ndarray          # (L, 7) float64 rows of shading.lights.pack_lights
+    lights: np.ndarray          # (L, LIGHT_WIDTH) float64 rows of shading.lights.pack_lights
     ambient: np.ndarray         # (3,) float64
     eye: np.ndarray             # (3,) float64
+    shadow_maps: np.ndarray     # (M, shading.shadowing.MAP_WIDTH) float64; M = 0: none
+    shadow_depth: np.ndarray    # (N,) float32 linear depth per texel of every map
+    zero3: np.ndarray           # (3,) float64 zeros (a light's own terms, no ambient)
 
 
 class Prelit(NamedTuple):

@@ -37,7 +37,8 @@ class PackedScene:
                                             (shading.materials)
     tex_offset : (O,) int64; tex_width, tex_height : (O,) int32   0 = no texture
     texels : (N, 3) float32                 all textures, row-major, back to back
-    lights : (L, 7) float64                 rows of shading.lights.pack_lights
+    lights : (L, LIGHT_WIDTH) float64       rows of shading.lights.pack_lights
+    light_objects : list                    the lights themselves (their shadow settings)
     ambient, background : (3,) float64
     mesh_ids : tuple of int                 id() of each object's Mesh (see refresh_packed)
     """
@@ -163,7 +164,7 @@ def pack_scene(scene):
         models=models, normal_matrices=normal_mats, materials=materials, modes=modes,
         tex_offset=tex_offset, tex_width=tex_w, tex_height=tex_h,
         texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
-        lights=pack_lights(scene.lights),
+        lights=pack_lights(scene.lights), light_objects=list(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
         mesh_ids=tuple(id(o.mesh) for o in objs),
     )
@@ -191,6 +192,7 @@ def refresh_packed(packed, scene):
         if obj.material.texture is not None and packed.tex_width[o] == 0:
             return False                    # a texture was added: its texels are not packed
     packed.lights = pack_lights(scene.lights)
+    packed.light_objects = list(scene.lights)
     packed.ambient = scene.ambient.copy()
     packed.background = scene.background.copy()
     return True

@@ -42,11 +42,18 @@ from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size
                                check_samples, guard_factors)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
+from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        project_vertices, setup_pieces)
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 from shading.batch import BATCH, SCRATCH_ROWS
+from shading.materials import MODE_CULL
+from shading.shadowing import MAP_WIDTH
+
+#: No shadow maps (no light has shadows).
+_NO_MAPS = np.zeros((0, MAP_WIDTH), np.float64)
+_NO_DEPTH = np.zeros(1, np.float32)
 
 __all__ = ["render", "render_packed", "render_depth", "pack_scene", "Workspace"]
 
@@ -127,6 +134,17 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     # 1. vertices
     world, clip, normal = _transform(p, view_proj, ws)
     flat, gouraud = p.uses("flat"), p.uses("gouraud")
+    # Shadow maps (rasterizer.shadow_pass), kept while no light or geometry moves; prelit
+    # (flat, Gouraud) lighting leaves out the lights that have them.
+    lights, maps, map_depth = p.lights, _NO_MAPS, _NO_DEPTH
+    if any(light.shadows for light in p.light_objects):
+        first, maps, map_depth = ws.shadow_cache.get(p, p.light_objects, world,
+                                                     _render_depth, ws)
+        lights = p.lights.copy()
+        for index, row in first.items():
+            lights[index, 16] = row
+        clock.lap("shadows")
+    plain_lights = np.ascontiguousarray(lights[lights[:, 16] < 0])
     # Prelit parts no object uses are (1, 3) placeholders.
     n_lit_vert = n_vert if gouraud else 1
     n_lit_face = len(p.faces) if flat else 1
@@ -134,7 +152,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
                       for k in ("face_a", "face_s", "face_n")),
                     *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
     if gouraud:
-        light_vertices(world, normal, p.vertex_object, p.modes, p.materials, p.lights,
+        light_vertices(world, normal, p.vertex_object, p.modes, p.materials, plain_lights,
                        p.ambient, eye, prelit.vert_a, prelit.vert_s)
     clock.lap("vertex")
 
@@ -142,8 +160,8 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     # triangle that misses its centre)
     pieces = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws, clock)
     if flat:
-        light_faces(p.faces, world, p.face_object, p.modes, p.materials, p.lights, p.ambient,
-                    eye, prelit.face_a, prelit.face_s, prelit.face_n)
+        light_faces(p.faces, world, p.face_object, p.modes, p.materials, plain_lights,
+                    p.ambient, eye, prelit.face_a, prelit.face_s, prelit.face_n)
     if not (flat or gouraud):
         prelit = None
     clock.lap("setup")
@@ -168,7 +186,8 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
     targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height)
     surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
-    shading = Shading(p.modes, p.materials, p.lights, p.ambient, np.asarray(eye, np.float64))
+    shading = Shading(p.modes, p.materials, lights, p.ambient, np.asarray(eye, np.float64),
+                      maps, map_depth, np.zeros(3))
     colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
                      p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
@@ -195,7 +214,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
                  background=background)
 
 
-def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
+def render_depth(packed, view_proj, width, height, samples=1, workspace=None, cull=True):
     """Depth-only render (stages 1-4 and the raster pass): the nearest z/w at every sample.
 
     Parameters
@@ -206,6 +225,8 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     width, height : int
     samples : {1, 2, 4, 8, 16}
         Samples per pixel, at ``rasterizer.conventions.SAMPLE_PATTERNS``.
+    cull : bool
+        False draws every triangle, whatever its object's ``cull`` (shadow maps).
 
     Returns
     -------
@@ -218,36 +239,47 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     width, height = as_image_size(width, height)
     samples = check_samples(samples)
     view_proj = np.ascontiguousarray(view_proj, np.float64)
+    with _parallel_section():
+        return _render_depth(packed, view_proj, width, height, samples, workspace, cull)
+
+
+def _render_depth(packed, view_proj, width, height, samples, workspace=None, cull=True):
     ws = Workspace() if workspace is None else workspace
     clock = _Clock(None)
-    with _parallel_section():
-        _, clip, _ = _transform(packed, view_proj, ws)
-        # With several samples a pixel is touched by a triangle that misses its centre.
-        margin = 0 if samples == 1 else HALF_SUBPIXEL
-        pieces = _setup(packed, clip, width, height, margin, ws, clock)
-        tiles_x, bins = _bin(pieces, width, height, ws)
-        out = np.empty((height, width, samples), np.float64)
-        with numba.parallel_chunksize(1):
-            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                        out)
+    _, clip, _ = _transform(packed, view_proj, ws, "depth_")
+    # With several samples a pixel is touched by a triangle that misses its centre.
+    margin = 0 if samples == 1 else HALF_SUBPIXEL
+    modes = packed.modes
+    if not cull:
+        modes = modes.copy()
+        modes[:, MODE_CULL] = 0
+    pieces = _setup(packed, clip, width, height, margin, ws, clock, modes)
+    tiles_x, bins = _bin(pieces, width, height, ws)
+    out = np.empty((height, width, samples), np.float64)
+    with numba.parallel_chunksize(1):
+        depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
+                    out)
     return out
 
 
-def _transform(p, view_proj, ws):
-    """Stage 1's transforms: world positions, clip coordinates, world normals."""
+def _transform(p, view_proj, ws, prefix=""):
+    """Stage 1's transforms: world positions, clip coordinates, world normals (in
+    workspace buffers named with ``prefix``: a depth render inside a frame keeps its own)."""
     n_vert = len(p.vertices)
-    world = ws.get("world", (n_vert, 3), np.float32)
-    clip = ws.get("clip", (n_vert, 4), np.float64)
-    normal = ws.get("normal", (n_vert, 3), np.float32)
+    world = ws.get(prefix + "world", (n_vert, 3), np.float32)
+    clip = ws.get(prefix + "clip", (n_vert, 4), np.float64)
+    normal = ws.get(prefix + "normal", (n_vert, 3), np.float32)
     if n_vert:
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
     return world, clip, normal
 
 
-def _setup(p, clip, width, height, margin, ws, clock):
+def _setup(p, clip, width, height, margin, ws, clock, modes=None):
     """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle.
-    ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples)."""
+    ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples);
+    ``modes`` replaces the packed per-object codes (culling off for shadow maps)."""
+    modes = p.modes if modes is None else modes
     n_vert, n_face = len(p.vertices), len(p.faces)
     gx, gy = guard_factors(width, height)
     outcodes = ws.get("outcodes", (n_vert,), np.uint8)
@@ -278,7 +310,7 @@ def _setup(p, clip, width, height, margin, ws, clock):
                     ws.get("sface", (max(n_pieces, 2),), np.int32))
     pieces.area[n_pieces:] = 0                  # padding rows draw nothing
     if n_pieces:
-        setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, p.modes, offsets,
+        setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, modes, offsets,
                      clip_offsets, pieces.x, pieces.y, pieces.z, pieces.invw,
                      pieces.bary_index, pieces.clip_bary, pieces.area, pieces.bbox,
                      pieces.face, gx, gy, width, height, margin)
@@ -318,6 +350,7 @@ class Workspace:
 
     def __init__(self):
         self._buffers = {}
+        self.shadow_cache = ShadowCache()
 
     def get(self, name, shape, dtype, align=None):
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under

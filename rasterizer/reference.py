@@ -274,19 +274,24 @@ def light_factor(light, p, s):
     return f
 
 
-def illuminate(p, n, eye, scene, material, model):
-    """A = ka*Ia + sum f*kd*Il*max(0, s.n) and S = sum f*ks*Il*spec at points p with unit
-    normals n, both (N, 3), f = ``light_factor``. Returns A, S as (N, 3) float64
-    (unclamped)."""
+def illuminate(p, n, eye, scene, material, model, lights=None, vis=None, ambient=True):
+    """A = ka*Ia + sum V*f*kd*Il*max(0, s.n) and S = sum V*f*ks*Il*spec at points p with
+    unit normals n, both (N, 3), f = ``light_factor``; over ``lights`` (default: the
+    scene's), V = ``vis[k]`` ((N,) visibility of light k, default 1), the ambient term only
+    if ``ambient``. Returns A, S as (N, 3) float64 (unclamped)."""
+    lights = scene.lights if lights is None else lights
     v = _normalize(eye[None, :] - p)
-    A = np.broadcast_to(material.ambient * scene.ambient, p.shape).astype(np.float64)
+    A = np.broadcast_to(material.ambient * scene.ambient if ambient else np.zeros(3),
+                        p.shape).astype(np.float64)
     S = np.zeros_like(A)
-    for light in scene.lights:
+    for k, light in enumerate(lights):
         if isinstance(light, DirectionalLight):
             s = np.broadcast_to(-light.direction, p.shape)
         else:
             s = _normalize(light.position[None, :] - p)
         f = light_factor(light, p, s)
+        if vis is not None:
+            f = f * vis[k]
         sn = np.sum(s * n, axis=1)
         lit = sn > 0.0
         A = A + material.diffuse * light.intensity * np.where(lit, sn * f, 0.0)[:, None]
@@ -302,6 +307,50 @@ def illuminate(p, n, eye, scene, material, model):
     return A, S
 
 
+#: Shadow rays ignore hits nearer than this fraction of the scene's bounding radius (the
+#: surface the ray starts on).
+SHADOW_EPSILON = 1e-5
+
+
+def scene_triangles(scene):
+    """(T, 3, 3) float64 world-space corners of every triangle of every object (all of
+    them cast shadows, whatever their culling)."""
+    parts = [transform_points(o.transform, o.mesh.vertices)[:, :3][o.mesh.faces]
+             for o in scene.objects if len(o.mesh.faces)]
+    return np.concatenate(parts) if parts else np.zeros((0, 3, 3))
+
+
+def visibility(points, light, tris, eps):
+    """V in {0, 1} of ``light`` from each of ``points`` (N, 3), by ray casting: the segment
+    from the point to the light (to infinity against a directional light's direction) is
+    tested against every triangle (Moller-Trumbore); hits nearer than ``eps`` (world
+    units) are the surface itself and ignored, as are hits beyond the light."""
+    if isinstance(light, DirectionalLight):
+        d = np.broadcast_to(-light.direction, points.shape)
+        t_max = np.full(len(points), np.inf)
+    else:
+        d = light.position[None, :] - points
+        t_max = np.linalg.norm(d, axis=1)
+        d = d / np.maximum(t_max, 1e-300)[:, None]
+        t_max = t_max - eps
+    lit = np.ones(len(points), bool)
+    for start in range(0, len(tris), 128):
+        a, b, c = (tris[start:start + 128, k][None] for k in range(3))   # (1, C, 3)
+        e1, e2 = b - a, c - a
+        pv = np.cross(d[:, None], e2)                                     # (N, C, 3)
+        det = np.sum(e1 * pv, axis=2)
+        ok = np.abs(det) > 1e-300
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        tv = points[:, None] - a
+        u = np.sum(tv * pv, axis=2) * inv
+        qv = np.cross(tv, e1)
+        w = np.sum(d[:, None] * qv, axis=2) * inv
+        t = np.sum(e2 * qv, axis=2) * inv
+        hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > eps) & (t < t_max[:, None])
+        lit &= ~hit.any(axis=1)
+    return lit.astype(np.float64)
+
+
 def sample_texture(image, uv):
     """Bilinear, repeat-wrapped lookup of (N, 2) UVs ((0, 0) = bottom-left) -> (N, 3)."""
     h, w = image.shape[:2]
@@ -315,11 +364,16 @@ def sample_texture(image, uv):
             + (1 - tx) * ty * image[y1, x0] + tx * ty * image[y1, x1])
 
 
-def shade_object(obj, scene, pix_faces, bary):
+def shade_object(obj, scene, pix_faces, bary, shadows=None):
     """Colour and shading normal of the visible pixels of one object.
 
-    pix_faces : (N,) face indices; bary : (N, 3) perspective-correct barycentrics.
+    pix_faces : (N,) face indices; bary : (N, 3) perspective-correct barycentrics;
+    shadows : None, or (triangles, eps) for ``visibility`` when a light has shadows.
     Returns colour (N, 3) float64 in [0, 1] and normal (N, 3).
+
+    A light with shadows is visible or not from each pixel's surface point (V_l, per
+    pixel in every mode): flat and Gouraud shading add its terms, evaluated at the
+    centroid or interpolated from the vertices, times V_l at the pixel.
     """
     mesh, mat = obj.mesh, obj.material
     eye = scene.camera.eye
@@ -345,27 +399,54 @@ def shade_object(obj, scene, pix_faces, bary):
         back = np.sum(n * (eye[None, :] - at), axis=1) < 0.0
         return np.where(back[:, None], -n, n)
 
+    shadowed = [light for light in scene.lights if light.shadows] if shadows else []
+    plain = [light for light in scene.lights if not (shadows and light.shadows)]
+    vis = [visibility(p, light, *shadows) for light in shadowed]
     if obj.shading == "flat":
         corners = world[mesh.faces]                              # (F, 3, 3)
         fn = _normalize(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
         centroid = corners.mean(axis=1)
         fn = toward_eye(fn, centroid)
-        A, S = illuminate(centroid, fn, eye, scene, mat, obj.illumination)
+        A, S = illuminate(centroid, fn, eye, scene, mat, obj.illumination, plain)
+        A, S = A[pix_faces], S[pix_faces]
+        for light, v in zip(shadowed, vis):
+            Al, Sl = illuminate(centroid, fn, eye, scene, mat, obj.illumination, [light],
+                                ambient=False)
+            A, S = A + v[:, None] * Al[pix_faces], S + v[:, None] * Sl[pix_faces]
         normal = fn[pix_faces]
-        color = T * A[pix_faces] + S[pix_faces]
+        color = T * A + S
     elif obj.shading == "gouraud":
         vn = toward_eye(vnormals, world)
-        A, S = illuminate(world, vn, eye, scene, mat, obj.illumination)
+        A, S = illuminate(world, vn, eye, scene, mat, obj.illumination, plain)
+        A, S = interp(A), interp(S)
+        for light, v in zip(shadowed, vis):
+            Al, Sl = illuminate(world, vn, eye, scene, mat, obj.illumination, [light],
+                                ambient=False)
+            A, S = A + v[:, None] * interp(Al), S + v[:, None] * interp(Sl)
         normal = toward_eye(_normalize(interp(vnormals)), p)
-        color = T * interp(A) + interp(S)
+        color = T * A + S
     else:
         normal = toward_eye(_normalize(interp(vnormals)), p)
         if obj.shading == "phong":
-            A, S = illuminate(p, normal, eye, scene, mat, obj.illumination)
+            by_light = dict(zip(map(id, shadowed), vis))
+            A, S = illuminate(p, normal, eye, scene, mat, obj.illumination, scene.lights,
+                              [by_light.get(id(light), 1.0) for light in scene.lights])
             color = T * A + S
         else:  # unlit: the surface colour as it is
             color = T * mat.diffuse
     return np.clip(color, 0.0, 1.0), normal
+
+
+def _shadow_setup(scene):
+    """(triangles, eps) for ``shade_object`` when any light casts shadows, else None."""
+    if not any(light.shadows for light in scene.lights):
+        return None
+    tris = scene_triangles(scene)
+    if not len(tris):
+        return None
+    pts = tris.reshape(-1, 3)
+    radius = float(np.linalg.norm(pts - pts.mean(axis=0), axis=1).max())
+    return tris, SHADOW_EPSILON * max(radius, 1e-30)
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -396,7 +477,7 @@ def _fragments(buf):
     return [np.concatenate(parts) for parts in zip(*out)]
 
 
-def _resolve(scene, buf, background):
+def _resolve(scene, buf, background, shadows):
     """Multisampled colour: each covering piece shaded once per pixel, the pixel the mean
     of its samples' clamped colours (background where none covers one). (H, W, 3) float64."""
     h, w, n = buf.sample_owner.shape
@@ -427,7 +508,7 @@ def _resolve(scene, buf, background):
             area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
             bb, _ = _perspective(*(np.array([v]) for v in fe), 1.0 / float(area), iw, b)
             bary[m], faces[m] = bb[0], face
-        rgb, _ = shade_object(obj, scene, faces, bary)
+        rgb, _ = shade_object(obj, scene, faces, bary, shadows)
         np.add.at(acc, pix[sel], (count[sel] / n)[:, None] * rgb)
     return acc.reshape(h, w, 3)
 
@@ -463,6 +544,7 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         rasterize_object(obj, obj_index, view_proj, width, height, buf)
 
     background = np.floor(scene.background * 255.0 + 0.5).astype(np.uint8)
+    shadows = _shadow_setup(scene)
     color = np.empty((height, width, 3), np.uint8)
     color[...] = background
     normal = np.zeros((height, width, 3), np.float32)
@@ -470,11 +552,12 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         mask = buf.object_id == obj_index
         if not mask.any():
             continue
-        rgb, n = shade_object(obj, scene, buf.face_id[mask], buf.bary[mask])
+        rgb, n = shade_object(obj, scene, buf.face_id[mask], buf.bary[mask], shadows)
         color[mask] = np.floor(rgb * 255.0 + 0.5).astype(np.uint8)
         normal[mask] = n
     if samples > 1:
-        color = np.floor(_resolve(scene, buf, background) * 255.0 + 0.5).astype(np.uint8)
+        color = np.floor(_resolve(scene, buf, background, shadows) * 255.0
+                         + 0.5).astype(np.uint8)
         coverage = (buf.sample_owner >= 0).mean(axis=2).astype(np.float32)
     else:
         coverage = (buf.object_id >= 0).astype(np.float32)

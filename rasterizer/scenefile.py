@@ -112,6 +112,12 @@ LIGHT = {
                                      "of the axis (default 0)", minimum=0, maximum=90),
     "outer_angle": F("number", None, "spot lights: no light beyond this many degrees of "
                                      "the axis (default 45)", minimum=0, maximum=90),
+    "shadows": F("boolean", False, "cast shadows from this light"),
+    "shadow_resolution": F("integer", None, "shadow map size in texels (default 2048; "
+                                            "1024 per cube face for point lights)",
+                           minimum=16, maximum=16384),
+    "pcf_radius": F("integer", 1, "shadow filter radius in texels ((2r+1)^2 taps)",
+                    minimum=0, maximum=8),
 }
 
 SPEC = {
@@ -421,14 +427,15 @@ def _build_light(light, index, source):
     for key in ("position", "direction", "attenuation", "inner_angle", "outer_angle"):
         if light[key] is not None and key not in _LIGHT_KEYS[kind]:
             _fail(source, f"{path}.{key}", f"not used by a {kind} light")
-    extra = {k: light[k] for k in ("attenuation", "inner_angle", "outer_angle")
-             if light[k] is not None}
+    extra = {k: light[k] for k in ("attenuation", "inner_angle", "outer_angle",
+                                   "shadow_resolution") if light[k] is not None}
+    extra["shadows"], extra["pcf_radius"] = light["shadows"], light["pcf_radius"]
     try:
         if kind == "point":
             return PointLight(light["position"], light["intensity"], **extra)
         if kind == "spot":
             return SpotLight(light["position"], light["direction"], light["intensity"], **extra)
-        return DirectionalLight(light["direction"], light["intensity"])
+        return DirectionalLight(light["direction"], light["intensity"], **extra)
     except ValueError as exc:
         msg = str(exc)
         for key in ("attenuation", "inner_angle", "outer_angle", "direction"):

@@ -32,8 +32,8 @@ from rasterizer.triangle_setup import CORNERS_SWAPPED
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
                            TG, TR, face_colors_run, flat_run, gouraud_run, illuminate_batch,
-                           interpolate_surface, reset_t, texture_run, unlit_batch,
-                           vertex_colors_run)
+                           interpolate_surface, reset_t, shadowed_light_run, texture_run,
+                           unlit_batch, vertex_colors_run)
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
                                MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
 
@@ -273,7 +273,10 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
     flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
     modes = shading.modes
     mode = modes[o, MODE_SHADING]
-    need_surface = mode == PHONG or (wants.normal and mode != FLAT)
+    # Flat and Gouraud lighting is prelit without the lights that have shadows: their
+    # terms are added per run, times the visibility at each fragment.
+    shadowed = shading.shadow_maps.shape[0] > 0 and (mode == FLAT or mode == GOURAUD)
+    need_surface = mode == PHONG or (wants.normal and mode != FLAT) or shadowed
     # Flat and unlit colours without T do not depend on where in the face a pixel is.
     need_bary = need_surface or has_t or wants.depth or mode == GOURAUD
     w = tv.batch
@@ -291,6 +294,9 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
             if colors.tex_width[o] > 0:
                 texture_run(f, first, m, surface.faces, colors.uv, colors.texels,
                             colors.tex_offset[o], colors.tex_width[o], colors.tex_height[o], w)
+        if need_surface:
+            interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
+                                modes[o, MODE_TWO_SIDED], shading.eye, w)
         if prelit is not None:
             if mode == FLAT:
                 flat_run(f, first, m, prelit.face_a, prelit.face_s, w)
@@ -301,9 +307,16 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
                         w[NZ + k] = prelit.face_n[f, 2]
             elif mode == GOURAUD:
                 gouraud_run(f, first, m, surface.faces, prelit.vert_a, prelit.vert_s, w)
-        if need_surface:
-            interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
-                                modes[o, MODE_TWO_SIDED], shading.eye, w)
+            if shadowed:
+                lights = shading.lights
+                for li in range(lights.shape[0]):
+                    if lights[li, 16] >= 0.0:
+                        shadowed_light_run(f, first, m, li, mode == FLAT, surface.faces,
+                                           surface.world, surface.normal, prelit.face_n,
+                                           modes[o, MODE_TWO_SIDED], shading.eye, lights,
+                                           shading.zero3, shading.materials, o,
+                                           modes[o, MODE_ILLUMINATION], shading.shadow_maps,
+                                           shading.shadow_depth, w)
         _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
 
@@ -529,7 +542,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         mode = shading.modes[o, MODE_SHADING]
         # Flat (its normal is the face's), or unlit when no normal is wanted: one colour
         # per piece, the constant-colour runs.
-        constant = not has_t and (mode == FLAT or (mode == UNLIT and not wants.normal))
+        constant = not has_t and ((mode == FLAT and shading.shadow_maps.shape[0] == 0)
+                                  or (mode == UNLIT and not wants.normal))
         if constant:
             _constant_runs(np.int64(i), np.int64(j), o, tv, bins, pieces, surface, shading,
                            prelit, wants)
@@ -541,7 +555,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
                     prelit, colors, wants)
         if mode == PHONG:
             illuminate_batch(n, o, shading.lights, shading.ambient, shading.materials,
-                             shading.modes[o, MODE_ILLUMINATION], tv.batch)
+                             shading.modes[o, MODE_ILLUMINATION], tv.batch,
+                             shading.shadow_maps, shading.shadow_depth)
         elif mode == UNLIT:
             unlit_batch(n, o, shading.materials, tv.batch)
         if samples > 1:

@@ -25,14 +25,16 @@ import math
 import numpy as np
 
 from shading._jit import inline_kernel, kernel
-from shading.illumination import BLINN_PHONG, light_falloff
+from shading.illumination import BLINN_PHONG, face_toward, illuminate, light_falloff
 from shading.lights import DIRECTIONAL
+from shading.shadowing import visibility
 from shading.textures import sample_bilinear
 
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
            "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "TR", "TG", "TB",
            "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
-           "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t"]
+           "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
+           "shadow_row", "shadowed_light_run"]
 
 #: Most fragments (or faces) in one batch.
 BATCH = 64
@@ -40,9 +42,9 @@ BATCH = 64
 #: vector, A and S, the specular term's working rows, and T.
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 27
+SCRATCH_ROWS = 28
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE, TR, TG, TB, FALL) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
+ POWER, BASE, TR, TG, TB, FALL, VIS) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 
 
 @inline_kernel
@@ -89,9 +91,11 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
 
 
 @kernel
-def illuminate_batch(n, o, lights, ambient, materials, model, w):
+def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth):
     """A and S (rows AR..SB) of batch pixels 0 .. n-1 of object o, from the surface rows
-    written by :func:`interpolate_surface`. See :func:`shading.illumination.illuminate`."""
+    written by :func:`interpolate_surface`. See :func:`shading.illumination.illuminate`.
+    A light with a shadow map (column 16 >= 0) is multiplied by its visibility
+    (``shading.shadowing``; ``maps``, ``depth``) at each pixel."""
     uo = np.uint64(o)
     un = np.uint64(n)
     ka_r, ka_g, ka_b = materials[uo, 3] * ambient[0], materials[uo, 4] * ambient[1], \
@@ -105,6 +109,9 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
     for li in range(lights.shape[0]):
         positional = lights[li, 0] != DIRECTIONAL
         falloff = lights[li, 15] != 0.0
+        shadowed = lights[li, 16] >= 0.0
+        if shadowed:
+            shadow_row(0, n, li, lights, maps, depth, w)
         lx, ly, lz = lights[li, 1], lights[li, 2], lights[li, 3]
         dr = materials[uo, 0] * lights[li, 4]
         dg = materials[uo, 1] * lights[li, 5]
@@ -128,6 +135,7 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
                 lit = True
             sn = sx * nx + sy * ny + sz * nz
             lit = lit & (sn > 0.0)
+            f = f * w[VIS + k] if shadowed else f
             snf = sn * f
             w[AR + k] = w[AR + k] + dr * snf if lit else w[AR + k]
             w[AG + k] = w[AG + k] + dg * snf if lit else w[AG + k]
@@ -170,6 +178,74 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w):
             w[SR + k] = w[SR + k] + sr * spec if lit else w[SR + k]
             w[SG + k] = w[SG + k] + sg * spec if lit else w[SG + k]
             w[SB + k] = w[SB + k] + sb * spec if lit else w[SB + k]
+
+
+@kernel
+def shadow_row(first, n, li, lights, maps, depth, w):
+    """V of light li (which has a shadow map) at batch fragments first .. first+n-1 into
+    row VIS, from their surface points and normals (rows PX.., NX..)."""
+    kind = lights[li, 0]
+    lx, ly, lz = lights[li, 1], lights[li, 2], lights[li, 3]
+    m = lights[li, 16]
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        px, py, pz = w[PX + k], w[PY + k], w[PZ + k]
+        if kind == DIRECTIONAL:
+            sx, sy, sz = lx, ly, lz
+        else:
+            sx, sy, sz = lx - px, ly - py, lz - pz
+            length = math.sqrt(sx * sx + sy * sy + sz * sz)
+            inv = 1.0 / length if length > 0.0 else 1.0
+            sx, sy, sz = sx * inv, sy * inv, sz * inv
+        w[VIS + k] = visibility(maps, depth, m, kind, lx, ly, lz, px, py, pz, w[NX + k],
+                                w[NY + k], w[NZ + k], sx, sy, sz)
+
+
+@inline_kernel
+def _vertex_terms(i, world, normal, two_sided, eye, lights, ambient, materials, o, model):
+    """A and S at vertex i (as ``rasterizer.vertex_stage.light_vertices``)."""
+    px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
+    nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
+    if two_sided:
+        nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
+    return illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], lights, ambient,
+                      materials, o, model)
+
+
+@kernel
+def shadowed_light_run(f, first, n, li, flat, faces, world, normal, face_n, two_sided, eye,
+                       lights, ambient0, materials, o, model, maps, depth, w):
+    """Flat or Gouraud fragments first .. first+n-1 of face f: add light li's terms (it
+    has a shadow map, so the prelit A and S leave it out) times its visibility at each
+    fragment. Flat: the light's A and S at the centroid with the face normal ``face_n``;
+    Gouraud: at the vertices (normals flipped toward the eye if two-sided), interpolated.
+    ``ambient0`` is (3,) zeros (only the light's own terms)."""
+    one = lights[li:li + 1]
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    if flat:
+        cx = (np.float64(world[i0, 0]) + world[i1, 0] + world[i2, 0]) / 3.0
+        cy = (np.float64(world[i0, 1]) + world[i1, 1] + world[i2, 1]) / 3.0
+        cz = (np.float64(world[i0, 2]) + world[i1, 2] + world[i2, 2]) / 3.0
+        nx, ny, nz = (np.float64(face_n[f, 0]), np.float64(face_n[f, 1]),
+                      np.float64(face_n[f, 2]))
+        a0 = illuminate(cx, cy, cz, nx, ny, nz, ex, ey, ez, one, ambient0, materials, o, model)
+        a1 = a2 = a0
+        for k in range(np.uint64(first), np.uint64(first + n)):     # offset by the face normal
+            w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
+    else:
+        a0 = _vertex_terms(i0, world, normal, two_sided, eye, one, ambient0, materials, o, model)
+        a1 = _vertex_terms(i1, world, normal, two_sided, eye, one, ambient0, materials, o, model)
+        a2 = _vertex_terms(i2, world, normal, two_sided, eye, one, ambient0, materials, o, model)
+    shadow_row(first, n, li, lights, maps, depth, w)
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        b0, b1, b2 = (1.0, 0.0, 0.0) if flat else (w[B0 + k], w[B1 + k], w[B2 + k])
+        v = w[VIS + k]
+        w[AR + k] += v * (b0 * a0[0] + b1 * a1[0] + b2 * a2[0])
+        w[AG + k] += v * (b0 * a0[1] + b1 * a1[1] + b2 * a2[1])
+        w[AB + k] += v * (b0 * a0[2] + b1 * a1[2] + b2 * a2[2])
+        w[SR + k] += v * (b0 * a0[3] + b1 * a1[3] + b2 * a2[3])
+        w[SG + k] += v * (b0 * a0[4] + b1 * a1[4] + b2 * a2[4])
+        w[SB + k] += v * (b0 * a0[5] + b1 * a1[5] + b2 * a2[5])
 
 
 @inline_kernel

@@ -52,7 +52,11 @@ def _shadow_options(self, name, shadows, shadow_resolution, pcf_radius):
                          f"{MIN_SHADOW_RESOLUTION}..{MAX_SHADOW_RESOLUTION}, got "
                          f"{shadow_resolution!r}")
     self.shadow_resolution = int(shadow_resolution)
-    self.pcf_radius = as_scalar(pcf_radius, f"{name}.pcf_radius", minimum=0.0, maximum=8.0)
+    if isinstance(pcf_radius, bool) or not isinstance(pcf_radius, numbers.Integral) \
+            or not 0 <= pcf_radius <= 8:
+        raise ValueError(f"{name}.pcf_radius: must be an integer in 0..8 (texels; the "
+                         f"filter is (2r+1)^2 texels), got {pcf_radius!r}")
+    self.pcf_radius = int(pcf_radius)
 
 
 def _unit(direction, name):
@@ -70,7 +74,7 @@ class PointLight:
                  "pcf_radius")
 
     def __init__(self, position, intensity=1.0, attenuation=(1.0, 0.0, 0.0), shadows=False,
-                 shadow_resolution=1024, pcf_radius=1.0):
+                 shadow_resolution=1024, pcf_radius=1):
         self.position = as_vec3(position, "PointLight.position")
         self.intensity = as_rgb(intensity, "PointLight.intensity")
         self.attenuation = _attenuation(attenuation, "PointLight.attenuation")
@@ -87,7 +91,7 @@ class DirectionalLight:
     __slots__ = ("direction", "intensity", "shadows", "shadow_resolution", "pcf_radius")
 
     def __init__(self, direction, intensity=1.0, shadows=False, shadow_resolution=2048,
-                 pcf_radius=1.0):
+                 pcf_radius=1):
         self.direction = _unit(direction, "DirectionalLight.direction")
         self.intensity = as_rgb(intensity, "DirectionalLight.intensity")
         _shadow_options(self, "DirectionalLight", shadows, shadow_resolution, pcf_radius)
@@ -108,7 +112,7 @@ class SpotLight:
 
     def __init__(self, position, direction, intensity=1.0, inner_angle=0.0, outer_angle=45.0,
                  attenuation=(1.0, 0.0, 0.0), shadows=False, shadow_resolution=2048,
-                 pcf_radius=1.0):
+                 pcf_radius=1):
         self.position = as_vec3(position, "SpotLight.position")
         self.direction = _unit(direction, "SpotLight.direction")
         self.intensity = as_rgb(intensity, "SpotLight.intensity")

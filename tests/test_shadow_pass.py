@@ -1,0 +1,204 @@
+"""Shadows: the fast renderer's shadow maps (rasterizer.shadow_pass, shading.shadowing)
+against analytic shadows and the reference renderer's exact ray casting."""
+
+import numpy as np
+import pytest
+import trimesh
+
+import rasterizer as rz
+from conftest import RENDERERS, mesh_path
+from rasterizer import reference
+from rasterizer.pipeline import Workspace, pack_scene, render_packed
+
+W, H = 120, 90
+
+
+def plane(size=3.0, shading="phong", cells=12):
+    """A square on y = 0 facing +y, cells x cells quads (so flat and Gouraud shading vary
+    across it)."""
+    t = np.linspace(-size, size, cells + 1)
+    x, z = np.meshgrid(t, t)
+    verts = np.column_stack([x.ravel(), np.zeros(x.size), z.ravel()])
+    idx = np.arange((cells + 1) ** 2).reshape(cells + 1, cells + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.c_[a, c, b], np.c_[a, d, c]])
+    return rz.Object(rz.Mesh(verts, faces, normals=np.tile([0, 1.0, 0], (len(verts), 1))),
+                     rz.Material(diffuse=0.8, specular=0.0), shading=shading)
+
+
+def on_plane(occluder, light, shading="phong", camera=None):
+    cam = camera or rz.Camera.look_at((0, 4, 4), (0, 0.3, 0), fov_y_deg=45, near=0.5, far=20)
+    return rz.Scene(cam, [light], 0.2, [plane(shading=shading), occluder])
+
+
+def sphere(radius=0.5, height=1.0, shading="phong"):
+    obj = rz.Object(trimesh.creation.icosphere(4, radius), shading=shading)
+    obj.transform[:3, 3] = (0, height, 0)
+    return obj
+
+
+def without_shadows(scene):
+    lights = []
+    for light in scene.lights:
+        if isinstance(light, rz.DirectionalLight):
+            lights.append(rz.DirectionalLight(light.direction, light.intensity))
+        elif isinstance(light, rz.SpotLight):
+            lights.append(rz.SpotLight(light.position, light.direction, light.intensity,
+                                       light.inner_angle, light.outer_angle, light.attenuation))
+        else:
+            lights.append(rz.PointLight(light.position, light.intensity, light.attenuation))
+    return rz.Scene(scene.camera, lights, scene.ambient, scene.objects, scene.background)
+
+
+def shadow_mask(render, scene):
+    """Pixels darker (by more than 2/255) than with the light unshadowed."""
+    lit = render(without_shadows(scene), W, H).color.astype(int)
+    frame = render(scene, W, H)
+    return (lit - frame.color.astype(int)).max(axis=2) > 2, frame
+
+
+@pytest.mark.parametrize("name", sorted(RENDERERS))
+def test_a_sphere_lit_from_above_casts_the_analytic_disk(name):
+    render = RENDERERS[name]
+    scene = on_plane(sphere(), rz.DirectionalLight((0, -1, 0), 0.8, shadows=True))
+    mask, frame = shadow_mask(render, scene)
+    # The world point of every plane pixel: its camera ray meets y = 0.
+    cam = scene.camera
+    inv = np.linalg.inv(cam.view_projection(W, H))
+    jj, ii = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    ndc = np.stack([2 * jj / W - 1, 1 - 2 * ii / H, np.full_like(jj, -1), np.ones_like(jj)], -1)
+    far = ndc @ inv.T
+    far = far[..., :3] / far[..., 3:]
+    d = far - cam.eye
+    t = -cam.eye[1] / d[..., 1]
+    hit = cam.eye + t[..., None] * d
+    on = frame.object_id == 0
+    disk = on & (hit[..., 0] ** 2 + hit[..., 2] ** 2 < 0.5 ** 2)
+    shadow = on & mask
+    iou = (disk & shadow).sum() / (disk | shadow).sum()
+    assert disk.sum() > 150 and iou >= 0.97, iou
+
+
+def boundary_band(mask, width=2):
+    """Pixels within ``width`` pixels of a change in ``mask``."""
+    edge = np.zeros_like(mask)
+    edge[:-1] |= mask[:-1] != mask[1:]
+    edge[1:] |= mask[:-1] != mask[1:]
+    edge[:, :-1] |= mask[:, :-1] != mask[:, 1:]
+    edge[:, 1:] |= mask[:, :-1] != mask[:, 1:]
+    band = edge.copy()
+    for _ in range(width):
+        grown = band.copy()
+        grown[1:] |= band[:-1]
+        grown[:-1] |= band[1:]
+        grown[:, 1:] |= band[:, :-1]
+        grown[:, :-1] |= band[:, 1:]
+        band = grown
+    return band
+
+
+LIGHTS = {
+    "directional": rz.DirectionalLight((0.4, -1, 0.25), 0.8, shadows=True),
+    "spot": rz.SpotLight((0.6, 3.0, 0.5), (-0.2, -1, -0.15), 0.9, 20, 45, shadows=True),
+    "point": rz.PointLight((0.8, 2.5, 0.4), 0.9, shadows=True),
+}
+OCCLUDERS = {
+    "sphere": lambda shading: sphere(shading=shading),
+    "box": lambda shading: rz.Object(trimesh.creation.box((0.8, 0.8, 0.8)), shading=shading,
+                                     transform=[[1, 0, 0, 0], [0, 1, 0, 0.4], [0, 0, 1, 0],
+                                                [0, 0, 0, 1]]),
+    "torus": lambda shading: rz.Object(trimesh.creation.torus(0.6, 0.2), shading=shading,
+                                       transform=[[1, 0, 0, 0], [0, 0, -1, 0.9], [0, 1, 0, 0],
+                                                  [0, 0, 0, 1]]),
+}
+
+
+@pytest.mark.parametrize("light", sorted(LIGHTS))
+@pytest.mark.parametrize("occluder,shading", [("sphere", "phong"), ("box", "flat"),
+                                              ("torus", "gouraud")])
+def test_fast_shadows_classify_like_the_reference(light, occluder, shading):
+    # Shadowed or lit: the same on >= 99% of covered pixels, and every disagreement
+    # within 2 pixels of a shadow boundary of the reference.
+    scene = on_plane(OCCLUDERS[occluder](shading), LIGHTS[light], shading)
+    ref, ref_frame = shadow_mask(reference.render, scene)
+    fast, _ = shadow_mask(rz.render, scene)
+    covered = ref_frame.object_id >= 0
+    differ = (ref != fast) & covered
+    assert ref.sum() > 50
+    assert differ.sum() <= 0.01 * covered.sum(), differ.sum()
+    assert not (differ & ~boundary_band(ref)).any()
+
+
+def test_shared_mesh_on_a_plane_classifies_like_the_reference():
+    bunny = trimesh.load(mesh_path("bunny.obj"), force="mesh")
+    bunny.apply_translation(-bunny.bounds.mean(axis=0))
+    bunny.apply_scale(1.2 / bunny.extents.max())
+    bunny.apply_translation((0, -bunny.bounds[0, 1], 0))
+    scene = on_plane(rz.Object(bunny, shading="phong"), LIGHTS["directional"])
+    ref, ref_frame = shadow_mask(reference.render, scene)
+    fast, _ = shadow_mask(rz.render, scene)
+    differ = (ref != fast) & (ref_frame.object_id >= 0)
+    assert differ.sum() <= 0.01 * (ref_frame.object_id >= 0).sum()
+    assert not (differ & ~boundary_band(ref)).any()
+
+
+@pytest.mark.parametrize("elevation", [5, 15, 45, 90])
+def test_no_acne_on_an_unoccluded_plane_down_to_grazing_light(elevation):
+    # Nothing occludes the plane: V = 1 on every pixel, so the image is exactly the one
+    # without shadows, for light from 5 degrees above the horizon to straight down.
+    a = np.radians(elevation)
+    lights = [rz.DirectionalLight((np.cos(a), -np.sin(a), 0.3), 0.9, shadows=True),
+              rz.SpotLight((-4 * np.cos(a), 4 * np.sin(a) + 0.01, 0), (np.cos(a), -np.sin(a), 0),
+                           0.9, 30, 60, shadows=True),
+              rz.PointLight((-3 * np.cos(a), 3 * np.sin(a) + 0.01, 0.5), 0.9, shadows=True)]
+    cam = rz.Camera.look_at((0, 3, 5), (0, 0, 0), fov_y_deg=50)
+    for light in lights:
+        scene = rz.Scene(cam, [light], 0.1, [plane(shading="phong")])
+        assert rz.render(scene, W, H) == rz.render(without_shadows(scene), W, H), light
+
+
+def test_no_peter_panning_at_the_foot_of_a_box():
+    # A box standing on the plane, light from the side: the plane's shadow starts at the
+    # box's foot. Every plane pixel next to the box (within 2 px) on the shadow side that
+    # the reference shadows is shadowed by the fast renderer too.
+    box = OCCLUDERS["box"]("flat")
+    scene = on_plane(box, rz.DirectionalLight((1, -0.6, 0.0), 0.9, shadows=True), "flat",
+                     camera=rz.Camera.look_at((0.5, 2.5, 3.5), (0.5, 0.2, 0), fov_y_deg=45))
+    ref, frame = shadow_mask(reference.render, scene)
+    fast, _ = shadow_mask(rz.render, scene)
+    box_px = frame.object_id == 1
+    near_box = np.zeros_like(box_px)
+    for dy in range(-2, 3):
+        for dx in range(-2, 3):
+            near_box |= np.roll(np.roll(box_px, dy, 0), dx, 1)
+    contact = near_box & (frame.object_id == 0) & ref
+    assert contact.sum() > 10
+    assert fast[contact].mean() >= 0.95
+
+
+def test_shadow_maps_are_reused_while_nothing_moves(monkeypatch):
+    import rasterizer.shadow_pass as sp
+    builds = []
+    real = sp.build_shadow_maps
+    monkeypatch.setattr(sp, "build_shadow_maps", lambda *a, **k: builds.append(1) or real(*a, **k))
+    scene = on_plane(sphere(), rz.DirectionalLight((0.3, -1, 0.2), 0.8, shadows=True))
+    renderer = rz.Renderer(64, 48)
+    first = renderer.render(scene)
+    for eye in [(3, 2, 3), (-3, 2, 3), (0, 4, 4)]:           # a camera orbit
+        renderer.render(scene, camera=rz.Camera.look_at(eye, (0, 0.3, 0)))
+    assert len(builds) == 1
+    assert renderer.render(scene) == first
+    scene.objects[1].transform[:3, 3] = (0.3, 1.0, 0)        # geometry moved
+    moved = renderer.render(scene)
+    scene.lights = [rz.DirectionalLight((-0.3, -1, 0.2), 0.8, shadows=True)]   # light moved
+    renderer.render(scene)
+    assert len(builds) == 3 and moved != first
+
+
+def test_packed_renders_equal_one_off_renders_with_shadows():
+    scene = on_plane(sphere(), LIGHTS["spot"])
+    packed, ws = pack_scene(scene), Workspace()
+    assert render_packed(packed, scene.camera, W, H, workspace=ws) == rz.render(scene, W, H)
+    many = rz.render(scene, W, H, samples=4)                  # multisampled, shadowed
+    assert (many.color != rz.render(scene, W, H).color).any()
