@@ -65,6 +65,14 @@ def pytest_terminal_summary(terminalreporter):
     buffers may cost no more than their memory traffic)."""
     rows, msaa = [], []
     for group, peers in sorted(_RESULTS.items()):
+        if group.startswith("shadows "):
+            g = peers.get
+            _NOTES.append(f"{group}: frame {_ms(g('frame'))} ms; directional 2048 map "
+                          f"{_ms(g('directional 2048'))} ms "
+                          f"({_ratio(g('directional 2048'), g('frame'))} of the frame); "
+                          f"point light 6x1024 {_ms(g('point 6x1024'))} ms "
+                          f"({_ratio(g('point 6x1024'), g('frame'))})")
+            continue
         if group.startswith("msaa "):
             g = peers.get
             msaa.append(f"| {group[5:]} | {_ms(g('ours 1x'))} | {_ms(g('ours 4x'))} | "

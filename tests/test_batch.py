@@ -6,8 +6,9 @@ import pytest
 
 from shading import batch
 from shading.illumination import face_toward, illuminate, pack_material
-from shading.lights import DirectionalLight, PointLight, pack_lights
+from shading.lights import DirectionalLight, PointLight, SpotLight, pack_lights
 from shading.materials import ILLUMINATION_MODELS, Material
+from shading.shadowing import MAP_WIDTH
 
 
 def view_vectors(p, eye):
@@ -40,7 +41,8 @@ def test_illuminate_batch_equals_illuminate_bit_for_bit(model, shininess):
     v = view_vectors(p, eye)
     lights = pack_lights([PointLight((1.0, 2.0, 3.0), (0.9, 0.7, 0.5)),
                           DirectionalLight((-0.3, -1.0, -0.2), 0.6),
-                          PointLight((-4.0, 1.0, 2.0), 0.3)])
+                          PointLight((-4.0, 1.0, 2.0), 0.3, attenuation=(1.0, 0.2, 0.05)),
+                          SpotLight((0.5, 4.0, 1.0), (0.0, -1.0, -0.3), 0.8, 20.0, 50.0)])
     ambient = np.array([0.1, 0.2, 0.05])
     materials = np.stack([pack_material(Material(diffuse=0.2)),
                           pack_material(Material(diffuse=(0.8, 0.6, 0.4), ambient=(0.5, 0.4, 0.3),
@@ -48,7 +50,8 @@ def test_illuminate_batch_equals_illuminate_bit_for_bit(model, shininess):
                                                  shininess=shininess))])
     code = ILLUMINATION_MODELS[model]
     w = scratch_with(p, nrm, v)
-    batch.illuminate_batch(n, 1, lights, ambient, materials, code, w)
+    batch.illuminate_batch(n, 1, lights, ambient, materials, code, w,
+                           np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32))
     got = np.stack([w[int(r):int(r) + n] for r in (batch.AR, batch.AG, batch.AB,
                                                     batch.SR, batch.SG, batch.SB)], axis=1)
     want = np.array([illuminate(*p[k], *nrm[k], *eye, lights, ambient, materials, 1, code)

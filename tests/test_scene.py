@@ -105,7 +105,7 @@ def test_bad_lights_and_scenes():
     with pytest.raises(TypeError, match="Scene.camera: must be a Camera, got NoneType"):
         rz.Scene(None)
     cam = rz.Camera.look_at((0, 0, 5))
-    with pytest.raises(TypeError, match=r"Scene.lights\[1\]: must be a PointLight or "):
+    with pytest.raises(TypeError, match=r"Scene.lights\[1\]: must be a PointLight, "):
         rz.Scene(cam, lights=[rz.PointLight((0, 0, 1)), "sun"])
     with pytest.raises(TypeError, match=r"Scene.objects\[0\]: must be an Object, got Mesh"):
         rz.Scene(cam, objects=[rz.Mesh(**TRI)])
