@@ -104,7 +104,7 @@ def test_multisampling(timed, request, peer, name):
 @pytest.mark.parametrize("peer", ["frame", "directional 2048", "point 6x1024"])
 def test_shadow_pass(timed, peer):
     from rasterizer import shadow_pass
-    from rasterizer.pipeline import _render_depth, _transform
+    from rasterizer.pipeline import _shadow_map, _transform
     from shading.lights import DirectionalLight, PointLight
     scene = mesh_scene(_mesh_or_skip("bunny"), "phong", 1920, 1080)
     group = "shadows bunny phong 1920x1080"
@@ -117,7 +117,7 @@ def test_shadow_pass(timed, peer):
     world, _, _ = _transform(packed, scene.camera.view_projection(1920, 1080), ws)
     world = world.copy()
     timed(group, peer, lambda: shadow_pass.build_shadow_maps(packed, [light], world,
-                                                             _render_depth, ws), rounds=15)
+                                                             _shadow_map, ws), rounds=15)
 
 
 @pytest.mark.parametrize("peer", ["ours", "llvmpipe"])

@@ -58,10 +58,11 @@ class Shading(NamedTuple):
     materials: np.ndarray       # (O, 10) float64 rows of shading.illumination.pack_material
     lights: np.ndarray          # (L, LIGHT_WIDTH) float64 rows of shading.lights.pack_lights
     ambient: np.ndarray         # (3,) float64
-    eye: np.ndarray             # (3,) float64
+    eye: np.ndarray             # (4,) float64 homogeneous view point (Camera.view_point)
     shadow_maps: np.ndarray     # (M, shading.shadowing.MAP_WIDTH) float64; M = 0: none
     shadow_depth: np.ndarray    # (N,) float32 linear depth per texel of every map
     zero3: np.ndarray           # (3,) float64 zeros (a light's own terms, no ambient)
+    depth_map: np.ndarray       # (3,) float64 orthographic?, a, b: depth = a * z/w + b
 
 
 class Prelit(NamedTuple):
@@ -142,6 +143,9 @@ class TileViews(NamedTuple):
     start: int                  # the tile's first entry in ``Bins.bins``
     samples: int                # S, samples per pixel
     cap: int                    # FC: fragment i's slot is frag[cap + i], its info frag[2cap + i]
+    ortho: bool                 # orthographic camera: depth = depth_a * z/w + depth_b
+    depth_a: float
+    depth_b: float
     offsets: np.ndarray         # (R, 2) int64 raster offsets
     vis: np.ndarray
     frag: np.ndarray

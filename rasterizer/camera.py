@@ -55,7 +55,8 @@ def opengl_to_opencv_pose(pose):
 
 
 class Camera:
-    """A perspective camera. Build one with :meth:`look_at` or :meth:`from_intrinsics`.
+    """A perspective camera (:meth:`look_at`, :meth:`from_intrinsics`) or an orthographic
+    one (:meth:`orthographic`).
 
     Attributes
     ----------
@@ -65,11 +66,14 @@ class Camera:
         World-to-camera matrix, the inverse of ``pose``.
     near, far : float
         Clipping distances along the view axis, world units, ``0 < near < far``.
+    height : float or None
+        Orthographic cameras: the world extent spanned by the image vertically.
     """
 
-    __slots__ = ("pose", "view", "near", "far", "fov_y_deg", "intrinsics")
+    __slots__ = ("pose", "view", "near", "far", "fov_y_deg", "intrinsics", "height")
 
-    def __init__(self, pose, near=0.01, far=1000.0, fov_y_deg=45.0, intrinsics=None):
+    def __init__(self, pose, near=0.01, far=1000.0, fov_y_deg=45.0, intrinsics=None,
+                 height=None):
         self.pose = as_matrix4(pose, "Camera.pose")
         if not np.allclose(self.pose[3], [0, 0, 0, 1]):
             raise ValueError(f"Camera.pose: last row must be [0, 0, 0, 1], got {self.pose[3].tolist()}")
@@ -93,6 +97,40 @@ class Camera:
                     raise ValueError(f"Camera.{name}: must be > 0, got {v:g}")
             intrinsics = (fx, fy, cx, cy)
         self.intrinsics = intrinsics
+        if height is not None:
+            height = as_scalar(height, "Camera.height", minimum=0.0, strict_minimum=True)
+            self.fov_y_deg = None
+        self.height = height
+
+    @classmethod
+    def orthographic(cls, eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), height=2.0,
+                     near=0.01, far=1000.0):
+        """An orthographic camera at ``eye`` looking at ``target``: parallel projection
+        along the view axis, ``height`` world units spanned vertically (the width follows
+        the image's aspect). Depth is still the distance along the view axis."""
+        persp = cls.look_at(eye, target, up, near=near, far=far)
+        return cls(persp.pose, near=near, far=far, height=height)
+
+    @property
+    def is_orthographic(self):
+        return self.height is not None
+
+    @property
+    def view_point(self):
+        """(4,) float64 homogeneous point the view vectors aim at: (eye, 1), or for an
+        orthographic camera the direction toward it at infinity, (backward axis, 0).
+        The unit view vector at p is ``normalize(view_point[:3] - p * view_point[3])``."""
+        if self.height is None:
+            return np.append(self.eye, 1.0)
+        return np.append(self.pose[:3, 2], 0.0)
+
+    def depth_map(self):
+        """(a, b): depth along the view axis = a * z/w + b for an orthographic camera;
+        None for a perspective one (depth is clip w)."""
+        if self.height is None:
+            return None
+        n, f = self.near, self.far
+        return (f - n) * 0.5, (f + n) * 0.5
 
     @classmethod
     def look_at(cls, eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y_deg=45.0,
@@ -174,6 +212,13 @@ class Camera:
         """(4, 4) float64 OpenGL projection matrix for a ``width`` x ``height`` image."""
         n, f = self.near, self.far
         P = np.zeros((4, 4))
+        if self.height is not None:         # glOrtho
+            P[0, 0] = 2.0 / (self.height * width / height)
+            P[1, 1] = 2.0 / self.height
+            P[2, 2] = -2.0 / (f - n)
+            P[2, 3] = -(f + n) / (f - n)
+            P[3, 3] = 1.0
+            return P
         if self.intrinsics is None:
             t = 1.0 / math.tan(math.radians(self.fov_y_deg) / 2.0)
             P[0, 0] = t * height / width
@@ -195,6 +240,7 @@ class Camera:
         return self.projection(width, height) @ self.view
 
     def __repr__(self):
-        kind = (f"fov_y_deg={self.fov_y_deg:g}" if self.intrinsics is None
+        kind = (f"height={self.height:g} (orthographic)" if self.height is not None
+                else f"fov_y_deg={self.fov_y_deg:g}" if self.intrinsics is None
                 else "fx={:g}, fy={:g}, cx={:g}, cy={:g}".format(*self.intrinsics))
         return f"Camera(eye={self.eye.tolist()}, {kind}, near={self.near:g}, far={self.far:g})"

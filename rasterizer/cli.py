@@ -229,7 +229,8 @@ def _cmd_info(args):
     print(f"{args.scene}: {len(s.objects)} objects, {s.triangle_count} triangles, "
           f"{len(s.lights)} lights, {sf.frame_count} frame(s)")
     print(f"  render: {sf.width}x{sf.height} -> {sf.output} ({', '.join(sf.outputs)})")
-    lens = (f"fov_y {cam.fov_y_deg:g} deg" if cam.intrinsics is None
+    lens = (f"orthographic, height {cam.height:g}" if cam.is_orthographic
+            else f"fov_y {cam.fov_y_deg:g} deg" if cam.intrinsics is None
             else "fx {:g} fy {:g} cx {:g} cy {:g}".format(*cam.intrinsics))
     print(f"  camera: eye {_fmt(cam.eye)} looking along {_fmt(-cam.pose[:3, 2])}, {lens}, "
           f"near {cam.near:g}, far {cam.far:g}")

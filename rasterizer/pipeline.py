@@ -43,7 +43,7 @@ from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
-from rasterizer.tiles import depth_tiles, render_tiles
+from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        project_vertices, setup_pieces)
 from rasterizer.vertex_stage import light_vertices, transform_vertices
@@ -128,7 +128,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     ws = Workspace() if workspace is None else workspace
     p = packed
     view_proj = camera.view_projection(width, height)
-    eye = camera.eye
+    eye = camera.view_point         # (4,): the eye and 1, or toward it and 0 (orthographic)
     n_vert = len(p.vertices)
 
     # 1. vertices
@@ -139,7 +139,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     lights, maps, map_depth = p.lights, _NO_MAPS, _NO_DEPTH
     if any(light.shadows for light in p.light_objects):
         first, maps, map_depth = ws.shadow_cache.get(p, p.light_objects, world,
-                                                     _render_depth, ws)
+                                                     _shadow_map, ws)
         lights = p.lights.copy()
         for index, row in first.items():
             lights[index, 16] = row
@@ -186,8 +186,9 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
     targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height)
     surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
-    shading = Shading(p.modes, p.materials, lights, p.ambient, np.asarray(eye, np.float64),
-                      maps, map_depth, np.zeros(3))
+    dm = camera.depth_map()
+    shading = Shading(p.modes, p.materials, lights, p.ambient, eye, maps, map_depth,
+                      np.zeros(3), np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
     colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
                      p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
@@ -259,6 +260,22 @@ def _render_depth(packed, view_proj, width, height, samples, workspace=None, cul
     with numba.parallel_chunksize(1):
         depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
                     out)
+    return out
+
+
+def _shadow_map(packed, view_proj, size, ortho, near, far, workspace):
+    """A shadow map's linear depth ((size * size,) float32, inf where nothing): stages 1-4
+    and the raster pass, every triangle whatever its culling (``tiles.shadow_map_tiles``)."""
+    ws = workspace
+    _, clip, _ = _transform(packed, view_proj, ws, "depth_")
+    modes = packed.modes.copy()
+    modes[:, MODE_CULL] = 0
+    pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
+    tiles_x, bins = _bin(pieces, size, size, ws)
+    out = np.empty(size * size, np.float32)
+    with numba.parallel_chunksize(1):
+        shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
+                         bool(ortho), float(near), float(far), out)
     return out
 
 

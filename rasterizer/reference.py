@@ -123,6 +123,7 @@ class _Buffers:
         self.sample_z = np.full((height, width, samples), np.inf)
         self.sample_owner = np.full((height, width, samples), -1, np.int64)
         self.pieces = []    # per piece: (X, Y, 1/w, bary) after reordering, object, face
+        self.depth_map = None   # (a, b) of an orthographic camera (Camera.depth_map)
 
 
 def _edge_functions(X, Y, px, py):
@@ -219,7 +220,10 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
     f0, f1, f2 = (ek[win].astype(np.float64) for ek in e)
     b, w = _perspective(f0, f1, f2, inv_area, (iw0, iw1, iw2), bary)
     buf.bary[region][win] = b
-    buf.w[region][win] = w
+    # depth along the view axis: clip w, or for an orthographic camera (w = 1) the
+    # affine z/w mapped back to the axis
+    buf.w[region][win] = w if buf.depth_map is None else \
+        buf.depth_map[0] * z[win] + buf.depth_map[1]
 
 
 def _perspective(f0, f1, f2, inv_area, iw, bary):
@@ -280,7 +284,7 @@ def illuminate(p, n, eye, scene, material, model, lights=None, vis=None, ambient
     scene's), V = ``vis[k]`` ((N,) visibility of light k, default 1), the ambient term only
     if ``ambient``. Returns A, S as (N, 3) float64 (unclamped)."""
     lights = scene.lights if lights is None else lights
-    v = _normalize(eye[None, :] - p)
+    v = _normalize(eye[None, :3] - p * eye[3])     # eye: the homogeneous view point
     A = np.broadcast_to(material.ambient * scene.ambient if ambient else np.zeros(3),
                         p.shape).astype(np.float64)
     S = np.zeros_like(A)
@@ -376,7 +380,7 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None):
     centroid or interpolated from the vertices, times V_l at the pixel.
     """
     mesh, mat = obj.mesh, obj.material
-    eye = scene.camera.eye
+    eye = scene.camera.view_point       # (4,): the eye and 1, or toward it and 0 (orthographic)
     world = transform_points(obj.transform, mesh.vertices)[:, :3]
     vnormals = _normalize(mesh.normals.astype(np.float64) @ obj.normal_matrix.T)
     tri = mesh.faces[pix_faces]                                   # (N, 3) vertex indices
@@ -396,7 +400,7 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None):
     def toward_eye(n, at):
         if not obj.two_sided:
             return n
-        back = np.sum(n * (eye[None, :] - at), axis=1) < 0.0
+        back = np.sum(n * (eye[None, :3] - at * eye[3]), axis=1) < 0.0
         return np.where(back[:, None], -n, n)
 
     shadowed = [light for light in scene.lights if light.shadows] if shadows else []
@@ -540,6 +544,7 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         check_mesh(obj.mesh, f"scene.objects[{k}].mesh")
     view_proj = scene.camera.view_projection(width, height)
     buf = _Buffers(width, height, samples)
+    buf.depth_map = scene.camera.depth_map()
     for obj_index, obj in enumerate(scene.objects):
         rasterize_object(obj, obj_index, view_proj, width, height, buf)
 

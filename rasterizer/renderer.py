@@ -84,4 +84,6 @@ class Renderer:
             if start.intrinsics is not None:
                 cam = Camera.from_intrinsics(*start.intrinsics, pose=cam.pose, near=start.near,
                                              far=start.far)
+            elif start.is_orthographic:
+                cam = Camera(cam.pose, near=start.near, far=start.far, height=start.height)
             yield self.render(x, camera=cam, **options)

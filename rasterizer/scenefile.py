@@ -148,6 +148,11 @@ SPEC = {
                   minimum=0, exclusive=True),
         "far": F("number", None, "far plane (default 1000, or fitted)", minimum=0,
                  exclusive=True),
+        "projection": F("choice", "perspective", "perspective, or orthographic (parallel; "
+                                                 "give camera.height)",
+                        choices=["perspective", "orthographic"]),
+        "height": F("number", None, "orthographic: world units the image spans vertically",
+                    minimum=0, exclusive=True),
         "frame": F("choice", "none", "\"all\": place the camera so every object is in view, "
                                      "looking along eye -> target", choices=["none", "all"]),
     }),
@@ -466,7 +471,16 @@ def _build_camera(cam, objects, width, height, source):
         _fail(source, "camera.eye", "required unless frame = \"all\"")
     near = 0.01 if near is None else near
     far = 1000.0 if far is None else far
+    ortho = cam["projection"] == "orthographic"
+    if ortho and cam["height"] is None:
+        _fail(source, "camera.height", "required for an orthographic camera")
+    if not ortho and cam["height"] is not None:
+        _fail(source, "camera.height", "only for camera.projection = \"orthographic\"")
+    if ortho and intr[0] is not None:
+        _fail(source, "camera.fx", "intrinsics are for perspective cameras")
     try:
+        if ortho:
+            return Camera.orthographic(eye, target, cam["up"], cam["height"], near, far), target
         look = Camera.look_at(eye, target, cam["up"], cam["fov_y"], near, far)
         if intr[0] is not None:
             return Camera.from_intrinsics(*intr, pose=look.pose, near=near, far=far), target
@@ -541,6 +555,8 @@ class SceneFile:
         lift = axis_rotation(cam.pose[:3, 0], -a["elevation"] * frac)
         eye = target + orbit[:3, :3] @ lift[:3, :3] @ (cam.pose[:3, 3] - target)
         up = orbit[:3, :3] @ np.array(self.data["camera"]["up"], float)
+        if cam.is_orthographic:
+            return Camera.orthographic(eye, target, up, cam.height, cam.near, cam.far)
         look = Camera.look_at(eye, target, up, cam.fov_y_deg or 45.0, cam.near, cam.far)
         if cam.intrinsics is not None:
             return Camera.from_intrinsics(*cam.intrinsics, pose=look.pose, near=cam.near,

@@ -1,6 +1,6 @@
 """Shadow maps: for every light with ``shadows=True``, depth-only renders from the light
-through the same setup, binning and raster stages (``pipeline.render_depth``, no culling:
-every triangle casts a shadow), kept as linear depth along the light's view axis for the
+through the same setup, binning and raster stages (``pipeline._shadow_map``, no culling:
+every triangle casts a shadow), as linear depth along the light's view axis for the
 lookups of ``shading.shadowing``.
 
     directional  one orthographic map along the light, fitted to the scene's bounding sphere
@@ -70,7 +70,7 @@ def light_views(light, centre, radius):
     return views
 
 
-def build_shadow_maps(packed, lights, world, render_depth, workspace=None):
+def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     """Render the maps of every light with shadows.
 
     Parameters
@@ -79,8 +79,10 @@ def build_shadow_maps(packed, lights, world, render_depth, workspace=None):
     lights : list of lights (the scene's, in order)
     world : (V, 3) float32
         World positions from stage 1 (for the scene's bounding sphere).
-    render_depth : callable
-        ``pipeline.render_depth`` (passed in: this module does not know the stages).
+    shadow_map : callable
+        ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace)``
+        -> (size * size,) float32 linear depth (passed in: this module does not know the
+        stages).
 
     Returns
     -------
@@ -101,13 +103,7 @@ def build_shadow_maps(packed, lights, world, render_depth, workspace=None):
         first[index] = len(rows)
         res = light.shadow_resolution
         for view_proj, ortho, near, far, texel in light_views(light, centre, radius):
-            z = render_depth(packed, view_proj, res, res, 1, workspace, cull=False)[:, :, 0]
-            covered = np.isfinite(z)
-            if ortho:
-                lin = ((far - near) * z + (far + near)) * 0.5
-            else:
-                lin = 2.0 * near * far / ((far + near) - z * (far - near))
-            depths.append(np.where(covered, lin, np.inf).astype(np.float32).reshape(-1))
+            depths.append(shadow_map(packed, view_proj, res, ortho, near, far, workspace))
             row = np.zeros(MAP_WIDTH)
             row[0:16] = view_proj.reshape(-1)
             row[16], row[17], row[18] = res, offset, float(ortho)
@@ -135,7 +131,7 @@ class ShadowCache:
         self.key = None
         self.value = None
 
-    def get(self, packed, lights, world, render_depth, workspace=None):
+    def get(self, packed, lights, world, shadow_map, workspace=None):
         h = hashlib.blake2b(digest_size=16)
         h.update(np.ascontiguousarray(packed.models).tobytes())
         h.update(str(id(packed.vertices)).encode())
@@ -143,7 +139,7 @@ class ShadowCache:
         h.update(str([i for i, light in enumerate(lights) if light.shadows]).encode())
         key = h.digest()
         if key != self.key:
-            self.value = build_shadow_maps(packed, lights, world, render_depth, workspace)
+            self.value = build_shadow_maps(packed, lights, world, shadow_map, workspace)
             self.key = key
         return self.value
 

@@ -178,8 +178,18 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
             b2 = (q1 if swapped else q2) * inv_s
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth:
-            tv.depth[k] = area * inv_s
+            tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
         at += np.uint64(1)
+
+
+@inline_kernel
+def _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area):
+    """Distance along the view axis: clip w = area * inv_s (perspective), or for an
+    orthographic camera (w = 1, so q_k = e_k) the affine z/w mapped back to the axis."""
+    if tv.ortho:
+        pz = pieces.z
+        return tv.depth_a * ((q0 * pz[t, 0] + q1 * pz[t, 1] + q2 * pz[t, 2]) * inv_s) + tv.depth_b
+    return area * inv_s
 
 
 @kernel
@@ -242,7 +252,7 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
             b2 = (q1 if swapped else q2) * inv_s
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth and info & CENTRE:
-            tv.depth[k] = area * inv_s
+            tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
         at += np.uint64(1)
 
 
@@ -508,8 +518,9 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     samples = offsets.shape[0] - 1 if offsets.shape[0] > 1 else 1
     frag = scratch.frag[tid]
     cap = frag.shape[0] // 6
+    dm = shading.depth_map
     gathered = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
-                         samples, cap, offsets, scratch.vis[tid], frag[:3 * cap],
+                         samples, cap, dm[0] != 0.0, dm[1], dm[2], offsets, scratch.vis[tid], frag[:3 * cap],
                          scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
                          scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
     if samples > 1:
@@ -517,7 +528,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     else:
         n_frag = _gather_fragments(gathered.vis, used, gathered.x0, gathered.y0,
                                    gathered.frag, gathered.coverage, wants.coverage)
-    tv = TileViews(gathered.x0, gathered.y0, start, samples, cap, offsets, gathered.vis,
+    tv = TileViews(gathered.x0, gathered.y0, start, samples, cap, gathered.ortho,
+                   gathered.depth_a, gathered.depth_b, offsets, gathered.vis,
                    frag[3 * cap:], gathered.batch, gathered.color, gathered.normal,
                    gathered.depth, gathered.ids, gathered.coverage)
     _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1,

@@ -18,7 +18,7 @@ from rasterizer.tile_raster import raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
 from shading._jit import kernel, parallel_kernel
 
-__all__ = ["render_tiles", "depth_tiles"]
+__all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
 @parallel_kernel
 def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
@@ -104,3 +104,61 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
                 k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
                 for s in range(samples):
                     out_z[i, j, s] = zbuf[k + s] if inside else np.inf
+
+
+@parallel_kernel
+def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near, far,
+                     out_depth):
+    """Depth-only render at the pixel centre, as linear depth along the view axis for a
+    shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
+    / 2``, perspective ``2 near far / (far + near - z (far - near))`` of z/w; inf where
+    nothing is drawn.
+
+    Parameters
+    ----------
+    bins, pieces : rasterizer.bundles
+    offsets : (1, 2) int64
+        The pixel centre (``rasterizer.conventions.sample_offsets(1)``).
+    scratch : rasterizer.bundles.Scratch
+    tiles_x, size : int
+        Tiles per row; the map's edge in texels.
+    ortho : bool
+    near, far : float
+    out_depth : (size * size,) float32
+        Out: row-major linear depth.
+    """
+    for index in numba.prange(bins.tile_start.shape[0] - 1):
+        _shadow_tile(np.int64(index), bins, pieces, offsets, scratch, numba.get_thread_id(),
+                     tiles_x, size, ortho, near, far, out_depth)
+
+
+@kernel
+def _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho, near, far,
+                 out_depth):
+    """One tile of ``shadow_map_tiles``."""
+    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, size, size)
+    empty = bins.tile_start[tile + 1] == bins.tile_start[tile]
+    ux0, uy0, ux1, uy1 = x1 + 1, y1 + 1, x0 - 1, y0 - 1
+    zbuf = scratch.zbuf[tid]
+    if not empty:
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, tiles_x, size, size, offsets,
+                                         zbuf, scratch.vis[tid], scratch.edge_table[tid],
+                                         scratch.depth_table[tid])
+    a, b = (far - near) * 0.5, (far + near) * 0.5
+    two_nf, fpn, fmn = 2.0 * near * far, far + near, far - near
+    inf = np.float32(np.inf)
+    for i in range(y0, y1 + 1):
+        row = np.uint64(i * size)
+        if i < uy0 or i > uy1:              # nothing drawn on this row (contiguous fills)
+            for j in range(np.uint64(x0), np.uint64(x1 + 1)):
+                out_depth[row + j] = inf
+            continue
+        for j in range(np.uint64(x0), np.uint64(ux0)):
+            out_depth[row + j] = inf
+        for j in range(np.uint64(ux1 + 1), np.uint64(x1 + 1)):
+            out_depth[row + j] = inf
+        t = np.uint64((i - y0) * TILE_SIZE - x0)
+        for j in range(np.uint64(ux0), np.uint64(ux1 + 1)):
+            z = zbuf[t + j]
+            d = a * z + b if ortho else two_nf / (fpn - z * fmn)
+            out_depth[row + j] = np.float32(d) if z != np.inf else inf

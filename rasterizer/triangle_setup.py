@@ -296,7 +296,7 @@ def _face_geometry(start, end, faces, world, two_sided, eye, w, out_normal):
     ``two_sided``) and unit view vector of faces start..end-1, into the surface rows of
     the ``shading.batch`` scratch array ``w`` from position 0; the normals also into
     ``out_normal``."""
-    ex, ey, ez = eye[0], eye[1], eye[2]
+    ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
     for k in range(np.uint64(end - start)):
         f = np.uint64(start) + k
         a, b, c = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
@@ -318,9 +318,9 @@ def _face_geometry(start, end, faces, world, two_sided, eye, w, out_normal):
         py = (np.float64(world[a, 1]) + world[b, 1] + world[c, 1]) / 3.0
         pz = (np.float64(world[a, 2]) + world[b, 2] + world[c, 2]) / 3.0
         if two_sided:
-            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, ex, ey, ez)
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew)
         out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = nx, ny, nz
-        vx, vy, vz = ex - px, ey - py, ez - pz
+        vx, vy, vz = ex - px * ew, ey - py * ew, ez - pz * ew
         vlen2 = vx * vx + vy * vy + vz * vz
         inv = 1.0 / math.sqrt(vlen2) if vlen2 > 0.0 else 1.0    # as illuminate
         w[PX + k], w[PY + k], w[PZ + k] = px, py, pz

@@ -87,7 +87,9 @@ def light_vertices(world, normal, vertex_object, modes, materials, lights, ambie
     materials : (O, 10) float64
     lights : (L, 7) float64
         Packed lights (``shading.lights.pack_lights``).
-    ambient, eye : (3,) float64
+    ambient : (3,) float64
+    eye : (4,) float64
+        Homogeneous view point (``Camera.view_point``).
     out_a, out_s : (V, 3) float32
     """
     for i in numba.prange(world.shape[0]):
@@ -97,8 +99,9 @@ def light_vertices(world, normal, vertex_object, modes, materials, lights, ambie
         px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
         nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
         if modes[o, MODE_TWO_SIDED]:
-            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3])
         ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
+                                            eye[3],
                                             lights, ambient, materials, o,
                                             modes[o, MODE_ILLUMINATION])
         out_a[i, 0] = ar

@@ -18,7 +18,8 @@ VARIANTS = {
     "prelit (flat, gouraud)": (("flat", ""), ("gouraud", "")),
     "colors (textures, vertex and face colours)": (("phong", "texture"), ("unlit", "vertex")),
     "prelit + colors": (("flat", "face"), ("gouraud", "texture")),
-    "depth only (shadow maps)": (("phong", ""),),
+    "depth only": (("phong", ""),),
+    "shadow maps": (("phong", ""), ("flat", "")),
 }
 
 
@@ -62,6 +63,10 @@ def warmup(progress=False):
             scene = _scene(objects)
             if name.startswith("depth"):
                 render_depth(pack_scene(scene), scene.camera.view_projection(8, 8), 8, 8, 4)
+            elif name.startswith("shadow"):
+                from shading.lights import PointLight
+                scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
+                render(scene, 8, 8)
             else:
                 render(scene, 8, 8)
             seconds[name] = time.perf_counter() - start

@@ -63,7 +63,7 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
                      np.float64(normal[i1, 2]))
     nx2, ny2, nz2 = (np.float64(normal[i2, 0]), np.float64(normal[i2, 1]),
                      np.float64(normal[i2, 2]))
-    ex, ey, ez = eye[0], eye[1], eye[2]
+    ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
         px = b0 * wx0 + b1 * wx1 + b2 * wx2
@@ -78,11 +78,11 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
         ny *= inv
         nz *= inv
         if two_sided:                           # shading.illumination.face_toward
-            away = nx * (ex - px) + ny * (ey - py) + nz * (ez - pz) < 0.0
+            away = nx * (ex - px * ew) + ny * (ey - py * ew) + nz * (ez - pz * ew) < 0.0
             nx = -nx if away else nx
             ny = -ny if away else ny
             nz = -nz if away else nz
-        vx, vy, vz = ex - px, ey - py, ez - pz
+        vx, vy, vz = ex - px * ew, ey - py * ew, ez - pz * ew
         vlen2 = vx * vx + vy * vy + vz * vz
         inv = 1.0 / math.sqrt(vlen2) if vlen2 > 0.0 else 1.0
         w[PX + k], w[PY + k], w[PZ + k] = px, py, pz
@@ -206,9 +206,9 @@ def _vertex_terms(i, world, normal, two_sided, eye, lights, ambient, materials, 
     px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
     nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
     if two_sided:
-        nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2])
-    return illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], lights, ambient,
-                      materials, o, model)
+        nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3])
+    return illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3], lights,
+                      ambient, materials, o, model)
 
 
 @kernel
@@ -221,14 +221,15 @@ def shadowed_light_run(f, first, n, li, flat, faces, world, normal, face_n, two_
     ``ambient0`` is (3,) zeros (only the light's own terms)."""
     one = lights[li:li + 1]
     i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
-    ex, ey, ez = eye[0], eye[1], eye[2]
+    ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]
     if flat:
         cx = (np.float64(world[i0, 0]) + world[i1, 0] + world[i2, 0]) / 3.0
         cy = (np.float64(world[i0, 1]) + world[i1, 1] + world[i2, 1]) / 3.0
         cz = (np.float64(world[i0, 2]) + world[i1, 2] + world[i2, 2]) / 3.0
         nx, ny, nz = (np.float64(face_n[f, 0]), np.float64(face_n[f, 1]),
                       np.float64(face_n[f, 2]))
-        a0 = illuminate(cx, cy, cz, nx, ny, nz, ex, ey, ez, one, ambient0, materials, o, model)
+        a0 = illuminate(cx, cy, cz, nx, ny, nz, ex, ey, ez, ew, one, ambient0, materials, o,
+                        model)
         a1 = a2 = a0
         for k in range(np.uint64(first), np.uint64(first + n)):     # offset by the face normal
             w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz

@@ -36,9 +36,10 @@ def pack_material(material):
 
 
 @inline_kernel
-def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez):
-    """The normal flipped toward the eye where ``n.v < 0`` (two-sided lighting)."""
-    if nx * (ex - px) + ny * (ey - py) + nz * (ez - pz) < 0.0:
+def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew):
+    """The normal flipped toward the eye where ``n.v < 0`` (two-sided lighting); (ex, ey,
+    ez, ew) the homogeneous view point (``Camera.view_point``: ew = 0 for orthographic)."""
+    if nx * (ex - px * ew) + ny * (ey - py * ew) + nz * (ez - pz * ew) < 0.0:
         return -nx, -ny, -nz
     return nx, ny, nz
 
@@ -81,7 +82,7 @@ def light_falloff(lights, li, sx, sy, sz, dist):
 
 
 @inline_kernel
-def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o, model):
+def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, ew, lights, ambient, materials, o, model):
     """Evaluate A (ambient + diffuse) and S (specular) at one surface point.
 
     Parameters
@@ -90,8 +91,9 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
         World-space surface point.
     nx, ny, nz : float
         Unit world-space normal (already flipped for two-sided lighting).
-    ex, ey, ez : float
-        World-space eye position.
+    ex, ey, ez, ew : float
+        Homogeneous view point (``Camera.view_point``): the eye and 1, or for an
+        orthographic camera the unit direction toward it and 0.
     lights : (L, LIGHT_WIDTH) float64
         Rows of :func:`shading.lights.pack_lights`: kind, position (point, spot) or unit
         vector to the light (directional), RGB intensity, spot axis and cone,
@@ -116,9 +118,9 @@ def illuminate(px, py, pz, nx, ny, nz, ex, ey, ez, lights, ambient, materials, o
     sr = 0.0
     sg = 0.0
     sb = 0.0
-    vx = ex - px
-    vy = ey - py
-    vz = ez - pz
+    vx = ex - px * ew
+    vy = ey - py * ew
+    vz = ez - pz * ew
     vlen2 = vx * vx + vy * vy + vz * vz
     if vlen2 > 0.0:
         inv = 1.0 / math.sqrt(vlen2)

@@ -13,7 +13,7 @@ from shading.shadowing import MAP_WIDTH
 
 def view_vectors(p, eye):
     """Unit vectors to the eye, normalised the way illuminate does it."""
-    v = eye - p
+    v = eye[:3] - p
     return v * (1.0 / np.sqrt((v * v).sum(axis=1)))[:, None]
 
 
@@ -32,7 +32,7 @@ def scratch_with(p, nrm, v):
 @pytest.mark.parametrize("shininess", [32.0, 7.5, 0.0, 1.0])
 def test_illuminate_batch_equals_illuminate_bit_for_bit(model, shininess):
     rng = np.random.default_rng(int(shininess * 10) + len(model))
-    eye = np.array([0.3, 0.5, 6.0])
+    eye = np.array([0.3, 0.5, 6.0, 1.0])          # homogeneous view point
     n = 61
     p = rng.normal(size=(n, 3))
     p[5] = (1.0, 2.0, 3.0)                       # exactly at the point light: skipped
@@ -67,7 +67,7 @@ def test_interpolate_surface_matches_plain_arithmetic(two_sided):
     normal = rng.normal(size=(3, 3)).astype(np.float32)
     normal[2] = 0.0                              # a zero normal stays zero
     faces = np.array([[0, 1, 2]], np.int32)
-    eye = np.array([0.0, 0.0, 5.0])
+    eye = np.array([0.0, 0.0, 5.0, 1.0])
     n, first = 20, 7
     bary = rng.dirichlet((1, 1, 1), size=n)
     bary[0] = (0.0, 0.0, 1.0)

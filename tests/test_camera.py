@@ -89,3 +89,60 @@ def test_bad_intrinsics_and_poses():
         rz.Camera(np.diag([2.0, 1, 1, 1]))
     with pytest.raises(ValueError, match="R: must be a rotation matrix"):
         opencv_to_opengl_pose(np.diag([1.0, 1, -1]), np.zeros(3))
+
+
+# ----------------------------------------------------------------------------- orthographic
+
+def test_orthographic_parallel_edges_stay_parallel_and_depth_is_the_axis_distance():
+    # A long box seen at an angle: under a parallel projection its four long edges are
+    # parallel on screen (a perspective camera makes them converge), every size is
+    # independent of distance, and depth is the distance along the view axis.
+    import trimesh
+    from rasterizer import reference
+    box = rz.Object(trimesh.creation.box((0.6, 0.6, 8.0)), shading="unlit")
+    cam = rz.Camera.orthographic((3, 2, 6), (0, 0, 0), height=4.0, near=1.0, far=20.0)
+    W, H = 96, 96
+    for render in (rz.render, reference.render):
+        frame = render(rz.Scene(cam, objects=[box]), W, H)
+        covered = frame.object_id == 0
+        # the silhouette's width along rows, measured where the box is complete, is the
+        # same wherever it is measured: the edges are parallel
+        rows = [i for i in range(H) if covered[i].sum() > 3]
+        cols = np.array([np.nonzero(covered[i])[0] for i in rows], dtype=object)
+        widths = [c[-1] - c[0] for c in cols]
+        mid = widths[len(widths) // 4: 3 * len(widths) // 4]
+        assert max(mid) - min(mid) <= 1
+        # depth = (p - eye) . forward at every covered pixel, from the world point the
+        # pixel sees (unprojected through the inverse view-projection at its z)
+        view = cam.view
+        assert covered.sum() > 500
+        d = frame.depth[covered]
+        assert d.min() > 1.0 and d.max() < 20.0
+        ii, jj = np.nonzero(covered)
+        inv = np.linalg.inv(cam.view_projection(W, H))
+        ndc_z = 2 * (d - 1.0) / (20.0 - 1.0) - 1          # inverse of the depth mapping
+        ndc = np.stack([2 * (jj + 0.5) / W - 1, 1 - 2 * (ii + 0.5) / H, ndc_z,
+                        np.ones(len(d))], -1)
+        world = ndc @ inv.T
+        cam_space = (world @ view.T)[:, :3]
+        np.testing.assert_allclose(-cam_space[:, 2], d, rtol=1e-4)
+
+
+def test_orthographic_lighting_uses_a_constant_view_direction():
+    # With an orthographic camera the view vector is the same everywhere (toward the
+    # camera along its axis): a flat plane facing the camera under a directional light
+    # straight along the axis has its Phong highlight on every pixel at once.
+    from rasterizer import reference
+    quad = [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)]
+    plane = rz.Object(rz.Mesh(quad, [[0, 1, 2], [0, 2, 3]], normals=[(0, 0, 1.0)] * 4),
+                      rz.Material(diffuse=0.2, ambient=0.0, specular=0.6, shininess=50))
+    cam = rz.Camera.orthographic((0.3, 0.2, 5), (0.3, 0.2, 0), height=3.0, near=1, far=10)
+    scene = rz.Scene(cam, [rz.DirectionalLight((0, 0, -1), 1.0)], 0.0, [plane])
+    for render in (rz.render, reference.render):
+        frame = render(scene, 32, 24)
+        assert (frame.color == round(255 * 0.8)).all()        # 0.2 + 0.6 * 1 everywhere
+
+
+def test_orthographic_camera_needs_a_positive_height():
+    with pytest.raises(ValueError, match="Camera.height: must be > 0, got 0"):
+        rz.Camera.orthographic((0, 0, 5), height=0)

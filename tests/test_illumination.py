@@ -172,7 +172,7 @@ def test_illuminate_kernel_by_hand():
     mat = rz.Material(diffuse=(0.5, 0.6, 0.7), specular=0.3, shininess=8, ambient=0.2)
     lights = [rz.PointLight((0, 2, 2), (1.0, 0.5, 0.25)), rz.DirectionalLight((1, 0, 0), 0.4)]
     packed = pack_lights(lights)
-    p, n, eye = np.array([0.0, 0, 0]), np.array([0.0, 0, 1]), np.array([0.0, 0, 5])
+    p, n, eye = np.array([0.0, 0, 0]), np.array([0.0, 0, 1]), np.array([0.0, 0, 5, 1.0])
     for model_name, code in (("phong", 0), ("blinn-phong", 1)):
         a_r, a_g, a_b, s_r, s_g, s_b = illuminate(*p, *n, *eye, packed,
                                                   np.array([0.1, 0.1, 0.1]),

@@ -73,6 +73,15 @@ def test_spot_lights_and_attenuation(tmp_path):
     np.testing.assert_allclose(light.direction, -np.array([3, 4, 5]) / np.sqrt(50))
 
 
+def test_orthographic_camera(tmp_path):
+    sf = load_text(tmp_path, BASE.replace("eye = [0, 1, 4]",
+                                          'eye = [0, 1, 4]\nprojection = "orthographic"\n'
+                                          "height = 2.5"))
+    cam = sf.scene.camera
+    assert cam.is_orthographic and cam.height == 2.5
+    np.testing.assert_allclose(cam.eye, [0, 1, 4])
+
+
 def test_transform_order_is_translate_rotate_scale(tmp_path):
     sf = load_text(tmp_path, BASE + 'translate = [1, 2, 3]\nrotate = [0, 90, 0]\nscale = 2\n')
     m = sf.scene.objects[0].transform
@@ -148,6 +157,10 @@ def test_frame_all_fits_every_object_in_view(tmp_path):
      "s.toml: lights[0].inner_angle: must be <= outer_angle (30), got 40"),
     (('type = "point"\nposition = [3, 4, 5]', 'type = "spot"\nposition = [3, 4, 5]'),
      "s.toml: lights[0].direction: required for a spot light"),
+    (("eye = [0, 1, 4]", 'eye = [0, 1, 4]\nprojection = "orthographic"'),
+     "s.toml: camera.height: required for an orthographic camera"),
+    (("eye = [0, 1, 4]", "eye = [0, 1, 4]\nheight = 3"),
+     's.toml: camera.height: only for camera.projection = "orthographic"'),
     (("width = 64", "width = 64\nsamples = 3"),
      "s.toml: render.samples: must be one of 1, 2, 4, 8, 16, got 3"),
     (("width = 64", 'width = 64\nsamples = "4"'),

@@ -28,7 +28,12 @@ for name, objects in VARIANTS.items():
     scene = _scene(objects)
     if name.startswith("depth"):
         render_depth(pack_scene(scene), scene.camera.view_projection(20, 10), 20, 10, 8)
-    else:
+    elif name.startswith("shadow"):
+        for light in (rz.DirectionalLight((0, -1, 0), shadows=True),
+                      rz.SpotLight((0, 3, 3), (0, -1, -1), shadows=True),
+                      rz.PointLight((1, 2, 3), shadows=True, shadow_resolution=64)):
+            scene.lights = [light]
+            rz.render(scene, 21, 13, samples=4)
         rz.render(scene, 33, 17)
         rz.render(scene, 1, 5, outputs=("color",))      # a 1-pixel-wide image, one output
         for samples in (4, 16):                         # multisampling and coverage: the
@@ -52,7 +57,7 @@ def test_after_warmup_no_variant_compiles():
         warm = subprocess.run([sys.executable, "-m", "rasterizer", "warmup"], cwd=ROOT,
                               env=env, capture_output=True, text=True, timeout=900)
         assert warm.returncode == 0, warm.stderr
-        assert "compiled 5 variants in" in warm.stdout
+        assert "compiled 6 variants in" in warm.stdout
         check = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, env=env,
                                capture_output=True, text=True, timeout=900)
         assert check.returncode == 0, check.stderr
