@@ -2,6 +2,8 @@
 
     pack (Python, once per scene)      rasterizer.pack
     1 vertices   transform, normals, Gouraud lighting       rasterizer.vertex_stage
+      shadows    lights with shadows: depth-only maps (stages 1-4 + raster from the
+                 light, cached while nothing moves)         rasterizer.shadow_pass
     2 clipping   near/far/guard band, inside setup          rasterizer.clipping
     3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning

@@ -133,6 +133,34 @@ def _gather_samples(tv, used, want_coverage):
 
 
 @inline_kernel
+def _source_map(t, pieces):
+    """How piece t's vertex weights map into its source face: (swapped, clipped, m), m the
+    clip matrix's 9 entries row-major (zeros unless clipped)."""
+    bi = pieces.bary_index[t]
+    swapped = bi == CORNERS_SWAPPED
+    clipped = bi >= 0
+    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    if clipped:
+        cb = pieces.clip_bary
+        ub = np.uint64(bi)
+        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
+        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
+        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
+    return swapped, clipped, (m00, m01, m02, m10, m11, m12, m20, m21, m22)
+
+
+@inline_kernel
+def _in_source(q0, q1, q2, inv_s, swapped, clipped, m):
+    """Barycentrics in the source face from a piece's perspective weights q_k (and
+    1 / sum q): the corners, the corners with the last two swapped, or the clip matrix."""
+    if clipped:
+        return ((q0 * m[0] + q1 * m[3] + q2 * m[6]) * inv_s,
+                (q0 * m[1] + q1 * m[4] + q2 * m[7]) * inv_s,
+                (q0 * m[2] + q1 * m[5] + q2 * m[8]) * inv_s)
+    return q0 * inv_s, (q2 if swapped else q1) * inv_s, (q1 if swapped else q2) * inv_s
+
+
+@inline_kernel
 def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
     """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
     in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
@@ -147,16 +175,7 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    bi = pieces.bary_index[t]
-    swapped = bi == CORNERS_SWAPPED
-    clipped = bi >= 0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-    if clipped:
-        cb = pieces.clip_bary
-        ub = np.uint64(bi)
-        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
-        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
-        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
+    swapped, clipped, m = _source_map(t, pieces)
     area = np.float64(pieces.area[t])
     w = tv.batch
     at = np.uint64(first)
@@ -168,14 +187,7 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
         q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * w1
         q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * w2
         inv_s = 1.0 / (q0 + q1 + q2)
-        if clipped:
-            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
-            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
-            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
-        else:
-            b0 = q0 * inv_s
-            b1 = (q2 if swapped else q1) * inv_s
-            b2 = (q1 if swapped else q2) * inv_s
+        b0, b1, b2 = _in_source(q0, q1, q2, inv_s, swapped, clipped, m)
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth:
             tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
@@ -204,16 +216,7 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
     a0, a1, a2 = np.float64(Y1 - Y2), np.float64(Y2 - Y0), np.float64(Y0 - Y1)
     c0, c1, c2 = np.float64(X2 - X1), np.float64(X0 - X2), np.float64(X1 - X0)
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    bi = pieces.bary_index[t]
-    swapped = bi == CORNERS_SWAPPED
-    clipped = bi >= 0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-    if clipped:
-        cb = pieces.clip_bary
-        ub = np.uint64(bi)
-        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
-        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
-        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
+    swapped, clipped, m = _source_map(t, pieces)
     area = np.float64(pieces.area[t])
     w = tv.batch
     cap = np.uint64(tv.cap)
@@ -242,14 +245,7 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
             f2 = f2 + a2 * dx + c2 * dy
         q0, q1, q2 = f0 * w0, f1 * w1, f2 * w2
         inv_s = 1.0 / (q0 + q1 + q2)
-        if clipped:
-            b0 = (q0 * m00 + q1 * m10 + q2 * m20) * inv_s
-            b1 = (q0 * m01 + q1 * m11 + q2 * m21) * inv_s
-            b2 = (q0 * m02 + q1 * m12 + q2 * m22) * inv_s
-        else:
-            b0 = q0 * inv_s
-            b1 = (q2 if swapped else q1) * inv_s
-            b2 = (q1 if swapped else q2) * inv_s
+        b0, b1, b2 = _in_source(q0, q1, q2, inv_s, swapped, clipped, m)
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth and info & CENTRE:
             tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
