@@ -53,9 +53,6 @@ from shading.batch import BATCH, SCRATCH_ROWS
 from shading.materials import MODE_CULL
 from shading.shadowing import MAP_WIDTH
 
-#: No shadow maps (no light has shadows).
-_NO_MAPS = np.zeros((0, MAP_WIDTH), np.float64)
-_NO_DEPTH = np.zeros(1, np.float32)
 
 __all__ = ["render", "render_packed", "render_depth", "pack_scene", "Workspace"]
 
@@ -138,7 +135,9 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     flat, gouraud = p.uses("flat"), p.uses("gouraud")
     # Shadow maps (rasterizer.shadow_pass), kept while no light or geometry moves; prelit
     # (flat, Gouraud) lighting leaves out the lights that have them.
-    lights, maps, map_depth = p.lights, _NO_MAPS, _NO_DEPTH
+    # (no light with shadows: empty maps, made here, not module globals, which Numba
+    # types as read-only: another compiled signature)
+    lights, maps, map_depth = p.lights, np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32)
     if any(light.shadows for light in p.light_objects):
         first, maps, map_depth = ws.shadow_cache.get(p, p.light_objects, world,
                                                      _shadow_map, ws)
@@ -163,7 +162,8 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     pieces = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws, clock)
     if flat:
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, plain_lights,
-                    p.ambient, eye, prelit.face_a, prelit.face_s, prelit.face_n)
+                    p.ambient, eye, maps, map_depth, prelit.face_a, prelit.face_s,
+                    prelit.face_n)
     if not (flat or gouraud):
         prelit = None
     clock.lap("setup")

@@ -23,7 +23,6 @@ from shading._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
-from shading.shadowing import MAP_WIDTH
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -244,14 +243,9 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                       out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
 
 
-#: Face lighting never sees a light with shadows (the caller leaves them out): no maps.
-_NO_MAPS = np.zeros((0, MAP_WIDTH), np.float64)
-_NO_DEPTH = np.zeros(1, np.float32)
-
-
 @parallel_kernel
-def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye,
-                out_a, out_s, out_normal):
+def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye, maps,
+                depth, out_a, out_s, out_normal):
     """Flat shading: the geometric normal (world space, winding order) and A, S at the
     centroid of every face of a flat-shaded object; other faces are left untouched.
 
@@ -264,6 +258,8 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
         Per-object codes (columns ``shading.materials.MODE_*``).
     materials : (O, 10) float64
     lights, ambient, eye : packed lights (none with shadows), ambient intensity, eye
+    maps, depth : shadow maps (``shading.shadowing``; unused: no light here has one, but
+        the same arrays as the tile stage's, so ``illuminate_batch`` compiles once)
     out_a, out_s, out_normal : (F, 3) float32
     """
     # Batches of up to BATCH consecutive faces of one flat object, lit by
@@ -282,7 +278,7 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
                 _face_geometry(start, end, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
                                out_normal)
                 illuminate_batch(end - start, o, lights, ambient, materials,
-                                 modes[o, MODE_ILLUMINATION], w, _NO_MAPS, _NO_DEPTH)
+                                 modes[o, MODE_ILLUMINATION], w, maps, depth)
                 for k in range(np.uint64(end - start)):
                     f = np.uint64(start) + k
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]

@@ -111,7 +111,7 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth):
         falloff = lights[li, 15] != 0.0
         shadowed = lights[li, 16] >= 0.0
         if shadowed:
-            shadow_row(0, n, li, lights, maps, depth, w)
+            shadow_row(np.int64(0), n, li, lights, maps, depth, w)   # (not a literal: one compile)
         lx, ly, lz = lights[li, 1], lights[li, 2], lights[li, 3]
         dr = materials[uo, 0] * lights[li, 4]
         dg = materials[uo, 1] * lights[li, 5]
@@ -200,15 +200,24 @@ def shadow_row(first, n, li, lights, maps, depth, w):
                                 w[NY + k], w[NZ + k], sx, sy, sz)
 
 
-@inline_kernel
-def _vertex_terms(i, world, normal, two_sided, eye, lights, ambient, materials, o, model):
-    """A and S at vertex i (as ``rasterizer.vertex_stage.light_vertices``)."""
-    px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
-    nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
+@kernel
+def _light_terms(px, py, pz, nx, ny, nz, two_sided, eye, lights, ambient, materials, o,
+                 model):
+    """A and S at one point (normal flipped toward the eye if ``two_sided``), out of line
+    so that ``illuminate`` is compiled once for ``shadowed_light_run``."""
     if two_sided:
         nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3])
     return illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3], lights,
                       ambient, materials, o, model)
+
+
+@inline_kernel
+def _vertex_terms(i, world, normal, two_sided, eye, lights, ambient, materials, o, model):
+    """A and S at vertex i (as ``rasterizer.vertex_stage.light_vertices``)."""
+    return _light_terms(np.float64(world[i, 0]), np.float64(world[i, 1]),
+                        np.float64(world[i, 2]), np.float64(normal[i, 0]),
+                        np.float64(normal[i, 1]), np.float64(normal[i, 2]), two_sided, eye,
+                        lights, ambient, materials, o, model)
 
 
 @kernel
@@ -221,15 +230,14 @@ def shadowed_light_run(f, first, n, li, flat, faces, world, normal, face_n, two_
     ``ambient0`` is (3,) zeros (only the light's own terms)."""
     one = lights[li:li + 1]
     i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
-    ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]
     if flat:
         cx = (np.float64(world[i0, 0]) + world[i1, 0] + world[i2, 0]) / 3.0
         cy = (np.float64(world[i0, 1]) + world[i1, 1] + world[i2, 1]) / 3.0
         cz = (np.float64(world[i0, 2]) + world[i1, 2] + world[i2, 2]) / 3.0
         nx, ny, nz = (np.float64(face_n[f, 0]), np.float64(face_n[f, 1]),
                       np.float64(face_n[f, 2]))
-        a0 = illuminate(cx, cy, cz, nx, ny, nz, ex, ey, ez, ew, one, ambient0, materials, o,
-                        model)
+        a0 = _light_terms(cx, cy, cz, nx, ny, nz, np.int32(0), eye, one, ambient0, materials, o,
+                          model)
         a1 = a2 = a0
         for k in range(np.uint64(first), np.uint64(first + n)):     # offset by the face normal
             w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
