@@ -48,7 +48,7 @@ mesh = rasterizer.Mesh(data["vertices"], data["faces"], normals=data["normals"])
 del data
 scene = mesh_scene(mesh, "phong", 3840, 2160)
 before = peak_mb()
-frame = rasterizer.render(scene, 3840, 2160)
+frame = rasterizer.render(scene, 3840, 2160, samples={samples})
 peak = peak_mb()
 print(json.dumps({{"triangles": int(len(mesh.faces)), "rss_before_mb": before,
                    "peak_rss_mb": peak}}))
@@ -105,9 +105,12 @@ def test_peak_memory_dragon_1_6m_4k(benchmark, note):
         path = os.path.join(tmp, "dragon.npz")
         np.savez(path, vertices=mesh.vertices, faces=mesh.faces, normals=mesh.normals)
         _run(_FIRST_RENDER, tmp)                                    # compile once
-        code = _PEAK_MEMORY.format(root=str(ROOT), mesh=path)
+        code = _PEAK_MEMORY.format(root=str(ROOT), mesh=path, samples=1)
         result = benchmark.pedantic(_run, args=(code, tmp), rounds=1, iterations=1)
-    benchmark.extra_info.update(result)
+        # 16 samples per pixel: per-sample data is tile-local, so the peak barely moves
+        many = _run(_PEAK_MEMORY.format(root=str(ROOT), mesh=path, samples=16), tmp)
+    benchmark.extra_info.update(result, peak_rss_16x_mb=many["peak_rss_mb"])
     note(f"dragon {result['triangles']} triangles at 3840x2160, all outputs: peak RSS "
          f"{result['peak_rss_mb']:.0f} MB for the whole process "
-         f"({result['rss_before_mb']:.0f} MB before the render call)")
+         f"({result['rss_before_mb']:.0f} MB before the render call); at 16 samples "
+         f"{many['peak_rss_mb']:.0f} MB ({many['peak_rss_mb'] / result['peak_rss_mb']:.2f}x)")
