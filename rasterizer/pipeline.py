@@ -217,7 +217,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
                  background=background)
 
 
-def render_depth(packed, view_proj, width, height, samples=1, workspace=None, cull=True):
+def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     """Depth-only render (stages 1-4 and the raster pass): the nearest z/w at every sample.
 
     Parameters
@@ -228,8 +228,6 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None, cu
     width, height : int
     samples : {1, 2, 4, 8, 16}
         Samples per pixel, at ``rasterizer.conventions.SAMPLE_PATTERNS``.
-    cull : bool
-        False draws every triangle, whatever its object's ``cull`` (shadow maps).
 
     Returns
     -------
@@ -242,26 +240,17 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None, cu
     width, height = as_image_size(width, height)
     samples = check_samples(samples)
     view_proj = np.ascontiguousarray(view_proj, np.float64)
-    with _parallel_section():
-        return _render_depth(packed, view_proj, width, height, samples, workspace, cull)
-
-
-def _render_depth(packed, view_proj, width, height, samples, workspace=None, cull=True):
     ws = Workspace() if workspace is None else workspace
-    clock = _Clock(None)
-    _, clip, _ = _transform(packed, view_proj, ws, "depth_")
-    # With several samples a pixel is touched by a triangle that misses its centre.
-    margin = 0 if samples == 1 else HALF_SUBPIXEL
-    modes = packed.modes
-    if not cull:
-        modes = modes.copy()
-        modes[:, MODE_CULL] = 0
-    pieces = _setup(packed, clip, width, height, margin, ws, clock, modes)
-    tiles_x, bins = _bin(pieces, width, height, ws)
-    out = np.empty((height, width, samples), np.float64)
-    with numba.parallel_chunksize(1):
-        depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                    out)
+    with _parallel_section():
+        _, clip, _ = _transform(packed, view_proj, ws, "depth_")
+        # With several samples a pixel is touched by a triangle that misses its centre.
+        margin = 0 if samples == 1 else HALF_SUBPIXEL
+        pieces = _setup(packed, clip, width, height, margin, ws, _Clock(None))
+        tiles_x, bins = _bin(pieces, width, height, ws)
+        out = np.empty((height, width, samples), np.float64)
+        with numba.parallel_chunksize(1):
+            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples),
+                        tiles_x, out)
     return out
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from rasterizer.camera import Camera
-from shading.lights import DirectionalLight, PointLight, SpotLight
+from shading.lights import DirectionalLight, SpotLight
 from shading.shadowing import MAP_WIDTH
 
 __all__ = ["light_views", "build_shadow_maps", "ShadowCache"]
@@ -52,17 +52,13 @@ def light_views(light, centre, radius):
     pos = light.position
     dist = float(np.linalg.norm(centre - pos))
     far = dist + radius * 1.01
-    near = max(far * 1e-4, (dist - radius) * 0.9)
+    near = max(far * 1e-4, (dist - radius) * 0.9)     # far * 1e-4 for a light inside the scene
     if isinstance(light, SpotLight):
         fov = min(2.0 * light.outer_angle + 2.0, 178.0)
         cam = Camera.look_at(pos, pos + light.direction, _up_for(light.direction), fov,
                              near=near, far=far)
         return [(cam.view_projection(res, res), False, near, far,
                  2.0 * math.tan(math.radians(fov) / 2.0) / res)]
-    if dist > radius:                   # outside the scene: nothing nearer than this
-        near = max(far * 1e-4, (dist - radius) * 0.9)
-    else:
-        near = far * 1e-4
     views = []
     for forward, up in _CUBE:
         cam = Camera.look_at(pos, pos + np.asarray(forward, float), up, 90.0, near=near, far=far)
@@ -143,6 +139,3 @@ class ShadowCache:
             self.key = key
         return self.value
 
-
-# PointLight is imported for the docs' sake: every non-directional, non-spot light is one.
-assert PointLight

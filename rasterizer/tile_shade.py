@@ -362,7 +362,7 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         if wants.depth:             # (non-literal arguments: one compiled version)
-            _bary(t, pieces, tv, r, e, r - r, wants.depth)
+            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
