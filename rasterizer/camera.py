@@ -12,7 +12,15 @@ import math
 
 import numpy as np
 
-from shading._validate import as_finite_array, as_matrix4, as_scalar, as_vec3
+from shading._validate import MAX_COORDINATE, as_finite_array, as_matrix4, as_point, as_scalar, as_vec3
+
+#: Validated camera ranges: inside them the projection and clipping arithmetic (float64)
+#: stays exact enough that both renderers agree to 1/255 (tested at the limits):
+#: the projection's scale factors (cot(fov/2), 2 fx / width, 2 / height) stay below ~1e12.
+MAX_FAR = 1e30
+MIN_FOV_DEG = 1e-6
+MAX_FOCAL = 1e12
+MIN_HEIGHT = 1e-6
 
 __all__ = ["Camera", "opencv_to_opengl_pose", "opengl_to_opencv_pose"]
 
@@ -80,25 +88,32 @@ class Camera:
         rot = self.pose[:3, :3]
         if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
             raise ValueError("Camera.pose: the rotation part must be orthonormal (no scale or shear)")
+        if np.abs(self.pose[:3, 3]).max() > MAX_COORDINATE:
+            raise ValueError(f"Camera.eye: coordinates must be within +-{MAX_COORDINATE:g}, "
+                             f"got {self.pose[:3, 3].tolist()}")
         self.view = np.linalg.inv(self.pose)
         self.near = as_scalar(near, "Camera.near", minimum=0.0, strict_minimum=True)
-        self.far = as_scalar(far, "Camera.far")
+        self.far = as_scalar(far, "Camera.far", maximum=MAX_FAR)
         if self.far <= self.near:
             raise ValueError(f"Camera.far: must be > near ({self.near:g}), got {self.far:g}")
         if intrinsics is None:
-            self.fov_y_deg = as_scalar(fov_y_deg, "Camera.fov_y_deg", minimum=0.0,
-                                       strict_minimum=True, maximum=179.0)
+            self.fov_y_deg = as_scalar(fov_y_deg, "Camera.fov_y_deg", minimum=MIN_FOV_DEG,
+                                       maximum=179.0)
         else:
             self.fov_y_deg = None
-            fx, fy, cx, cy = (as_scalar(v, f"Camera.{n}")
-                              for v, n in zip(intrinsics, ("fx", "fy", "cx", "cy")))
+            fx, fy = (as_scalar(v, f"Camera.{n}", maximum=MAX_FOCAL)
+                      for v, n in zip(intrinsics[:2], ("fx", "fy")))
+            cx, cy = (as_scalar(v, f"Camera.{n}", minimum=-MAX_COORDINATE,
+                                maximum=MAX_COORDINATE)
+                      for v, n in zip(intrinsics[2:], ("cx", "cy")))
             for name, v in (("fx", fx), ("fy", fy)):
                 if v <= 0:
                     raise ValueError(f"Camera.{name}: must be > 0, got {v:g}")
             intrinsics = (fx, fy, cx, cy)
         self.intrinsics = intrinsics
         if height is not None:
-            height = as_scalar(height, "Camera.height", minimum=0.0, strict_minimum=True)
+            height = as_scalar(height, "Camera.height", minimum=MIN_HEIGHT,
+                               maximum=2 * MAX_COORDINATE)
             self.fov_y_deg = None
         self.height = height
 
@@ -136,8 +151,8 @@ class Camera:
     def look_at(cls, eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y_deg=45.0,
                 near=0.01, far=1000.0):
         """A camera at ``eye`` looking at ``target`` (gluLookAt), vertical fov in degrees."""
-        eye = as_vec3(eye, "Camera.eye")
-        target = as_vec3(target, "Camera.target")
+        eye = as_point(eye, "Camera.eye")
+        target = as_point(target, "Camera.target")
         up = as_vec3(up, "Camera.up")
         forward = target - eye
         dist = np.linalg.norm(forward)

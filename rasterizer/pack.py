@@ -8,6 +8,7 @@ can reuse one ``PackedScene``.
 
 import numpy as np
 
+from shading._validate import MAX_COORDINATE
 from shading.illumination import MATERIAL_WIDTH, pack_material
 from shading.lights import pack_lights
 from shading.materials import (CULL_MODES, FACE_COLORS, ILLUMINATION_MODELS, MODE_COLORS,
@@ -75,6 +76,9 @@ def check_mesh(mesh, name):
                         f"{getattr(v, 'dtype', type(v).__name__)} {getattr(v, 'shape', '')}")
     if not np.isfinite(v).all():
         raise ValueError(f"{name}.vertices: must be finite")
+    if v.size and np.abs(v).max() > MAX_COORDINATE:
+        raise ValueError(f"{name}.vertices: coordinates must be within +-{MAX_COORDINATE:g}, "
+                         f"got {np.abs(v).max():g}")
     n_v = len(v)
     f = mesh.faces
     if not isinstance(f, np.ndarray) or f.dtype.kind not in "iu" or f.ndim != 2 \
@@ -95,6 +99,24 @@ def check_mesh(mesh, name):
                              f"{getattr(a, 'shape', '')}")
 
 
+def check_world_bounds(obj, name):
+    """The object's vertices in world space stay within +-MAX_COORDINATE (for an affine
+    transform checked on the corners of the mesh's bounding box, which bound every
+    transformed vertex; a projective one is checked vertex by vertex)."""
+    v = obj.mesh.vertices
+    if not v.size:
+        return
+    if np.array_equal(obj.transform[3], [0.0, 0.0, 0.0, 1.0]):
+        lo, hi = v.min(axis=0).astype(np.float64), v.max(axis=0).astype(np.float64)
+        v = np.array([[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)])
+    world = np.c_[v.astype(np.float64), np.ones(len(v))] @ obj.transform.T
+    with np.errstate(all="ignore"):
+        world = world[:, :3] / world[:, 3:]
+    if not np.all(np.isfinite(world)) or np.abs(world).max() > MAX_COORDINATE:
+        raise ValueError(f"{name}.transform: puts vertices outside +-{MAX_COORDINATE:g} in "
+                         f"world space (up to {np.nanmax(np.abs(world)):g})")
+
+
 def pack_scene(scene):
     """Concatenate the objects of a validated :class:`~rasterizer.scene.Scene`.
 
@@ -103,6 +125,7 @@ def pack_scene(scene):
     objs = scene.objects
     for o, obj in enumerate(objs):
         check_mesh(obj.mesh, f"scene.objects[{o}].mesh")
+        check_world_bounds(obj, f"scene.objects[{o}]")
     n_obj = len(objs)
     verts, norms, uvs, vcols, vobj = [], [], [], [], []
     faces, fobj, flocal, fcols = [], [], [], []

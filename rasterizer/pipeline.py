@@ -314,7 +314,7 @@ def _setup(p, clip, width, height, margin, ws, clock, modes=None):
     pieces = Pieces(record["x"], record["y"], record["z"], record["area"], record["bbox"],
                     ws.get("sinvw", (max(n_pieces, 2), 3), np.float32),
                     ws.get("sbary_index", (max(n_pieces, 2),), np.int32),
-                    ws.get("sclip_bary", (max(n_clipped, 2), 3, 3), np.float32),
+                    ws.get("sclip_bary", (max(n_clipped, 2), 3, 3), np.float64),
                     ws.get("sface", (max(n_pieces, 2),), np.int32))
     pieces.area[n_pieces:] = 0                  # padding rows draw nothing
     if n_pieces:

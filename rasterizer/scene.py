@@ -9,7 +9,8 @@ import os
 
 import numpy as np
 
-from shading._validate import as_bool, as_choice, as_finite_array, as_matrix4, as_rgb
+from shading._validate import (MAX_COORDINATE, as_bool, as_choice, as_finite_array,
+                               as_model_matrix, as_rgb)
 from rasterizer.camera import Camera
 from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
@@ -59,8 +60,9 @@ class Mesh:
     def __init__(self, vertices, faces, normals=None, uv=None, vertex_colors=None,
                  face_colors=None):
         v = as_finite_array(vertices, "Mesh.vertices", (-1, 3))
-        if np.any(np.abs(v) > 1e30):
-            raise ValueError("Mesh.vertices: coordinates must be below 1e30 in magnitude")
+        if v.size and np.abs(v).max() > MAX_COORDINATE:
+            raise ValueError(f"Mesh.vertices: coordinates must be within +-{MAX_COORDINATE:g}, "
+                             f"got {np.abs(v).max():g}")
         try:
             f = np.asarray(faces)
         except (TypeError, ValueError):
@@ -85,11 +87,13 @@ class Mesh:
         length = np.linalg.norm(n, axis=1, keepdims=True)
         self.normals = np.ascontiguousarray(
             np.divide(n, length, out=np.zeros_like(n), where=length > 0), dtype=np.float32)
-        self.uv = None if uv is None else np.ascontiguousarray(
-            as_finite_array(uv, "Mesh.uv", (len(v), 2)), dtype=np.float32)
-        if self.uv is not None and self.uv.size and np.abs(self.uv).max() > MAX_UV:
-            raise ValueError(f"Mesh.uv: coordinates must be within +-{MAX_UV:g} (texture "
-                             f"repeats), got {np.abs(self.uv).max():g}")
+        if uv is not None:
+            uv = as_finite_array(uv, "Mesh.uv", (len(v), 2))
+            if uv.size and np.abs(uv).max() > MAX_UV:
+                raise ValueError(f"Mesh.uv: coordinates must be within +-{MAX_UV:g} "
+                                 f"(texture repeats), got {np.abs(uv).max():g}")
+            uv = np.ascontiguousarray(uv, dtype=np.float32)
+        self.uv = uv
         self.vertex_colors = (None if vertex_colors is None
                               else _colors(vertex_colors, "Mesh.vertex_colors", len(v)))
         self.face_colors = (None if face_colors is None
@@ -164,7 +168,8 @@ class Object:
         Default ``Material()``; for a trimesh, its own material converted
         (``rasterizer.interop``).
     transform : (4, 4) array_like, optional
-        Model-to-world matrix (invertible); identity by default.
+        Model-to-world matrix (invertible, entries and inverse scales within
+        ``shading._validate.MAX_COORDINATE``); identity by default.
     shading : {"flat", "gouraud", "phong", "unlit"}
     illumination : {"phong", "blinn-phong"}
     two_sided : bool
@@ -197,7 +202,7 @@ class Object:
             raise TypeError(f"Object.material: must be a Material, got {type(material).__name__}")
         self.mesh = mesh
         self.material = material
-        self.transform = np.eye(4) if transform is None else as_matrix4(transform, "Object.transform")
+        self.transform = np.eye(4) if transform is None else as_model_matrix(transform, "Object.transform")
         self.shading = as_choice(shading, "Object.shading", tuple(SHADING_MODES))
         self.illumination = as_choice(illumination, "Object.illumination",
                                       tuple(ILLUMINATION_MODELS))

@@ -195,8 +195,10 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
         1/w per vertex.
     out_bary_index : (T,) int32
         CORNERS, CORNERS_SWAPPED, or a row of out_clip_bary.
-    out_clip_bary : (C, 3, 3) float32
-        Barycentrics of each clipped piece's vertices in its source face.
+    out_clip_bary : (C, 3, 3) float64
+        Barycentrics of each clipped piece's vertices in its source face (float64: a
+        piece of a huge ground plane near the eye has weights that differ from its far
+        corners' in the 12th digit; float32 moved the highlight).
     out_area : (T,) int64
         Twice the snapped area in 1/256^2 pixel units; 0 marks a piece that draws nothing.
     out_bbox : (T, 4) int16 or int32

@@ -12,8 +12,14 @@ import numpy as np
 
 __all__ = [
     "as_rgb", "as_finite_array", "as_scalar", "as_choice", "as_bool", "as_vec3",
-    "as_matrix4",
+    "as_matrix4", "as_model_matrix", "as_point", "MAX_COORDINATE",
 ]
+
+#: Largest magnitude of any world or model coordinate (vertices, the camera, lights, the
+#: principal point): float64 positions interpolated from vertices this far out keep about
+#: 1e-4 world units of precision, so both renderers agree to 1/255 up to here (tested at
+#: the limit in tests/test_pipeline.py). Beyond it the arithmetic, not the scene, decides.
+MAX_COORDINATE = 1e12
 
 
 def _short(value):
@@ -59,6 +65,15 @@ def as_vec3(value, name):
     return as_finite_array(value, name, (3,))
 
 
+def as_point(value, name):
+    """A finite 3-vector within +-MAX_COORDINATE, as float64."""
+    p = as_finite_array(value, name, (3,))
+    if np.abs(p).max() > MAX_COORDINATE:
+        raise ValueError(f"{name}: coordinates must be within +-{MAX_COORDINATE:g}, "
+                         f"got {p.tolist()}")
+    return p
+
+
 def as_rgb(value, name, *, minimum=0.0, maximum=None):
     """A scalar (grey) or an RGB triple of non-negative reals, as float64 (3,)."""
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
@@ -89,6 +104,27 @@ def as_bool(value, name):
 def as_matrix4(value, name):
     """A finite, invertible 4x4 affine or projective matrix as float64."""
     m = as_finite_array(value, name, (4, 4))
-    if abs(np.linalg.det(m)) < 1e-300:
+    with np.errstate(all="ignore"):         # 1e300 entries overflow det: not singular
+        det = np.linalg.det(m)
+    if not abs(det) >= 1e-300:
         raise ValueError(f"{name}: must be invertible, got a singular matrix")
     return m.copy()
+
+
+def as_model_matrix(value, name):
+    """A model-to-world matrix: finite, affine-invertible, entries within +-MAX_COORDINATE
+    and scaling by at least 1/MAX_COORDINATE along every axis (its normal matrix, the
+    inverse of the linear part, stays within the same bound)."""
+    m = as_matrix4(value, name)
+    if np.abs(m).max() > MAX_COORDINATE:
+        raise ValueError(f"{name}: entries must be within +-{MAX_COORDINATE:g}, got "
+                         f"{np.abs(m).max():g}")
+    with np.errstate(all="ignore"):
+        try:
+            inv = np.linalg.inv(m[:3, :3])
+        except np.linalg.LinAlgError:
+            inv = np.full((3, 3), np.inf)
+    if not np.all(np.isfinite(inv)) or np.abs(inv).max() > MAX_COORDINATE:
+        raise ValueError(f"{name}: its linear part must be invertible and scale by at least "
+                         f"{1 / MAX_COORDINATE:g} along every axis")
+    return m

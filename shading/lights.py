@@ -14,7 +14,7 @@ import numbers
 
 import numpy as np
 
-from shading._validate import as_bool, as_rgb, as_scalar, as_vec3
+from shading._validate import as_bool, as_point, as_rgb, as_scalar, as_vec3
 
 __all__ = ["PointLight", "DirectionalLight", "SpotLight", "POINT", "DIRECTIONAL", "SPOT",
            "LIGHT_WIDTH", "pack_lights", "spot_factor", "MIN_SHADOW_RESOLUTION",
@@ -61,6 +61,7 @@ def _shadow_options(self, name, shadows, shadow_resolution, pcf_radius):
 
 def _unit(direction, name):
     d = as_vec3(direction, name)
+    d = d / max(np.abs(d).max(), 1e-300)        # scaled first: no overflow for 1e308
     length = float(np.linalg.norm(d))
     if length == 0.0:
         raise ValueError(f"{name}: must be non-zero, got [0, 0, 0]")
@@ -75,7 +76,7 @@ class PointLight:
 
     def __init__(self, position, intensity=1.0, attenuation=(1.0, 0.0, 0.0), shadows=False,
                  shadow_resolution=1024, pcf_radius=1):
-        self.position = as_vec3(position, "PointLight.position")
+        self.position = as_point(position, "PointLight.position")
         self.intensity = as_rgb(intensity, "PointLight.intensity")
         self.attenuation = _attenuation(attenuation, "PointLight.attenuation")
         _shadow_options(self, "PointLight", shadows, shadow_resolution, pcf_radius)
@@ -113,7 +114,7 @@ class SpotLight:
     def __init__(self, position, direction, intensity=1.0, inner_angle=0.0, outer_angle=45.0,
                  attenuation=(1.0, 0.0, 0.0), shadows=False, shadow_resolution=2048,
                  pcf_radius=1):
-        self.position = as_vec3(position, "SpotLight.position")
+        self.position = as_point(position, "SpotLight.position")
         self.direction = _unit(direction, "SpotLight.direction")
         self.intensity = as_rgb(intensity, "SpotLight.intensity")
         self.outer_angle = as_scalar(outer_angle, "SpotLight.outer_angle", minimum=0.0,

@@ -144,5 +144,5 @@ def test_orthographic_lighting_uses_a_constant_view_direction():
 
 
 def test_orthographic_camera_needs_a_positive_height():
-    with pytest.raises(ValueError, match="Camera.height: must be > 0, got 0"):
+    with pytest.raises(ValueError, match=r"Camera\.height: must be >= 1e-06, got 0"):
         rz.Camera.orthographic((0, 0, 5), height=0)

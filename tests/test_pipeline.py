@@ -122,6 +122,87 @@ def test_clipping_cases_match_reference():
                                       [floor, box]), 80, 60)
 
 
+def _ground_plane(size):
+    return rz.Object(rz.Mesh([(-size, 0, -size), (size, 0, -size), (size, 0, size),
+                              (-size, 0, size)], [[0, 2, 1], [0, 3, 2]]),
+                     rz.Material((0.8, 0.6, 0.4), 0.5, 20), shading="phong")
+
+
+@pytest.mark.parametrize("size", [1e7, 1e8])
+def test_huge_clipped_ground_plane_matches_reference(size):
+    # Was 6/255 (1e7) and 60/255 (1e8) off on most pixels: float32 clip barycentrics.
+    cam = rz.Camera.look_at((0, 2, 5), (0, 0, -3), near=0.1, far=1e9)
+    frame = assert_matches_reference(
+        rz.Scene(cam, [rz.PointLight((0, 3, 0), 0.8)], 0.1, [_ground_plane(size)]), 160, 120)
+    # Horizon 14.04 degrees above the centre of a 45 degree view: rows below it covered.
+    assert (frame.object_id >= 0).all(axis=1).sum() == round(60 + 60 * 0.25 / np.tan(np.radians(22.5)))
+
+
+def _limit_cameras():
+    from rasterizer.camera import MAX_FAR, MAX_FOCAL, MIN_FOV_DEG, MIN_HEIGHT
+    from shading._validate import MAX_COORDINATE as M
+    look = rz.Camera.look_at((0, 2, 5), (0, 0, -3))
+    return {  # name: (camera, fraction of the image the plane covers)
+        "far": (rz.Camera.look_at((0, 2, 5), (0, 0, -3), near=0.1, far=MAX_FAR), 0.8),
+        "eye at the edge": (rz.Camera.look_at((M - 1e9, 2, 5), (M - 1e9, 0, -3), near=0.1,
+                                              far=MAX_FAR), 0.8),
+        "fov": (rz.Camera.look_at((0, 2, 5), (0, 0, -3), fov_y_deg=MIN_FOV_DEG, near=0.1,
+                                  far=MAX_FAR), 1.0),
+        "focal": (rz.Camera.from_intrinsics(MAX_FOCAL, MAX_FOCAL, 79.5, 59.5, look.pose,
+                                            near=0.1, far=MAX_FAR), 1.0),
+        "ortho height": (rz.Camera.orthographic((0, 2, 5), (0, 0, -3), height=MIN_HEIGHT,
+                                                near=0.1, far=MAX_FAR), 1.0),
+        "ortho wide": (rz.Camera.orthographic((0, M / 4, M / 4), (0, 0, 0), height=2 * M,
+                                              near=0.1, far=MAX_FAR), 0.525),
+    }
+
+
+@pytest.mark.parametrize("name", list(_limit_cameras()))
+def test_at_the_validated_limits_both_renderers_agree(name):
+    """A ground plane of the largest accepted size, seen through cameras at the edges of
+    the accepted ranges: the renderers agree (1/255) on the analytically right coverage,
+    at 1 and 4 samples (within the limits the arithmetic holds; #15 items 9 and 10)."""
+    from shading._validate import MAX_COORDINATE
+    cam, fraction = _limit_cameras()[name]
+    e = cam.eye
+    scene = rz.Scene(cam, [rz.PointLight((e[0], e[1] + 1, e[2]), 0.8)], 0.1,
+                     [_ground_plane(MAX_COORDINATE)])
+    frame = assert_matches_reference(scene, 160, 120)
+    assert abs((frame.object_id >= 0).mean() - fraction) < 0.01
+    if fraction < 1:                                    # an edge to anti-alias
+        assert_multisampled_matches_reference(scene, 160, 120, 4)
+
+
+def test_beyond_the_limits_is_a_value_error_naming_the_field():
+    from shading._validate import MAX_COORDINATE as M
+    V = [(0, 0, 0), (1, 0, 0), (0, 1, 0)]
+    cases = [
+        (lambda: rz.Mesh([(0, 0, 0), (1.01 * M, 0, 0), (0, 1, 0)], [[0, 1, 2]]), "Mesh.vertices"),
+        (lambda: rz.Camera.look_at((0, 0, 2 * M)), "Camera.eye"),
+        (lambda: rz.Camera.look_at((0, 0, 1), (0, 0, -1e308)), "Camera.target"),
+        (lambda: rz.Camera.look_at((0, 0, 1), far=1e308), "Camera.far"),
+        (lambda: rz.Camera.look_at((0, 0, 1), fov_y_deg=1e-300), "Camera.fov_y_deg"),
+        (lambda: rz.Camera.from_intrinsics(1e300, 1, 0, 0), "Camera.fx"),
+        (lambda: rz.Camera.from_intrinsics(1, 1, 1e300, 0), "Camera.cx"),
+        (lambda: rz.Camera.orthographic((0, 0, 1), height=1e-300), "Camera.height"),
+        (lambda: rz.Object(rz.Mesh(V, [[0, 1, 2]]), transform=np.diag([1e300, 1, 1, 1])),
+         "Object.transform"),
+        (lambda: rz.Object(rz.Mesh(V, [[0, 1, 2]]), transform=np.diag([1e-200, 1, 1, 1])),
+         "Object.transform"),
+        (lambda: rz.PointLight((1e300, 0, 0)), "PointLight.position"),
+    ]
+    for make, field in cases:
+        with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+            make()
+    # A transform within range that still moves the mesh out of range: refused at render.
+    far_out = rz.Object(rz.Mesh([(0, 0, 0), (M / 2, 0, 0), (0, 1, 0)], [[0, 1, 2]]),
+                        transform=np.diag([4.0, 1, 1, 1]))
+    with pytest.raises(ValueError, match=r"scene\.objects\[0\]\.transform: puts vertices"):
+        rz.render(far_out, 8, 8, camera=rz.Camera.look_at((0, 0, 5)))
+    # A direction of huge magnitude is just a direction.
+    np.testing.assert_allclose(rz.DirectionalLight((1e308, 0, 0)).direction, [1, 0, 0])
+
+
 finite = st.floats(-3, 3, allow_nan=False, allow_infinity=False, width=32)
 
 
