@@ -38,7 +38,7 @@ class Pieces(NamedTuple):
     bbox: np.ndarray            # (T, 4) int16 inclusive (col0, col1, row0, row1)
     invw: np.ndarray            # (T, 3) float32 1/w
     bary_index: np.ndarray      # (T,) int32 CORNERS, CORNERS_SWAPPED or a clip_bary row
-X
+    clip_bary: np.ndarray       # (C, 3, 3) float64 barycentrics of clipped pieces' vertices
     face: np.ndarray            # (T,) int32 global source face
 
 
