@@ -73,3 +73,57 @@ def test_cli_batch_as_a_process(benchmark, note):
                            iterations=1)
     note(f"CLI batch of {len(scenes)} scene files (primitives): "
          f"{benchmark.stats.stats.median:.2f} s per process, median of 3")
+
+
+def _median_frame(fn, frames):
+    import time
+    times = []
+    for _ in range(frames):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return sorted(times)[frames // 2]
+
+
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+def test_busy_machine(benchmark, request, note, peer):
+    """One competing CPU-bound process (a second notebook, a browser tab): the teapot at
+    1920x1080, Phong, default outputs, quiet and busy frames interleaved (three rounds of
+    15 frames each), ratio busy/quiet of the medians. The issue's bound for ours: 1.5."""
+    import time
+
+    from bench.scenes import load_mesh, mesh_scene
+    mesh = load_mesh("teapot")
+    if mesh is None:
+        pytest.skip("../shared/meshes/teapot.obj not available")
+    scene = mesh_scene(mesh, "phong", 1920, 1080)
+    outputs = ("color", "depth", "normal", "object_id", "face_id")
+    gl = None
+    if peer == "ours":
+        packed, ws = pack_scene(scene), Workspace()
+        fn = lambda: render_packed(packed, scene.camera, 1920, 1080, outputs, workspace=ws)  # noqa: E731
+    else:
+        gl = request.getfixturevalue("llvmpipe")(scene, 1920, 1080, "all")
+        fn = gl.render
+    try:
+        for _ in range(3):
+            fn()
+        quiet, busy = [], []
+        for _ in range(3):
+            quiet.append(_median_frame(fn, 15))
+            hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            try:
+                time.sleep(0.2)
+                busy.append(_median_frame(fn, 15))
+            finally:
+                hog.kill()
+                hog.wait()
+            time.sleep(0.2)
+        benchmark.pedantic(fn, rounds=1, iterations=1)
+    finally:
+        if gl is not None:
+            gl.release()
+    q, b = sorted(quiet)[1], sorted(busy)[1]
+    benchmark.extra_info.update(quiet=quiet, busy=busy)
+    note(f"busy machine, {peer}, teapot phong 1920x1080 default outputs: quiet "
+         f"{q * 1e3:.1f} ms, one competing process {b * 1e3:.1f} ms, busy/quiet {b / q:.2f}")

@@ -7,7 +7,19 @@ paid for). ``fastmath`` stays off: the fast renderer must reproduce the referenc
 renderer's coverage and depth tests bit for bit, which needs IEEE evaluation order.
 """
 
-import numba
+import os
+
+# GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning for
+# a while after each parallel region. A frame launches about ten regions, and on a machine
+# with one other busy process the spinning threads took the core from the thread with
+# the work: a 1080p teapot frame went from 14 to 88 ms. Sleeping at once costs tens of
+# microseconds per region on an idle machine (bench/test_scaling.py, "busy machine").
+# Read when OpenMP starts, i.e. at the first parallel kernel, so setting it here is in
+# time unless another library loaded OpenMP first; a user's own setting wins.
+if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+
+import numba  # noqa: E402
 
 __all__ = ["kernel", "parallel_kernel", "inline_kernel"]
 
