@@ -128,22 +128,24 @@ def _render_scene_file(sf, output, use_reference, progress):
     # Packed once; between frames only the camera and the model matrices change.
     packed = pack_scene(sf.scene)
     workspace = Workspace()
-    frames = []
-    for k in range(sf.frame_count):
-        scene = sf.scene_at(k)
-        if use_reference:
-            frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples)
-        else:
-            refresh_packed(packed, scene)           # same meshes: only the matrices move
-            frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
-                                  workspace=workspace, samples=samples)
-        if gif:
-            frames.append(frame)
-        else:
+
+    def frames():
+        for k in range(sf.frame_count):
+            scene = sf.scene_at(k)
+            if use_reference:
+                frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples)
+            else:
+                refresh_packed(packed, scene)       # same meshes: only the matrices move
+                frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
+                                      workspace=workspace, samples=samples)
+            yield frame
+            progress.update(1)
+
+    if gif:         # streamed: one frame in memory at a time, the file renamed at the end
+        write_gif(frames(), output, sf.animation["fps"])
+    else:
+        for k, frame in enumerate(frames()):
             write_frame(frame, _numbered(output, k), outputs, sf.alpha)
-        progress.update(1)
-    if gif:
-        write_gif(frames, output, sf.animation["fps"])
     return sf.frame_count
 
 

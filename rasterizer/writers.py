@@ -25,6 +25,7 @@ import contextlib
 import os
 import signal
 import stat
+import struct
 import tempfile
 import threading
 
@@ -199,9 +200,71 @@ def write_frame(frame, path, outputs=("color",), alpha=False):
 
 
 def write_gif(frames, path, fps=24.0):
-    """Write colour images as an animated GIF (imageio's pillow plugin), atomically."""
-    import imageio.v3 as iio
-    data = iio.imwrite("<bytes>", np.stack([f.color for f in frames]), extension=".gif",
-                       duration=1000.0 / fps, loop=0)
-    atomic_write(path, data)
-    return [os.fspath(path)]
+    """Write colour images (Frames or (H, W, 3) uint8 arrays, any iterable: a generator is
+    consumed one frame at a time) as a looping animated GIF, atomically.
+
+    Streamed: only the frame being encoded is in memory. imageio's and Pillow's animated
+    writers keep every frame until the file is closed (1,000 frames at 1080p: gigabytes),
+    so each frame is encoded by Pillow as a one-frame GIF (adaptive 256-colour palette, LZW)
+    and its image block is appended with its palette as a local colour table; the
+    container around the blocks is GIF89a's (https://www.w3.org/Graphics/GIF/spec-gif89a.txt,
+    sections 18-26).
+    """
+    path = os.fspath(path)
+    delay = max(1, round(100.0 / fps))                  # hundredths of a second
+    count = 0
+    with atomic_file(path) as fh:
+        for frame in frames:
+            rgb = np.ascontiguousarray(frame.color if hasattr(frame, "color") else frame,
+                                       dtype=np.uint8)
+            block, size = _gif_image_block(rgb)
+            if count == 0:
+                shape = size
+                fh.write(b"GIF89a" + struct.pack("<HHBBB", *size, 0, 0, 0))
+                fh.write(b"\x21\xff\x0bNETSCAPE2.0\x03\x01" + struct.pack("<H", 0) + b"\x00")
+            elif size != shape:
+                raise ValueError(f"{path}: frame {count} is {size[0]}x{size[1]}, the first "
+                                 f"was {shape[0]}x{shape[1]}")
+            # Graphic control extension: no disposal, the delay, no transparency.
+            fh.write(b"\x21\xf9\x04\x00" + struct.pack("<H", delay) + b"\x00\x00")
+            fh.write(block)
+            count += 1
+        if count == 0:
+            raise ValueError(f"{path}: an animated GIF needs at least one frame")
+        fh.write(b"\x3b")
+    return [path]
+
+
+def _gif_image_block(rgb):
+    """Pillow's one-frame GIF of ``rgb`` cut down to its image block (descriptor, colour
+    table as a local one, LZW data) and the (width, height) of the screen."""
+    import io
+
+    from PIL import Image
+    buf = io.BytesIO()
+    Image.fromarray(rgb, "RGB").quantize(256).save(buf, format="GIF")
+    data = buf.getvalue()
+    width, height, packed = struct.unpack_from("<HHB", data, 6)
+    at = 13
+    table = b""
+    if packed & 0x80:                                   # global colour table
+        table_bits = packed & 0x07
+        table = data[at:at + 3 * (2 << table_bits)]
+        at += len(table)
+    while data[at] == 0x21:                             # extensions: skip them
+        at += 2
+        while data[at]:
+            at += data[at] + 1
+        at += 1
+    if data[at] != 0x2C:
+        raise RuntimeError("Pillow wrote a GIF without an image descriptor")
+    descriptor = bytearray(data[at:at + 10])
+    at += 10
+    if not descriptor[9] & 0x80 and table:              # global table -> local table
+        descriptor[9] |= 0x80 | table_bits
+        descriptor += table
+    start = at
+    at += 1                                             # LZW minimum code size
+    while data[at]:
+        at += data[at] + 1
+    return bytes(descriptor) + data[start:at + 1], (width, height)

@@ -52,12 +52,47 @@ def test_unsupported_extension(tmp_path, frame):
 
 
 def test_gif(tmp_path, frame):
-    # (Pillow merges identical consecutive frames, adding up their durations.)
     other = rz.Frame(255 - frame.color)
     write_gif([frame, other, frame], tmp_path / "a.gif", fps=10)
     frames = iio.imread(tmp_path / "a.gif")
     assert frames.shape[:3] == (3, 60, 80)
-    assert np.abs(frames[1, ..., :3].astype(int) - other.color).mean() < 8   # 256-colour palette
+    for got, want in zip(frames, (frame, other, frame)):    # 256-colour palette per frame
+        assert np.abs(got[..., :3].astype(int) - want.color).mean() < 8
+    from PIL import Image
+    with Image.open(tmp_path / "a.gif") as im:
+        assert (im.n_frames, im.info["loop"], im.info["duration"]) == (3, 0, 100)
+
+
+def test_gif_streams_frames_one_at_a_time(tmp_path):
+    """A generator of 40 640x480 frames (36 MB as an array) is written holding about one
+    frame: peak traced memory below 4 frames' worth (the old writer stacked them all)."""
+    import tracemalloc
+
+    def frames():
+        for k in range(40):
+            img = np.zeros((480, 640, 3), np.uint8)
+            img[..., 0] = 6 * k
+            img[100:200, 10 * k:10 * k + 100] = (255, 255, 0)    # a moving square
+            yield img
+
+    tracemalloc.start()
+    try:
+        write_gif(frames(), tmp_path / "a.gif", fps=25)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 * 480 * 640 * 3
+    got = iio.imread(tmp_path / "a.gif")[..., :3]
+    want = np.stack(list(frames()))
+    assert got.shape == want.shape
+    np.testing.assert_array_equal(got, want)         # few colours: the palette is exact
+
+
+def test_gif_refuses_mixed_sizes_and_leaves_no_file(tmp_path, frame):
+    small = rz.Frame(frame.color[:30, :40])
+    with pytest.raises(ValueError, match=r"a\.gif: frame 1 is 40x30, the first was 80x60"):
+        write_gif([frame, small], tmp_path / "a.gif")
+    assert not list(tmp_path.iterdir())
 
 
 def test_failed_write_leaves_nothing_and_keeps_an_existing_file(tmp_path):
