@@ -222,27 +222,32 @@ def _cmd_render(args, parser):
 def _cmd_info(args):
     from rasterizer import scenefile
     try:
-        sf = scenefile.load(args.scene, args.set)
+        sf = scenefile.load(args.scene, args.set, preview=True)
     except (ValueError, TypeError, OSError) as exc:
         print(f"rasterizer: error: {exc}", file=sys.stderr)
         return 1
     s = sf.scene
     cam = s.camera
-    print(f"{args.scene}: {len(s.objects)} objects, {s.triangle_count} triangles, "
+    print(f"{args.scene}: {len(s.objects)} objects, {sum(sf.triangle_counts)} triangles, "
           f"{len(s.lights)} lights, {sf.frame_count} frame(s)")
     print(f"  render: {sf.width}x{sf.height} -> {sf.output} ({', '.join(sf.outputs)})")
     lens = (f"orthographic, height {cam.height:g}" if cam.is_orthographic
             else f"fov_y {cam.fov_y_deg:g} deg" if cam.intrinsics is None
             else "fx {:g} fy {:g} cx {:g} cy {:g}".format(*cam.intrinsics))
+    framed = (" (framed to fit lower-resolution previews of the primitives)"
+              if sf.reduced and sf.data["camera"]["frame"] == "all" else "")
     print(f"  camera: eye {_fmt(cam.eye)} looking along {_fmt(-cam.pose[:3, 2])}, {lens}, "
-          f"near {cam.near:g}, far {cam.far:g}")
+          f"near {cam.near:g}, far {cam.far:g}{framed}")
     for i, light in enumerate(s.lights):
         print(f"  light {i}: {light!r}")
     print(f"  ambient: {_fmt(s.ambient)}")
-    for i, (obj, raw) in enumerate(zip(s.objects, sf.data["objects"])):
+    for i, (obj, raw, count) in enumerate(zip(s.objects, sf.data["objects"],
+                                              sf.triangle_counts)):
         label = obj.name or raw["mesh"]
-        print(f"  object {i}: {label}: {obj.mesh.triangle_count} triangles, "
-              f"{len(obj.mesh.vertices)} vertices, {obj.shading}/{obj.illumination}"
+        vertices = "" if raw["mesh"] in scenefile.PRIMITIVES else \
+            f"{len(obj.mesh.vertices)} vertices, "
+        print(f"  object {i}: {label}: {count} triangles, {vertices}"
+              f"{obj.shading}/{obj.illumination}"
               f"{', textured' if obj.material.texture is not None else ''}"
               f"{', two-sided' if obj.two_sided else ''}"
               f"{', cull back' if obj.cull == 'back' else ''}")
@@ -258,9 +263,9 @@ def _cmd_validate(args):
     failures = 0
     for path in args.scenes:
         try:
-            sf = scenefile.load(path)
+            sf = scenefile.load(path, preview=True)
             print(f"ok: {path} ({len(sf.scene.objects)} objects, "
-                  f"{sf.scene.triangle_count} triangles, {sf.frame_count} frame(s))")
+                  f"{sum(sf.triangle_counts)} triangles, {sf.frame_count} frame(s))")
         except (ValueError, TypeError, OSError) as exc:
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures += 1

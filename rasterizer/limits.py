@@ -7,6 +7,9 @@ together. Change a number here and the import fails if another one no longer hol
     MAX_SAMPLES     most samples per pixel the raster pass supports (``SAMPLE_COUNTS``)
     BBOX_DTYPE      type of a piece's pixel bounding box in ``RASTER_RECORD``
     MAX_PIECES      most screen triangles in one frame (the visibility buffer holds int32)
+    MAX_PRIMITIVE_TRIANGLES  most triangles one scene-file primitive may have
+    *_BYTES_PER_*   what a render (and building a primitive) needs, for the early check
+                    of ``check_memory`` against the memory this process can still get
 
 Why they hold together, for 16 samples at 16384 pixels too:
 - a snapped coordinate is at most (MAX_IMAGE_SIZE + GUARD_BAND) * SUBPIXEL + 1 in
@@ -27,7 +30,8 @@ from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
 __all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
            "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
-           "guard_factors"]
+           "guard_factors", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
+           "available_memory", "check_memory", "render_bytes", "BUILD_BYTES_PER_TRIANGLE"]
 
 MAX_IMAGE_SIZE = 16384
 GUARD_BAND = 1 << 20
@@ -38,6 +42,17 @@ SAMPLE_COUNTS = tuple(sorted(SAMPLE_PATTERNS))
 MAX_SAMPLES = max(SAMPLE_COUNTS)
 BBOX_DTYPE = np.int16
 MAX_PIECES = np.iinfo(np.int32).max
+#: A sphere of 2048 x 1024 is 4.2M triangles: ample for any image, and about 1.3 GB to
+#: build (trimesh's peak).
+MAX_PRIMITIVE_TRIANGLES = 4_200_000
+#: Measured peaks (``/proc/self/status`` VmHWM, a uv sphere of 0.5M-8M triangles; 640x480
+#: to 3840x2160 at 1 and 16 samples), rounded up: building a primitive with trimesh
+#: ~330 B per triangle; a render ~50 B per triangle (packed copies, clip-space vertices,
+#: screen triangles, bins; more when clipping splits faces) and ~28 B per pixel (the five
+#: outputs; per-sample buffers are tile-local).
+BUILD_BYTES_PER_TRIANGLE = 400
+RENDER_BYTES_PER_TRIANGLE = 200
+RENDER_BYTES_PER_PIXEL = 40
 
 _MAX_COORD = (MAX_IMAGE_SIZE + GUARD_BAND) * SUBPIXEL + 1
 assert _MAX_COORD <= np.iinfo(np.int32).max, "snapped coordinates must fit int32"
@@ -74,3 +89,57 @@ def check_samples(samples):
 def guard_factors(width, height):
     """(gx, gy): the guard-band planes are ``|x| <= gx*w`` and ``|y| <= gy*w`` in clip space."""
     return 1.0 + 2.0 * GUARD_BAND / width, 1.0 + 2.0 * GUARD_BAND / height
+
+
+class InsufficientMemoryError(MemoryError, ValueError):
+    """A render or a scene needs more memory than this process can get (raised before
+    anything is allocated; a ValueError too, so the CLI reports it as bad input)."""
+
+
+def available_memory():
+    """Bytes this process can still allocate, as far as the OS tells: the least of the
+    machine's MemAvailable, the cgroup's limit less its usage (containers), and the
+    address-space rlimit less the process's size. None where none of these is known."""
+    import resource
+    limits = []
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    limits.append(int(line.split()[1]) * 1024)
+    except OSError:
+        pass
+    try:
+        with open("/sys/fs/cgroup/memory.max") as fh:
+            top = fh.read().strip()
+        if top != "max":
+            with open("/sys/fs/cgroup/memory.current") as fh:
+                limits.append(int(top) - int(fh.read()))
+    except (OSError, ValueError):
+        pass
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if soft != resource.RLIM_INFINITY:
+        size = 0
+        try:
+            with open("/proc/self/status") as fh:
+                for line in fh:
+                    if line.startswith("VmSize:"):
+                        size = int(line.split()[1]) * 1024
+        except OSError:
+            pass
+        limits.append(soft - size)
+    return max(0, min(limits)) if limits else None
+
+
+def render_bytes(n_triangles, width, height):
+    """Estimated peak bytes of one render of ``n_triangles`` at ``width`` x ``height``."""
+    return n_triangles * RENDER_BYTES_PER_TRIANGLE + width * height * RENDER_BYTES_PER_PIXEL
+
+
+def check_memory(needed, what):
+    """Raise InsufficientMemoryError when ``needed`` bytes exceed ``available_memory()``."""
+    have = available_memory()
+    if have is not None and needed > have:
+        raise InsufficientMemoryError(
+            f"{what}: needs about {needed / 1e9:.1f} GB, only {have / 1e9:.1f} GB of memory "
+            "is available; render a smaller image or fewer triangles")

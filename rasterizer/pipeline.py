@@ -41,7 +41,7 @@ from rasterizer.camera import Camera
 from rasterizer.conventions import HALF_SUBPIXEL, raster_offsets, sample_offsets
 from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame, check_outputs
 from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size,
-                               check_samples, guard_factors)
+                               check_memory, check_samples, guard_factors, render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
@@ -50,6 +50,7 @@ from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        project_vertices, setup_pieces)
 from rasterizer.vertex_stage import light_vertices, transform_vertices
 from shading.batch import BATCH, SCRATCH_ROWS
+from shading.lights import PointLight
 from shading.materials import MODE_CULL
 from shading.shadowing import MAP_WIDTH
 
@@ -93,6 +94,9 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"scene: must be a Scene, got {type(scene).__name__}")
+    width, height = as_image_size(width, height)
+    check_memory(render_bytes(scene.triangle_count, width, height),
+                 f"render of {scene.triangle_count} triangles at {width}x{height}")
     return render_packed(pack_scene(scene), scene.camera, width, height, outputs,
                          samples=samples)
 
@@ -117,6 +121,10 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
     samples = check_samples(samples)
+    maps = sum(light.shadow_resolution ** 2 * (6 if isinstance(light, PointLight) else 1)
+               for light in packed.light_objects if light.shadows)
+    check_memory(render_bytes(packed.n_faces, width, height) + maps * 16,
+                 f"render of {packed.n_faces} triangles at {width}x{height}")
     with _parallel_section():
         return _render_packed(packed, camera, width, height, outputs, timings, workspace,
                               samples)

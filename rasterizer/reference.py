@@ -29,10 +29,10 @@ import math
 
 import numpy as np
 
-from rasterizer.limits import as_image_size, check_samples
+from rasterizer.limits import as_image_size, check_memory, check_samples, render_bytes
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL, sample_offsets
 from rasterizer.limits import guard_factors
-from rasterizer.pack import check_mesh
+from rasterizer.pack import check_mesh, check_world_bounds
 from rasterizer.frame import DEFAULT_OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
 from shading.lights import DirectionalLight, SpotLight, spot_factor
@@ -542,6 +542,11 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     samples = check_samples(samples)
     for k, obj in enumerate(scene.objects):      # arrays may have changed since validation
         check_mesh(obj.mesh, f"scene.objects[{k}].mesh")
+        check_world_bounds(obj, f"scene.objects[{k}]")
+    # per-sample depth, owner and colour (samples + the centre), plus the outputs
+    check_memory(render_bytes(scene.triangle_count, width, height)
+                 + width * height * (samples + 1) * 40,
+                 f"reference render of {scene.triangle_count} triangles at {width}x{height}")
     view_proj = scene.camera.view_projection(width, height)
     buf = _Buffers(width, height, samples)
     buf.depth_map = scene.camera.depth_map()

@@ -22,7 +22,8 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
-from rasterizer.limits import SAMPLE_COUNTS
+from rasterizer.limits import (BUILD_BYTES_PER_TRIANGLE, MAX_PRIMITIVE_TRIANGLES, SAMPLE_COUNTS,
+                               InsufficientMemoryError, check_memory)
 from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, world_vertices
 from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
@@ -319,19 +320,80 @@ def _resolve(name, base_dir, source, path):
                         + ", ".join(str(c) for c in candidates))
 
 
-def _primitive(kind, params, source, path):
-    fields = PRIMITIVES[kind]
-    p = _table(params or {}, fields, source, f"{path}.params")
+def primitive_triangles(kind, p):
+    """How many triangles primitive ``kind`` with (validated) parameters ``p`` has, from
+    the parameters alone (nothing is built)."""
+    if kind == "sphere":
+        return 2 * p["segments"] * (p["rings"] - 1)     # pole bands: one triangle per quad
+    if kind == "icosphere":
+        return 20 * 4 ** p["subdivisions"]
+    if kind == "torus":
+        return 2 * p["major_sections"] * p["minor_sections"]
+    if kind == "cylinder":
+        return 4 * p["sections"]
+    return {"box": 12, "plane": 2}[kind]
+
+
+#: What ``info`` and ``validate`` build instead of a large primitive (everything else is
+#: validated as for a render; counts come from :func:`primitive_triangles`).
+_PREVIEW = {"segments": 64, "rings": 32, "major_sections": 48, "minor_sections": 24,
+            "sections": 64}
+
+
+def _primitive_params(kind, params, source, path):
+    """Validated parameters of a primitive and its triangle count; refused (from the
+    parameters, before anything is built) beyond ``MAX_PRIMITIVE_TRIANGLES``."""
+    p = _table(params or {}, PRIMITIVES[kind], source, f"{path}.params")
+    count = primitive_triangles(kind, p)
+    if count > MAX_PRIMITIVE_TRIANGLES:
+        _fail(source, f"{path}.params", f"{kind} of {count} triangles, more than the "
+              f"{MAX_PRIMITIVE_TRIANGLES} one primitive may have; lower its resolution")
+    return p, count
+
+
+def _primitive_key(kind, p):
+    return kind, tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                              for k, v in p.items()))
+
+
+def _primitive(kind, params, source, path, built, preview):
+    """(Mesh, triangle count) of a primitive. Identical primitives of one file share one
+    Mesh (``built``); ``preview`` builds at most ``_PREVIEW``'s resolution."""
+    p, count = _primitive_params(kind, params, source, path)
+    if preview:
+        p = {k: min(v, _PREVIEW[k]) if k in _PREVIEW else v for k, v in p.items()}
+    key = _primitive_key(kind, p)
+    if key not in built:
+        try:
+            built[key] = _make_primitive(kind, p)
+        except (ValueError, TypeError) as exc:
+            _fail(source, f"{path}.params", str(exc))
+    return built[key], count
+
+
+def _check_build_memory(objects, source):
+    """Before building anything: the distinct primitives of a file must fit in memory."""
+    counts = {}
+    for i, obj in enumerate(objects):
+        if obj["mesh"] in PRIMITIVES:
+            p, count = _primitive_params(obj["mesh"], obj["params"], source, f"objects[{i}]")
+            counts[_primitive_key(obj["mesh"], p)] = count
+    total = sum(counts.values())
     try:
-        return _make_primitive(kind, p)
-    except (ValueError, TypeError) as exc:
-        _fail(source, f"{path}.params", str(exc))
+        check_memory(total * BUILD_BYTES_PER_TRIANGLE,
+                     f"{source}: building its primitives ({total} triangles)")
+    except InsufficientMemoryError as exc:
+        raise InsufficientMemoryError(str(exc)) from None
 
 
 def _make_primitive(kind, p):
     import trimesh.creation as tc
     if kind == "sphere":
-        tm = tc.uv_sphere(radius=p["radius"], count=[p["segments"], p["rings"]])
+        # ``rings`` bands from pole to pole, ``segments`` sections around the z axis
+        # (trimesh's uv_sphere rounds both up to even numbers and swaps their meaning).
+        theta = np.linspace(0.0, np.pi, num=p["rings"] + 1)
+        profile = np.column_stack((np.sin(theta), -np.cos(theta))) * p["radius"]
+        tm = tc.revolve(profile, sections=p["segments"])
     elif kind == "icosphere":
         tm = tc.icosphere(subdivisions=p["subdivisions"], radius=p["radius"])
     elif kind == "torus":
@@ -384,12 +446,13 @@ def _transform(obj, source, path):
     return t @ rotation_xyz(obj["rotate"]) @ np.diag(obj["scale"] + [1.0])
 
 
-def _build_object(obj, index, base_dir, source):
+def _build_object(obj, index, base_dir, source, built, preview):
+    """(Object, its triangle count)."""
     path = f"objects[{index}]"
     mesh_name = obj["mesh"]
     texture = None
     if mesh_name in PRIMITIVES:
-        mesh = _primitive(mesh_name, obj["params"], source, path)
+        mesh, count = _primitive(mesh_name, obj["params"], source, path, built, preview)
     else:
         if obj["params"]:
             _fail(source, f"{path}.params", f"only primitives take params; {mesh_name!r} is a file")
@@ -402,13 +465,14 @@ def _build_object(obj, index, base_dir, source):
             texture = texture if mesh.uv is not None else None
         except (ValueError, TypeError) as exc:
             _fail(source, f"{path}.mesh", str(exc))
+        count = mesh.triangle_count
     m = obj["material"]
     try:
         if m["texture"] is not None:
             texture = Texture(_resolve(m["texture"], base_dir, source, f"{path}.material.texture"))
         material = Material(m["diffuse"], m["specular"], m["shininess"], m["ambient"], texture)
         return Object(mesh, material, _transform(obj, source, path), obj["shading"],
-                      obj["illumination"], obj["two_sided"], obj["cull"], obj["name"])
+                      obj["illumination"], obj["two_sided"], obj["cull"], obj["name"]), count
     except (ValueError, TypeError) as exc:
         if isinstance(exc, SceneFileError):
             raise
@@ -510,10 +574,17 @@ class SceneFile:
     animation : dict or None
     data : dict
         The validated document, defaults filled in.
+    triangle_counts : list of int
+        Triangles of each object (of a primitive: from its parameters).
+    preview : bool
+        Primitives were built at a preview resolution (``load(..., preview=True)``, for
+        ``info`` and ``validate``): everything is validated and counted, but ``scene``
+        is not the one a render uses (and neither is a camera framed to fit it).
     """
 
-    def __init__(self, data, source, base_dir):
+    def __init__(self, data, source, base_dir, preview=False):
         self.data = data
+        self.preview = preview
         self.source = source
         r = data["render"]
         self.width, self.height = r["width"], r["height"]
@@ -526,7 +597,17 @@ class SceneFile:
             _fail(source, "render.alpha", "needs a .png output (the image with an alpha "
                   f"channel), got render.output = {self.output!r}")
         self.animation = data["animation"]
-        objects = [_build_object(o, i, base_dir, source) for i, o in enumerate(data["objects"])]
+        built = {}
+        if not preview:
+            _check_build_memory(data["objects"], source)
+        objects, self.triangle_counts = [], []
+        for i, o in enumerate(data["objects"]):
+            obj, count = _build_object(o, i, base_dir, source, built, preview)
+            objects.append(obj)
+            self.triangle_counts.append(count)
+        #: Whether some primitive was built below its resolution (``preview``).
+        self.reduced = any(c != o.mesh.triangle_count
+                           for c, o in zip(self.triangle_counts, objects))
         lights = [_build_light(light, i, source) for i, light in enumerate(data["lights"])]
         camera, self._target = _build_camera(data["camera"], objects, self.width, self.height,
                                              source)
@@ -587,9 +668,9 @@ class SceneFile:
         return Scene(self.camera_at(k), s.lights, s.ambient, objects, s.background)
 
 
-def parse(data, source="<scene>", base_dir="."):
+def parse(data, source="<scene>", base_dir=".", preview=False):
     """Validate a decoded document (dict) and build a :class:`SceneFile`."""
-    return SceneFile(_table(data, SPEC, source, ""), source, base_dir)
+    return SceneFile(_table(data, SPEC, source, ""), source, base_dir, preview)
 
 
 def read(path):
@@ -665,12 +746,14 @@ def apply_override(data, assignment, source="<scene>"):
     return data
 
 
-def load(path, overrides=()):
-    """Read, override and validate a scene file -> :class:`SceneFile`."""
+def load(path, overrides=(), preview=False):
+    """Read, override and validate a scene file -> :class:`SceneFile`. ``preview``
+    builds primitives at a low resolution (see ``SceneFile.preview``): what ``info`` and
+    ``validate`` use, so a file of huge primitives is checked without building them."""
     data = read(path)
     for assignment in overrides:
         apply_override(data, assignment, str(path))
-    return parse(data, str(path), Path(path).resolve().parent)
+    return parse(data, str(path), Path(path).resolve().parent, preview)
 
 
 # ----------------------------------------------------------------------------- JSON Schema
@@ -754,7 +837,12 @@ def reference_markdown():
                 walk(field["fields"], f"{name}[]." if field["kind"] == "tables" else f"{name}.")
 
     walk(SPEC, "")
-    lines += ["", "Primitives (`mesh = \"<name>\"`, parameters in `params`):", "",
+    lines += ["", "Primitives (`mesh = \"<name>\"`, parameters in `params`; at most "
+              f"{MAX_PRIMITIVE_TRIANGLES:,} triangles each, counted from the parameters "
+              "before anything is built: a sphere has 2 x segments x (rings - 1), a torus "
+              "2 x major x minor sections, a cylinder 4 x sections, an icosphere 20 x "
+              "4^subdivisions; identical primitives in one file share one mesh; `info` and "
+              "`validate` count them without building them at full resolution):", "",
               "| primitive | parameter | default | meaning |", "| --- | --- | --- | --- |"]
     for prim, fields in PRIMITIVES.items():
         for key, field in fields.items():

@@ -329,3 +329,56 @@ def test_fuzz_text_raises_only_scene_file_errors(text, tmp_path_factory):
         scenefile.load(path)
     except SceneFileError as exc:
         assert str(exc).startswith(str(path))
+
+
+# ----------------------------------------------------------------------------- primitive budget
+
+HUGE = BASE.replace('mesh = "icosphere"', 'mesh = "sphere"\nparams = { segments = 4096, rings = 4096 }')
+
+
+def test_a_primitive_beyond_the_triangle_budget_is_refused_before_it_is_built(tmp_path):
+    # Was: 67M triangles built, 19.9 GB, for info and validate as much as for render.
+    message = error_of(tmp_path, HUGE)
+    assert message.endswith("s.toml: objects[0].params: sphere of 33546240 triangles, more "
+                            "than the 4200000 one primitive may have; lower its resolution")
+    with pytest.raises(SceneFileError, match="sphere of 33546240 triangles"):
+        scenefile.load(tmp_path / "s.toml", preview=True)
+
+
+def test_primitive_counts_come_from_parameters_and_match_the_built_meshes(tmp_path):
+    cases = {"sphere": "{ segments = 7, rings = 5 }", "torus": "{ major_sections = 5, "
+             "minor_sections = 9 }", "cylinder": "{ sections = 11 }",
+             "icosphere": "{ subdivisions = 2 }", "box": "{}", "plane": "{}"}
+    for kind, params in cases.items():
+        sf = load_text(tmp_path, BASE.replace('mesh = "icosphere"',
+                                              f'mesh = "{kind}"\nparams = {params}'))
+        assert sf.triangle_counts == [sf.scene.objects[0].mesh.triangle_count], kind
+    assert sf.triangle_counts == [2]
+
+
+def test_sphere_segments_go_around_the_axis_and_rings_from_pole_to_pole(tmp_path):
+    sf = load_text(tmp_path, BASE.replace('mesh = "icosphere"',
+                                          'mesh = "sphere"\nparams = { segments = 12, rings = 6 }'))
+    v = sf.scene.objects[0].mesh.vertices.astype(np.float64)
+    assert len(np.unique(np.round(v[:, 2], 5))) == 7                 # 6 bands: 7 latitudes
+    ring = v[np.abs(v[:, 2]) < 1e-6]                                 # the equator
+    angles = np.unique(np.round(np.degrees(np.arctan2(ring[:, 1], ring[:, 0])) % 360, 3))
+    np.testing.assert_allclose(angles, np.arange(0, 360, 30), atol=1e-3)
+    assert sf.triangle_counts == [2 * 12 * 5]
+
+
+def test_preview_validates_and_counts_without_building_at_full_resolution(tmp_path):
+    text = BASE.replace('mesh = "icosphere"', 'mesh = "sphere"\nparams = { segments = 1024, '
+                        'rings = 512 }\n[[objects]]\nmesh = "sphere"\nparams = { segments = '
+                        '1024, rings = 512 }\ntranslate = [3, 0, 0]')
+    preview = scenefile.load(write(tmp_path, text), preview=True)
+    assert preview.triangle_counts == [2 * 1024 * 511] * 2 and preview.reduced
+    assert preview.scene.objects[0].mesh.triangle_count == 2 * 64 * 31      # the preview
+    full = scenefile.load(tmp_path / "s.toml")
+    assert full.triangle_counts == preview.triangle_counts and not full.reduced
+    assert full.scene.objects[0].mesh.triangle_count == 2 * 1024 * 511
+    # Identical primitives of one file share one mesh (the transforms differ).
+    assert full.scene.objects[0].mesh is full.scene.objects[1].mesh
+    # A bad value elsewhere is still found in preview mode.
+    with pytest.raises(SceneFileError, match=r"s\.toml: render\.width"):
+        scenefile.load(write(tmp_path, text.replace("width = 64", "width = 0")), preview=True)
