@@ -2,10 +2,15 @@
 
     rasterizer render SCENE... [-o OUT | --out-dir DIR] [--width W --height H]
                       [--set key.path=value ...] [--outputs color,depth,...] [--quiet]
+                      [--allow-outside-paths]
     rasterizer render --default [-o default.png]
     rasterizer info SCENE
     rasterizer validate SCENE...
     rasterizer warmup [--quiet]
+
+A scene file's ``render.output`` is relative to the scene file's folder and may not leave
+it (``--allow-outside-paths`` lifts that; ``-o`` and ``--out-dir`` are the user's own
+choice and always apply).
 
 Exit codes: 0 success, 1 if any scene failed, 2 for usage errors, 130 when interrupted
 (Ctrl-C or SIGTERM). A failing scene does not stop the others. Outputs are written
@@ -48,6 +53,8 @@ def _parser():
                         help="write colour as RGBA with alpha = coverage (render.alpha)")
     render.add_argument("--reference", action="store_true",
                         help="use the slow reference renderer instead of the fast one")
+    render.add_argument("--allow-outside-paths", action="store_true",
+                        help="let a scene file's render.output leave the scene file's folder")
     render.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
     info = sub.add_parser("info", help="print what a scene contains, without rendering")
@@ -188,7 +195,9 @@ def _cmd_render(args, parser):
     loaded = []
     for path in args.scenes:
         try:
-            loaded.append((path, scenefile.load(path, _overrides(args))))
+            outside = args.allow_outside_paths or bool(args.output or args.out_dir)
+            loaded.append((path, scenefile.load(path, _overrides(args),
+                                                allow_outside_paths=outside)))
         except (ValueError, TypeError, OSError) as exc:
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures += 1

@@ -127,8 +127,9 @@ SPEC = {
         "width": F("integer", 800, "image width in pixels", minimum=1, maximum=16384),
         "height": F("integer", 600, "image height in pixels", minimum=1, maximum=16384),
         "background": F("rgb", 0.0, "colour where no surface is visible", maximum=1),
-        "output": F("string", None, "output file (default: the scene file's name with .png); "
-                                    ".png/.jpg colour, .npz all buffers, .gif animation"),
+        "output": F("string", None, "output file, relative to the scene file's folder and "
+                    "inside it (default: the scene file's name with .png); .png/.jpg "
+                    "colour, .npz all buffers, .gif animation"),
         "outputs": F("strings", ["color"], "buffers to write: " + ", ".join(OUTPUTS),
                      choices=list(OUTPUTS)),
         "samples": F("choice", 1, "samples per pixel (multisampling anti-aliasing)",
@@ -553,6 +554,19 @@ def _build_camera(cam, objects, width, height, source):
         _fail(source, "camera", str(exc))
 
 
+def _output_path(raw, base_dir, source, allow_outside):
+    """``render.output`` resolved against the scene file's folder; a path that leaves it
+    (absolute, or ``..`` past it) is refused: a scene file from elsewhere must not write
+    wherever the user can write."""
+    base = os.path.abspath(base_dir)
+    path = os.path.normpath(os.path.join(base, raw))
+    if not allow_outside and os.path.commonpath([base, path]) != base:
+        _fail(source, "render.output", f"{raw!r} is outside the scene file's folder "
+              f"({base}); pass --allow-outside-paths (scenefile.load(..., "
+              "allow_outside_paths=True)) to write there, or use -o/--out-dir")
+    return path
+
+
 class SceneFile:
     """A validated scene file: the Scene, render settings, and animation (if any).
 
@@ -564,7 +578,8 @@ class SceneFile:
         The scene of frame 0.
     width, height : int
     output : str
-        Output path (relative paths are relative to the current directory).
+        Output path: ``render.output`` relative to the scene file's folder, which it may
+        not leave (no absolute path, no ``..`` out of it) unless ``allow_outside_paths``.
     outputs : list of str
         Buffers to write (``render_outputs`` are those to render).
     samples : int
@@ -582,7 +597,7 @@ class SceneFile:
         is not the one a render uses (and neither is a camera framed to fit it).
     """
 
-    def __init__(self, data, source, base_dir, preview=False):
+    def __init__(self, data, source, base_dir, preview=False, allow_outside_paths=False):
         self.data = data
         self.preview = preview
         self.source = source
@@ -592,7 +607,8 @@ class SceneFile:
         self.samples = r["samples"]
         self.alpha = r["alpha"]
         stem = Path(source).stem if source and source != "<scene>" else "scene"
-        self.output = r["output"] or f"{stem}.png"
+        self.output = _output_path(r["output"] or f"{stem}.png", base_dir, source,
+                                   allow_outside_paths)
         if self.alpha and not self.output.lower().endswith(".png"):
             _fail(source, "render.alpha", "needs a .png output (the image with an alpha "
                   f"channel), got render.output = {self.output!r}")
@@ -668,9 +684,11 @@ class SceneFile:
         return Scene(self.camera_at(k), s.lights, s.ambient, objects, s.background)
 
 
-def parse(data, source="<scene>", base_dir=".", preview=False):
-    """Validate a decoded document (dict) and build a :class:`SceneFile`."""
-    return SceneFile(_table(data, SPEC, source, ""), source, base_dir, preview)
+def parse(data, source="<scene>", base_dir=".", preview=False, allow_outside_paths=False):
+    """Validate a decoded document (dict) and build a :class:`SceneFile` (outputs resolve
+    against ``base_dir``)."""
+    return SceneFile(_table(data, SPEC, source, ""), source, base_dir, preview,
+                     allow_outside_paths)
 
 
 def read(path):
@@ -746,14 +764,15 @@ def apply_override(data, assignment, source="<scene>"):
     return data
 
 
-def load(path, overrides=(), preview=False):
+def load(path, overrides=(), preview=False, allow_outside_paths=False):
     """Read, override and validate a scene file -> :class:`SceneFile`. ``preview``
     builds primitives at a low resolution (see ``SceneFile.preview``): what ``info`` and
-    ``validate`` use, so a file of huge primitives is checked without building them."""
+    ``validate`` use, so a file of huge primitives is checked without building them.
+    ``allow_outside_paths`` lets ``render.output`` leave the scene file's folder."""
     data = read(path)
     for assignment in overrides:
         apply_override(data, assignment, str(path))
-    return parse(data, str(path), Path(path).resolve().parent, preview)
+    return parse(data, str(path), Path(path).resolve().parent, preview, allow_outside_paths)
 
 
 # ----------------------------------------------------------------------------- JSON Schema

@@ -68,6 +68,25 @@ def test_a_failing_scene_does_not_stop_the_others(scenes, capsys):
                                   rz.render(sf.scene, 48, 32).color)
 
 
+def test_scene_file_outputs_stay_in_the_scene_files_folder(scenes, capsys, monkeypatch):
+    (scenes / "sub").mkdir()
+    escaping = scenes / "sub" / "esc.toml"
+    escaping.write_text(GOOD.replace("height = 32", 'height = 32\noutput = "../esc.png"'))
+    monkeypatch.chdir(scenes)
+    assert main(["render", str(escaping), "--quiet"]) == 1
+    assert "esc.toml: render.output: '../esc.png' is outside the scene file's folder" \
+        in capsys.readouterr().err
+    assert not (scenes / "esc.png").exists()
+    assert main(["render", str(escaping), "--quiet", "--allow-outside-paths"]) == 0
+    assert (scenes / "esc.png").exists()
+    assert main(["render", str(escaping), "--quiet", "--out-dir", str(scenes / "o")]) == 0
+    assert (scenes / "o" / "esc.png").exists()                  # --out-dir: the name only
+    plain = scenes / "sub" / "plain.toml"                       # default: beside the file
+    plain.write_text(GOOD)
+    assert main(["render", str(plain), "--quiet"]) == 0
+    assert (scenes / "sub" / "plain.png").exists() and not (scenes / "plain.png").exists()
+
+
 def test_exit_codes(scenes):
     assert cli("render", scenes / "good.toml", "-o", scenes / "g.png").returncode == 0
     assert cli("render", scenes / "bad.toml", "-o", scenes / "b.png").returncode == 1

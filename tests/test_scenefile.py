@@ -1,6 +1,7 @@
 """Scene files: parsing, every error kind, overrides, path resolution, schema and docs."""
 
 import json
+import os
 import textwrap
 from pathlib import Path
 
@@ -52,7 +53,7 @@ def error_of(tmp_path, text, name="s.toml", overrides=()):
 
 def test_minimal_scene_builds_with_defaults(tmp_path):
     sf = load_text(tmp_path, BASE)
-    assert (sf.width, sf.height, sf.outputs, sf.output) == (64, 48, ["color"], "s.png")
+    assert (sf.width, sf.height, sf.outputs, sf.output) == (64, 48, ["color"], str(tmp_path / "s.png"))
     obj = sf.scene.objects[0]
     assert obj.shading == "phong" and obj.cull == "none" and not obj.two_sided
     np.testing.assert_allclose(obj.material.diffuse, [0.8] * 3)
@@ -228,7 +229,7 @@ def test_overrides_set_any_key_including_array_elements(tmp_path):
     sf = load_text(tmp_path, BASE, overrides=[
         "render.width=100", "objects[0].shading=flat", "objects[0].material.diffuse=[1, 0, 0]",
         "lights[0].intensity=0.5", 'render.output="x/y.png"', "camera.fov_y=30.5"])
-    assert sf.width == 100 and sf.output == "x/y.png"
+    assert sf.width == 100 and sf.output == str(tmp_path / "x" / "y.png")
     assert sf.scene.objects[0].shading == "flat"
     np.testing.assert_allclose(sf.scene.objects[0].material.diffuse, [1, 0, 0])
     np.testing.assert_allclose(sf.scene.lights[0].intensity, [0.5] * 3)
@@ -382,3 +383,26 @@ def test_preview_validates_and_counts_without_building_at_full_resolution(tmp_pa
     # A bad value elsewhere is still found in preview mode.
     with pytest.raises(SceneFileError, match=r"s\.toml: render\.width"):
         scenefile.load(write(tmp_path, text.replace("width = 64", "width = 0")), preview=True)
+
+
+# ----------------------------------------------------------------------------- output paths
+
+@pytest.mark.parametrize("output", ["../../x.png", "/tmp/x.png", "a/../../x.png"])
+def test_an_output_outside_the_scene_files_folder_is_refused(tmp_path, output):
+    # Was written wherever the user could write (an untrusted scene file's choice).
+    (tmp_path / "scenes").mkdir()
+    text = BASE.replace("height = 48", f'height = 48\noutput = "{output}"')
+    path = write(tmp_path / "scenes", text)
+    with pytest.raises(SceneFileError, match=r"s\.toml: render\.output: '.*x\.png' is outside "
+                       r"the scene file's folder .*; pass --allow-outside-paths"):
+        scenefile.load(path)
+    allowed = scenefile.load(path, allow_outside_paths=True)
+    assert allowed.output == os.path.normpath(os.path.join(tmp_path / "scenes", output))
+
+
+def test_outputs_resolve_beside_the_scene_file_not_the_working_directory(tmp_path, monkeypatch):
+    (tmp_path / "scenes").mkdir()
+    monkeypatch.chdir(tmp_path)
+    text = BASE.replace("height = 48", 'height = 48\noutput = "renders/a/../out.png"')
+    sf = scenefile.load(write(tmp_path / "scenes", text))
+    assert sf.output == str(tmp_path / "scenes" / "renders" / "out.png")
