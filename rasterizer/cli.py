@@ -115,8 +115,9 @@ def _collisions(jobs):
     return errors
 
 
-def _render_scene_file(sf, output, use_reference, progress):
-    """Render every frame of a SceneFile and write it; returns the number of frames."""
+def _render_scene_file(sf, output, use_reference, progress, written):
+    """Render every frame of a SceneFile and write it; ``written(n)`` counts frames as
+    their files land (so a scene that fails half-way still reports what it wrote)."""
     import rasterizer
     from rasterizer import reference
     from rasterizer.pack import refresh_packed
@@ -128,7 +129,8 @@ def _render_scene_file(sf, output, use_reference, progress):
         write_frame(render(sf.scene, sf.width, sf.height, outputs=wanted, samples=samples),
                     output, outputs, sf.alpha)
         progress.update(1)
-        return 1
+        written(1)
+        return
     gif = output.lower().endswith(".gif")
     if gif and set(outputs) - {"color"}:
         raise ValueError(f"render.outputs: a .gif holds colour only, got {outputs}")
@@ -150,10 +152,11 @@ def _render_scene_file(sf, output, use_reference, progress):
 
     if gif:         # streamed: one frame in memory at a time, the file renamed at the end
         write_gif(frames(), output, sf.animation["fps"])
+        written(sf.frame_count)
     else:
         for k, frame in enumerate(frames()):
             write_frame(frame, _numbered(output, k), outputs, sf.alpha)
-    return sf.frame_count
+            written(1)
 
 
 def _cmd_render(args, parser):
@@ -214,14 +217,20 @@ def _cmd_render(args, parser):
         return 2
     total = sum(sf.frame_count for _, sf in loaded)
     from tqdm import tqdm
+    count = [0]
+
+    def written(n):
+        count[0] += n
+
     with tqdm(total=total, unit="frame", file=sys.stderr,
               disable=quiet or not sys.stderr.isatty()) as progress:
         for path, sf, output in jobs:
             try:
-                n_frames += _render_scene_file(sf, output, args.reference, progress)
+                _render_scene_file(sf, output, args.reference, progress, written)
             except (ValueError, TypeError, OSError) as exc:
                 print(f"rasterizer: error: {path}: {exc}", file=sys.stderr)
                 failures += 1
+    n_frames = count[0]
     if not quiet:
         print(f"{len(args.scenes)} scenes, {n_frames} frames, "
               f"{time.perf_counter() - start:.2f} s, {failures} failed")

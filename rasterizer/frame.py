@@ -94,10 +94,9 @@ class Frame:
             with warnings.catch_warnings():     # imageio warns before it fails
                 warnings.simplefilter("ignore")
                 data = iio.imwrite("<bytes>", image, extension=ext)
-        except Exception as exc:  # imageio raises KeyError, ValueError, ... for unknown formats
-            raise ValueError(f"{path}: cannot write an image with extension {ext!r} "
-                             f"({type(exc).__name__}: {exc}); use .png, .jpg, .bmp, .tif, "
-                             ".webp") from None
+        except Exception:  # imageio raises KeyError, ValueError, ... for unknown formats
+            raise ValueError(f"{path}: cannot write an image with extension {ext!r}; use "
+                             ".png, .jpg, .bmp, .tif, .webp") from None
         atomic_write(path, data)
 
     def _repr_png_(self):

@@ -22,6 +22,7 @@ File naming for ``write_frame(frame, "out/name.png", outputs)``:
 """
 
 import contextlib
+import errno
 import os
 import signal
 import stat
@@ -86,16 +87,20 @@ def atomic_file(path):
     FIFO or socket, and a file with several hard links (every name sees the new content;
     this one case cannot be atomic).
     """
-    path = os.path.realpath(os.fspath(path)) if os.path.islink(path) else os.fspath(path)
-    if os.path.isdir(path):
-        raise IsADirectoryError(f"{path}: is a directory, not a file name")
+    path = os.fspath(path)
+    if path.endswith(("/", os.sep)) or os.path.isdir(path):
+        raise IsADirectoryError(errno.EISDIR, f"{path}: names a folder, not a file")
+    path = os.path.realpath(path) if os.path.islink(path) else path
     try:
         st = os.stat(path)
     except (FileNotFoundError, NotADirectoryError):     # new (or its folder cannot exist)
         st = None
     if st is not None and (not stat.S_ISREG(st.st_mode) or st.st_nlink > 1):
-        with open(path, "wb") as fh:
-            yield fh
+        try:
+            with open(path, "wb") as fh:
+                yield fh
+        except OSError as exc:
+            raise _named(exc, path) from None
         return
     folder = os.path.dirname(os.path.abspath(path))
     try:
@@ -115,12 +120,22 @@ def atomic_file(path):
             yield fh
             os.fchmod(fh.fileno(), mode)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if tmp is not None:
             with _signals_deferred():
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno is not None and path not in str(exc):
+            raise _named(exc, path) from None       # a full disk: name the target
         raise
+
+
+def _named(exc, path):
+    """The same OSError, its message naming the file the user asked for (not a
+    temporary name, or none: a full disk's ENOSPC names nothing)."""
+    if path in str(exc):
+        return exc
+    return type(exc)(exc.errno, f"{path}: cannot write: {exc.strerror}")
 
 
 def atomic_write(path, data):

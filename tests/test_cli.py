@@ -87,6 +87,18 @@ def test_scene_file_outputs_stay_in_the_scene_files_folder(scenes, capsys, monke
     assert (scenes / "sub" / "plain.png").exists() and not (scenes / "plain.png").exists()
 
 
+def test_the_summary_counts_the_frames_written_before_a_failure(scenes, capsys):
+    anim = scenes / "anim.toml"
+    anim.write_text(GOOD + "[animation]\nframes = 4\norbit_degrees = 90\n")
+    (scenes / "o" / "anim_0002.png").mkdir(parents=True)     # frame 2 cannot be written
+    assert main(["render", str(anim), "--out-dir", str(scenes / "o")]) == 1
+    captured = capsys.readouterr()
+    assert "anim_0002.png: names a folder, not a file" in captured.err
+    assert "1 scenes, 2 frames," in captured.out and "1 failed" in captured.out
+    assert sorted(p.name for p in (scenes / "o").iterdir()) == \
+        ["anim_0000.png", "anim_0001.png", "anim_0002.png"]
+
+
 def test_exit_codes(scenes):
     assert cli("render", scenes / "good.toml", "-o", scenes / "g.png").returncode == 0
     assert cli("render", scenes / "bad.toml", "-o", scenes / "b.png").returncode == 1

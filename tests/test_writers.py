@@ -1,5 +1,6 @@
 """Output files: naming, encodings of each buffer, atomic replacement."""
 
+import errno
 import os
 import stat
 import threading
@@ -158,12 +159,34 @@ def test_new_files_get_the_umask_mode_and_existing_ones_keep_theirs(tmp_path, fr
 
 
 def test_bad_targets_are_named(tmp_path, frame):
-    with pytest.raises(ValueError, match=r"x\.xyz: cannot write an image with extension '\.xyz'"):
+    with pytest.raises(ValueError) as info:
         frame.save(tmp_path / "x.xyz")
+    assert str(info.value) == (f"{tmp_path / 'x.xyz'}: cannot write an image with extension "
+                               "'.xyz'; use .png, .jpg, .bmp, .tif, .webp")   # no "KeyError: None"
     (tmp_path / "dir").mkdir()
-    with pytest.raises(IsADirectoryError, match="dir: is a directory"):
+    with pytest.raises(IsADirectoryError, match="dir: names a folder, not a file"):
         frame.save(tmp_path / "dir")
+    # A folder-like name that does not exist yet: the target is named, not a temporary file.
+    with pytest.raises(IsADirectoryError) as info:
+        frame.save(f"{tmp_path}/some/dir/")
+    assert str(info.value) == f"[Errno 21] {tmp_path}/some/dir/: names a folder, not a file"
+    assert not (tmp_path / "some").exists()
     blocker = tmp_path / "file.png"
     blocker.write_bytes(b"")
     with pytest.raises(OSError, match=r"file\.png/f\.png: cannot create its folder"):
         frame.save(blocker / "f.png")               # its "folder" is a regular file
+
+
+def test_a_full_disk_names_the_file(tmp_path, frame):
+    """/dev/full answers every write with ENOSPC, as a full disk does; it is a device, so
+    it is written in place (and stays a device)."""
+    with pytest.raises(OSError) as info:
+        frame.save("/dev/full")
+    assert info.value.errno == errno.ENOSPC
+    assert str(info.value) == "[Errno 28] /dev/full: cannot write: No space left on device"
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    # Through a symlink in a real folder: the link's target is named, nothing is left over.
+    (tmp_path / "link.png").symlink_to("/dev/full")
+    with pytest.raises(OSError, match=r"/dev/full: cannot write: No space left"):
+        write_frame(frame, tmp_path / "link.png", ("color", "depth"))
+    assert [p.name for p in tmp_path.iterdir()] == ["link.png"]
