@@ -139,12 +139,14 @@ def _render_scene_file(sf, output, use_reference, progress, written):
     workspace = Workspace()
 
     def frames():
+        nonlocal packed
         for k in range(sf.frame_count):
             scene = sf.scene_at(k)
             if use_reference:
                 frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples)
             else:
-                refresh_packed(packed, scene)       # same meshes: only the matrices move
+                if not refresh_packed(packed, scene):   # same meshes: only matrices move
+                    packed = pack_scene(scene)
                 frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
                                       workspace=workspace, samples=samples)
             yield frame

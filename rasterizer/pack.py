@@ -41,7 +41,10 @@ class PackedScene:
     lights : (L, LIGHT_WIDTH) float64       rows of shading.lights.pack_lights
     light_objects : list                    the lights themselves (their shadow settings)
     ambient, background : (3,) float64
-    mesh_ids : tuple of int                 id() of each object's Mesh (see refresh_packed)
+    sources : tuple                         what was packed, held (not by id(), which
+                                            Python reuses): per object the Mesh, its
+                                            arrays, the texture and its image
+                                            (see refresh_packed)
     """
 
     def __init__(self, **arrays):
@@ -189,21 +192,36 @@ def pack_scene(scene):
         texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
         lights=pack_lights(scene.lights), light_objects=list(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
-        mesh_ids=tuple(id(o.mesh) for o in objs),
+        sources=_sources(objs),
     )
+
+
+def _sources(objects):
+    """Everything of the objects that packing copies and refresh_packed does not: the
+    meshes and their arrays, the textures and their images (compared by identity)."""
+    out = []
+    for obj in objects:
+        m, tex = obj.mesh, obj.material.texture
+        out.append((m, m.vertices, m.faces, m.normals, m.uv, m.vertex_colors, m.face_colors,
+                    tex, None if tex is None else tex.image))
+    return tuple(out)
 
 
 def refresh_packed(packed, scene):
     """Bring a PackedScene up to date with ``scene`` without repacking its meshes.
 
     Copies what is cheap and may have changed (transforms, materials, modes, lights,
-    ambient, background). Returns False, changing nothing, when the objects or their
-    meshes are not the ones packed (then call :func:`pack_scene` again). Mesh arrays are
-    assumed not to have been modified in place.
+    ambient, background). Returns False, changing nothing, when anything packing copied
+    is not what was packed: another object list, Mesh, mesh array (a new ``m.faces``
+    array counts) or texture (then call :func:`pack_scene` again). Arrays modified in
+    place are not detected (assign a new array instead).
     """
-    meshes = tuple(id(o.mesh) for o in scene.objects)
-    if meshes != packed.mesh_ids:
+    old, new = packed.sources, _sources(scene.objects)
+    if len(old) != len(new) or any(a is not b for was, now in zip(old, new)
+                                   for a, b in zip(was, now)):
         return False
+    for o, obj in enumerate(scene.objects):     # checked before anything changes
+        check_world_bounds(obj, f"scene.objects[{o}]")
     for o, obj in enumerate(scene.objects):
         packed.models[o] = obj.transform
         packed.normal_matrices[o] = obj.normal_matrix
@@ -212,8 +230,6 @@ def refresh_packed(packed, scene):
         packed.modes[o, MODE_ILLUMINATION] = ILLUMINATION_MODELS[obj.illumination]
         packed.modes[o, MODE_TWO_SIDED] = obj.two_sided
         packed.modes[o, MODE_CULL] = CULL_MODES[obj.cull]
-        if obj.material.texture is not None and packed.tex_width[o] == 0:
-            return False                    # a texture was added: its texels are not packed
     packed.lights = pack_lights(scene.lights)
     packed.light_objects = list(scene.lights)
     packed.ambient = scene.ambient.copy()

@@ -62,7 +62,8 @@ class Renderer:
             if self._auto_lights:
                 refreshed = Scene(camera, default_lights(camera), scene.ambient, scene.objects,
                                   scene.background)
-                refresh_packed(self._packed, refreshed)
+                if not refresh_packed(self._packed, refreshed):
+                    self._packed = pack_scene(refreshed)
             return render_packed(self._packed, camera, self.width, self.height, self.outputs,
                                  workspace=self._workspace, samples=self.samples)
 

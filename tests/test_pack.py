@@ -1,0 +1,75 @@
+"""Packing scenes into arrays, and refreshing a packed scene in place (rasterizer.pack)."""
+
+import gc
+
+import numpy as np
+
+import rasterizer as rz
+from rasterizer.pack import pack_scene, refresh_packed
+from rasterizer.pipeline import render_packed
+
+QUAD_V = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)]
+QUAD_F = [[0, 1, 2], [0, 2, 3]]
+QUAD_UV = [(0, 0), (1, 0), (1, 1), (0, 1)]
+
+
+def quad(texture=None):
+    mesh = rz.Mesh(QUAD_V, QUAD_F, uv=QUAD_UV)
+    return rz.Object(mesh, rz.Material(0.8, texture=texture), shading="unlit")
+
+
+def scene(*objects):
+    return rz.Scene(rz.Camera.look_at((0, 0, 3)), [], 1.0, list(objects))
+
+
+def test_a_new_mesh_is_never_taken_for_the_packed_one():
+    """refresh_packed compared id()s: once the packed mesh was freed, a new Mesh at the
+    same address passed for it. The packed scene now holds what it packed."""
+    packed = pack_scene(scene(quad()))
+    gc.collect()
+    for _ in range(50):             # CPython hands a freed block straight back out
+        other = rz.Object(rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]]))
+        assert not refresh_packed(packed, scene(other))
+
+
+def test_new_arrays_and_swapped_textures_need_a_repack():
+    obj = quad(rz.Texture(np.zeros((2, 2, 3), np.uint8)))
+    packed = pack_scene(scene(obj))
+    assert refresh_packed(packed, scene(obj))
+    obj.mesh.faces = obj.mesh.faces[::-1].copy()                # a new array, same Mesh
+    assert not refresh_packed(packed, scene(obj))
+    packed = pack_scene(scene(obj))
+    obj.material.texture = rz.Texture(np.full((2, 2, 3), 255, np.uint8))   # swapped
+    assert not refresh_packed(packed, scene(obj))
+
+
+def test_a_refused_refresh_changes_nothing():
+    a, b = quad(), quad()
+    packed = pack_scene(scene(a, b))
+    before = {k: v.copy() for k, v in vars(packed).items() if isinstance(v, np.ndarray)}
+    moved = rz.Object(a.mesh, a.material, np.diag([2.0, 2, 2, 1]))
+    textured = rz.Object(b.mesh, rz.Material(texture=rz.Texture(np.zeros((2, 2, 3), np.uint8))))
+    assert not refresh_packed(packed, scene(moved, textured))   # object 1 gained a texture
+    for key, value in before.items():
+        np.testing.assert_array_equal(getattr(packed, key), value, err_msg=key)
+
+
+def test_an_accepted_refresh_renders_like_a_fresh_pack():
+    obj = quad()
+    packed = pack_scene(scene(obj))
+    moved = scene(rz.Object(obj.mesh, rz.Material((0.2, 0.9, 0.4)), np.diag([0.5, 0.5, 1, 1]),
+                            shading="unlit"))
+    assert refresh_packed(packed, moved)
+    cam = moved.camera
+    np.testing.assert_array_equal(render_packed(packed, cam, 32, 32).color,
+                                  render_packed(pack_scene(moved), cam, 32, 32).color)
+
+
+def test_a_renderer_shows_a_swapped_texture():
+    black, white = (rz.Texture(np.full((2, 2, 3), v, np.uint8)) for v in (0, 255))
+    obj = quad(black)
+    s = scene(obj)
+    renderer = rz.Renderer(16, 16, outputs=())
+    assert renderer.render(s).color[8, 8].tolist() == [0, 0, 0]
+    obj.material.texture = white
+    assert renderer.render(s).color[8, 8].tolist() == [204, 204, 204]      # 0.8 * 255
