@@ -15,6 +15,7 @@ import difflib
 import json
 import math
 import os
+import re
 import tomllib
 from pathlib import Path
 
@@ -777,13 +778,31 @@ def load(path, overrides=(), preview=False, allow_outside_paths=False):
 
 # ----------------------------------------------------------------------------- JSON Schema
 
-def _schema_of(field):
+def _bounded(field):
+    """JSON Schema bounds of a number field (as ``_number`` enforces them)."""
+    s = {"type": "number"}
+    if field.get("minimum") is not None:
+        s["exclusiveMinimum" if field.get("exclusive") else "minimum"] = field["minimum"]
+    if field.get("maximum") is not None:
+        s["maximum"] = field["maximum"]
+    return s
+
+
+def _names_pattern(choices):
+    """A comma-separated string of the choices (how ``strings`` fields may be written,
+    as on the command line): names separated by commas, blanks and empty items ignored."""
+    names = "(?:" + "|".join(map(re.escape, choices)) + ")"
+    return rf"^[\s,]*(?:{names}(?:\s*,[\s,]*{names})*)?[\s,]*$"
+
+
+def _schema_of(field, defs, name):
+    """The JSON Schema of field ``name`` (array-of-table schemas go to ``defs``, once): exactly the forms ``_value`` accepts (JSON Schema
+    cannot tell 4.0 from 4, which the loader refuses where it wants an integer)."""
     kind = field["kind"]
-    number = {"type": "number"}
     if kind == "integer":
-        s = {"type": "integer"}
+        s = {**_bounded(field), "type": "integer"}
     elif kind == "number":
-        s = dict(number)
+        s = _bounded(field)
     elif kind == "boolean":
         s = {"type": "boolean"}
     elif kind == "string":
@@ -791,41 +810,42 @@ def _schema_of(field):
     elif kind == "choice":
         s = {"enum": field["choices"]}
     elif kind == "strings":
-        s = {"type": "array", "items": {"enum": field["choices"]}}
+        s = {"oneOf": [{"type": "array", "items": {"enum": field["choices"]}},
+                       {"type": "string", "pattern": _names_pattern(field["choices"])}]}
     elif kind == "rgb":
-        s = {"oneOf": [{"type": "number", "minimum": 0},
-                       {"type": "array", "items": {"type": "number", "minimum": 0},
-                        "minItems": 3, "maxItems": 3}]}
+        channel = _bounded({"minimum": 0, "maximum": field.get("maximum")})
+        s = {"oneOf": [channel, {"type": "array", "items": channel, "minItems": 3,
+                                 "maxItems": 3}]}
     elif kind in ("vec3", "scale"):
+        number = _bounded(field)
         vec = {"type": "array", "items": number, "minItems": 3, "maxItems": 3}
         s = {"oneOf": [number, vec]} if kind == "scale" else vec
     elif kind == "matrix4":
-        row = {"type": "array", "items": number, "minItems": 4, "maxItems": 4}
+        row = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
         s = {"type": "array", "items": row, "minItems": 4, "maxItems": 4}
     elif kind == "table":
-        s = _schema_table(field["fields"]) if field["fields"] else {"type": "object"}
-    else:
-        s = {"type": "array", "items": _schema_table(field["fields"])}
-    for key in ("minimum", "maximum"):
-        if kind in ("integer", "number") and field.get(key) is not None:
-            name = "exclusiveMinimum" if key == "minimum" and field.get("exclusive") else key
-            s[name] = field[key]
+        s = _schema_table(field["fields"], defs) if field["fields"] else {"type": "object"}
+    else:                                       # tables: an array, or a single table
+        defs[name] = _schema_table(field["fields"], defs)
+        table = {"$ref": f"#/$defs/{name}"}
+        s = {"oneOf": [{"type": "array", "items": table}, table]}
     s["description"] = field["doc"]
     if field["default"] is not REQUIRED and field["default"] is not None:
         s["default"] = field["default"]
     return s
 
 
-def _schema_table(fields):
+def _schema_table(fields, defs):
     return {"type": "object", "additionalProperties": False,
-            "properties": {k: _schema_of(f) for k, f in fields.items()},
+            "properties": {k: _schema_of(f, defs, k) for k, f in fields.items()},
             "required": [k for k, f in fields.items() if f["default"] is REQUIRED]}
 
 
 def schema():
     """The JSON Schema (draft 2020-12) of scene files, as a dict."""
-    s = _schema_table(SPEC)
-    s.update({"$schema": "https://json-schema.org/draft/2020-12/schema",
+    defs = {}
+    s = _schema_table(SPEC, defs)
+    s.update({"$schema": "https://json-schema.org/draft/2020-12/schema", "$defs": defs,
                 "title": "rasterizer scene file, version 1"})
     return s
 

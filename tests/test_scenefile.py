@@ -1,5 +1,6 @@
 """Scene files: parsing, every error kind, overrides, path resolution, schema and docs."""
 
+import copy
 import json
 import os
 import textwrap
@@ -273,12 +274,34 @@ def test_committed_schema_and_reference_are_current():
     assert scenefile.reference_markdown() in (ROOT / "docs" / "scene-files.md").read_text()
 
 
-def test_schema_accepts_every_example_scene():
-    schema = scenefile.schema()
-    import tomllib
-    for path in SCENES:
-        data = tomllib.loads(path.read_text())
-        assert set(data) <= set(schema["properties"]), path.name
+def _schema_validator():
+    import jsonschema
+    return jsonschema.Draft202012Validator(scenefile.schema())
+
+
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+def test_schema_validates_every_example_scene(path):
+    errors = [e.message for e in _schema_validator().iter_errors(scenefile.read(path))]
+    assert errors == []
+
+
+def test_schema_takes_the_forms_the_loader_takes_and_its_bounds():
+    v = _schema_validator()
+    base = {"version": 1, "camera": {"eye": [0, 1, 4]}, "objects": [{"mesh": "box"}]}
+    good = [{"render": {"outputs": "color, depth,normal"}},       # a comma-separated string
+            {"lights": {"type": "point", "position": [1, 2, 3]}},  # one table, not an array
+            {"objects": {"mesh": "box"}}, {"render": {"background": 1}}]
+    bad = [{"render": {"background": 1.5}},                        # loader: <= 1
+           {"render": {"outputs": "color,depht"}}, {"render": {"outputs": "colordepth"}},
+           {"objects": [{"mesh": "box", "params": {}, "scale": 0}]},
+           {"render": {"width": 0}}, {"lights": [{"type": "sun"}]}]
+    for extra in good:
+        assert v.is_valid({**base, **extra}), extra
+        scenefile.parse({**base, **extra}, preview=True)
+    for extra in bad:
+        assert not v.is_valid({**base, **extra}), extra
+        with pytest.raises(SceneFileError):
+            scenefile.parse({**base, **extra}, preview=True)
 
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
@@ -318,6 +341,41 @@ def test_fuzz_documents_raise_only_scene_file_errors(doc, version, tmp_path_fact
         scenefile.parse(doc, "fuzz.toml", tmp_path_factory.getbasetemp())
     except SceneFileError as exc:
         assert str(exc).startswith("fuzz.toml: ")
+
+
+_PATHS = [("render", "width"), ("render", "background"), ("render", "outputs"),
+          ("render", "samples"), ("render", "alpha"), ("camera", "eye"), ("camera", "fov_y"),
+          ("camera", "frame"), ("ambient",), ("lights",), ("lights", 0), ("lights", 0, "intensity"),
+          ("lights", 0, "type"), ("objects",), ("objects", 0, "material", "diffuse"),
+          ("objects", 0, "scale"), ("objects", 0, "translate"), ("objects", 0, "shading"),
+          ("objects", 0, "material", "shininess"), ("version",)]
+_VALUES = (st.integers(-3, 70) | st.floats(-2, 100, allow_nan=False) | st.booleans()
+           | st.sampled_from(["color", "color, depth", "depht", "all", "phong", "point", "",
+                              "flat"])
+           | st.lists(st.floats(-1, 3, allow_nan=False) | st.integers(0, 2), max_size=4)
+           | st.sampled_from([{"type": "point", "position": [1, 2, 3]}, {"mesh": "box"},
+                              {"type": "directional", "direction": [0, -1, 0]}, {}]))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(path=st.sampled_from(_PATHS), value=_VALUES)
+def test_fuzz_what_the_loader_accepts_the_schema_accepts(path, value):
+    """One field of a valid document replaced by a random value: whatever the loader
+    accepts, the real JSON Schema validator accepts (the loader also checks what a schema
+    cannot: per light kind keys, files, camera geometry)."""
+    doc = {"version": 1, "render": {"width": 32, "height": 24}, "camera": {"eye": [0, 1, 4]},
+           "lights": [{"type": "point", "position": [3, 4, 5]}],
+           "objects": [{"mesh": "icosphere", "material": {}}]}
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    try:
+        scenefile.parse(copy.deepcopy(doc), "fuzz.toml", preview=True)
+    except SceneFileError:
+        return
+    errors = [e.message for e in _schema_validator().iter_errors(doc)]
+    assert errors == [], (path, value)
 
 
 @settings(max_examples=200, deadline=None)
