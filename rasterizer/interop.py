@@ -27,7 +27,7 @@ from rasterizer.scene import Mesh, Object
 from shading.materials import MAX_SHININESS, Material
 from shading.textures import Texture
 
-__all__ = ["load_trimesh", "object_from_trimesh", "objects_from_trimesh_scene",
+__all__ = ["load_trimesh", "from_trimesh", "material_fields", "object_from_trimesh", "objects_from_trimesh_scene",
            "camera_from_trimesh_scene", "material_from_trimesh"]
 
 
@@ -85,9 +85,17 @@ def _is_placeholder(image):
 
 def material_from_trimesh(visual, name="mesh"):
     """(Material, two_sided or None) for a trimesh visual."""
+    fields, two_sided = material_fields(visual, name)
+    return Material(**fields), two_sided
+
+
+def material_fields(visual, name="mesh"):
+    """What a trimesh visual's material says, as Material keywords (only those the file
+    gives: a scene file's own material keys override them one by one), and its
+    doubleSided (None when the file does not say)."""
     import trimesh
     if not isinstance(visual, trimesh.visual.TextureVisuals):
-        return Material(), None
+        return {}, None
     mat = visual.material
     has_uv = visual.uv is not None and len(visual.uv) > 0
     if isinstance(mat, trimesh.visual.material.PBRMaterial):
@@ -128,22 +136,27 @@ def material_from_trimesh(visual, name="mesh"):
                           "rendering it untextured", stacklevel=3)
         else:
             result["texture"] = Texture(np.asarray(image.convert("RGB")))
-    return Material(**result), two_sided
+    return result, two_sided
+
+
+def from_trimesh(tm, name="mesh"):
+    """The one conversion of a ``trimesh.Trimesh`` (``Object(tm)``, :func:`object_from_trimesh`
+    and scene files all use it): (Mesh, material keywords, two_sided or None). A texture
+    is kept only where the mesh has UVs."""
+    mesh = Mesh.from_trimesh(tm)
+    fields, two_sided = material_fields(tm.visual, name)
+    if mesh.uv is None:
+        fields.pop("texture", None)
+    return mesh, fields, two_sided
 
 
 def object_from_trimesh(tm, transform=None, name=None, **options):
-    """An Object from a ``trimesh.Trimesh``, its material and texture converted.
+    """An Object from a ``trimesh.Trimesh``, its material and texture converted
+    (``Object(tm, ...)`` does the same).
 
     ``options`` are Object keywords (shading, illumination, two_sided, cull, material).
     """
-    material, two_sided = material_from_trimesh(tm.visual, name or "mesh")
-    mesh = Mesh.from_trimesh(tm)
-    if material.texture is not None and mesh.uv is None:
-        material.texture = None
-    options.setdefault("material", material)
-    if two_sided is not None:
-        options.setdefault("two_sided", two_sided)
-    return Object(mesh, transform=transform, name=name, **options)
+    return Object(tm, transform=transform, name=name, **options)
 
 
 def objects_from_trimesh_scene(tscene, **options):

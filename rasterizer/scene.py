@@ -172,8 +172,9 @@ class Object:
         ``shading._validate.MAX_COORDINATE``); identity by default.
     shading : {"flat", "gouraud", "phong", "unlit"}
     illumination : {"phong", "blinn-phong"}
-    two_sided : bool
-        Flip normals toward the viewer where ``n.v < 0`` before lighting.
+    two_sided : bool, optional
+        Flip normals toward the viewer where ``n.v < 0`` before lighting. Default: a
+        trimesh's own ``doubleSided`` (glTF) where it has one, else False.
     cull : {"none", "back"}
         ``"back"`` skips triangles that are clockwise on screen (seen from behind).
     name : str, optional
@@ -183,19 +184,20 @@ class Object:
                  "cull", "name")
 
     def __init__(self, mesh, material=None, transform=None, shading="phong",
-                 illumination="phong", two_sided=False, cull="none", name=None):
+                 illumination="phong", two_sided=None, cull="none", name=None):
         if not isinstance(mesh, Mesh):
             import trimesh
             if not isinstance(mesh, trimesh.Trimesh):
                 raise TypeError(f"Object.mesh: must be a Mesh or trimesh.Trimesh, "
                                 f"got {type(mesh).__name__}")
-            from rasterizer.interop import material_from_trimesh
-            tm_material, _ = material_from_trimesh(mesh.visual, name or "Object.mesh")
-            mesh = Mesh.from_trimesh(mesh)
+            from rasterizer.interop import from_trimesh
+            mesh, fields, file_two_sided = from_trimesh(mesh, name or "Object.mesh")
             if material is None:
-                material = tm_material if mesh.uv is not None else Material(
-                    tm_material.diffuse, tm_material.specular, tm_material.shininess,
-                    tm_material.ambient)
+                material = Material(**fields)
+            if two_sided is None:
+                two_sided = file_two_sided
+        if two_sided is None:
+            two_sided = False
         if material is None:
             material = Material()
         if not isinstance(material, Material):

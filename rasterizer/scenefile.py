@@ -298,8 +298,8 @@ def _table(data, fields, source, path):
             elif default is not None:       # normalise (e.g. a scalar rgb -> 3 channels)
                 default = _value(copy.deepcopy(default), field, source, key)
             out[key] = copy.deepcopy(default)
-    if fields is OBJECT:
-        out["_given"] = set(data)       # to tell an explicit transform from the defaults
+    if fields is OBJECT or fields is MATERIAL:
+        out["_given"] = set(data)       # to tell an explicit value from the defaults
     return out
 
 
@@ -452,7 +452,7 @@ def _build_object(obj, index, base_dir, source, built, preview):
     """(Object, its triangle count)."""
     path = f"objects[{index}]"
     mesh_name = obj["mesh"]
-    texture = None
+    file_material, file_two_sided = {}, None
     if mesh_name in PRIMITIVES:
         mesh, count = _primitive(mesh_name, obj["params"], source, path, built, preview)
     else:
@@ -460,21 +460,25 @@ def _build_object(obj, index, base_dir, source, built, preview):
             _fail(source, f"{path}.params", f"only primitives take params; {mesh_name!r} is a file")
         file = _resolve(mesh_name, base_dir, source, f"{path}.mesh")
         try:
-            from rasterizer.interop import material_from_trimesh
-            tm = _load_trimesh(file)
-            mesh = Mesh.from_trimesh(tm)
-            texture = material_from_trimesh(tm.visual, str(file))[0].texture
-            texture = texture if mesh.uv is not None else None
+            from rasterizer.interop import from_trimesh
+            mesh, file_material, file_two_sided = from_trimesh(_load_trimesh(file), str(file))
         except (ValueError, TypeError) as exc:
             _fail(source, f"{path}.mesh", str(exc))
         count = mesh.triangle_count
     m = obj["material"]
+    # A mesh file's own material (OBJ+MTL colours and texture, glTF base colour and
+    # doubleSided) is the default; each key the scene file gives overrides it.
+    keys = dict(file_material)
+    keys.update({k: m[k] for k in ("diffuse", "specular", "shininess", "ambient")
+                 if k in m["_given"] or k not in keys})
+    two_sided = obj["two_sided"] if "two_sided" in obj["_given"] or file_two_sided is None \
+        else file_two_sided
     try:
         if m["texture"] is not None:
-            texture = Texture(_resolve(m["texture"], base_dir, source, f"{path}.material.texture"))
-        material = Material(m["diffuse"], m["specular"], m["shininess"], m["ambient"], texture)
-        return Object(mesh, material, _transform(obj, source, path), obj["shading"],
-                      obj["illumination"], obj["two_sided"], obj["cull"], obj["name"]), count
+            keys["texture"] = Texture(_resolve(m["texture"], base_dir, source,
+                                               f"{path}.material.texture"))
+        return Object(mesh, Material(**keys), _transform(obj, source, path), obj["shading"],
+                      obj["illumination"], two_sided, obj["cull"], obj["name"]), count
     except (ValueError, TypeError) as exc:
         if isinstance(exc, SceneFileError):
             raise

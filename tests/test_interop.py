@@ -68,3 +68,74 @@ def test_a_file_with_no_triangles_is_named(tmp_path):
     nan.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
     with pytest.warns(UserWarning, match=r"nan\.obj: contains no triangles"):
         rz.render(str(nan), 16, 16)
+
+
+# ----------------------------------------------------------------------------- one conversion
+
+def _coloured_obj(tmp_path):
+    """An OBJ+MTL with a diffuse colour, a highlight and no texture."""
+    (tmp_path / "c.mtl").write_text("newmtl c\nKd 0.2 0.4 0.9\nKs 0.5 0.5 0.5\nNs 40\n")
+    (tmp_path / "c.obj").write_text(OBJ.replace("label.mtl", "c.mtl").replace("usemtl label",
+                                                                            "usemtl c"))
+    return tmp_path / "c.obj"
+
+
+def _double_sided_glb(tmp_path):
+    import trimesh
+    tm = trimesh.load(_label(tmp_path, 40), force="mesh")
+    tm.visual.material = tm.visual.material.to_pbr()
+    tm.visual.material.doubleSided = True
+    tm.visual.material.baseColorFactor = [255, 128, 0, 255]
+    tm.export(tmp_path / "d.glb")
+    return tmp_path / "d.glb"
+
+
+def _scene_file(tmp_path, mesh, extra=""):
+    path = tmp_path / "s.toml"
+    path.write_text(f'version = 1\n[camera]\neye = [0, 0, 3]\n[[objects]]\nmesh = "{mesh.name}"\n'
+                    + extra)
+    return path
+
+
+def test_scene_files_keep_a_mesh_files_material_colours(tmp_path):
+    # Was: only the texture survived; Kd, Ks and Ns were replaced by the defaults.
+    from rasterizer import scenefile
+    path = _coloured_obj(tmp_path)
+    obj = scenefile.load(_scene_file(tmp_path, path)).scene.objects[0]
+    np.testing.assert_allclose(obj.material.diffuse, [0.2, 0.4, 0.9], atol=0.5 / 255)  # uint8
+    np.testing.assert_allclose(obj.material.specular, [0.5] * 3, atol=0.5 / 255)
+    assert obj.material.shininess == 40
+    # Keys the scene file gives override the file's one by one.
+    obj = scenefile.load(_scene_file(tmp_path, path, "[objects.material]\ndiffuse = 0.7\n")
+                         ).scene.objects[0]
+    np.testing.assert_allclose(obj.material.diffuse, [0.7] * 3)
+    np.testing.assert_allclose(obj.material.specular, [0.5] * 3, atol=0.5 / 255)
+
+
+@pytest.mark.parametrize("make", [_coloured_obj, _double_sided_glb], ids=["obj+mtl", "glb"])
+def test_the_three_ways_in_agree(tmp_path, make):
+    """Object(trimesh), interop.object_from_trimesh and a scene file convert a mesh file
+    the same way: material, texture and (glTF doubleSided) two-sidedness."""
+    import trimesh
+
+    from rasterizer import scenefile
+    from rasterizer.interop import object_from_trimesh
+    path = make(tmp_path)
+    tm = trimesh.load(path, force="mesh")
+    ways = [rz.Object(tm), object_from_trimesh(tm),
+            scenefile.load(_scene_file(tmp_path, path)).scene.objects[0]]
+    first = ways[0]
+    for way in ways[1:]:
+        assert way.two_sided == first.two_sided
+        for key in ("diffuse", "specular", "ambient"):
+            np.testing.assert_allclose(getattr(way.material, key), getattr(first.material, key))
+        assert way.material.shininess == first.material.shininess
+        assert (way.material.texture is None) == (first.material.texture is None)
+        if first.material.texture is not None:
+            np.testing.assert_array_equal(way.material.texture.image, first.material.texture.image)
+    if make is _double_sided_glb:
+        assert first.two_sided is True                      # doubleSided, in all three
+        np.testing.assert_allclose(first.material.diffuse, [1.0, 128 / 255, 0.0])
+        # The scene file's own two_sided wins over the file's.
+        own = scenefile.load(_scene_file(tmp_path, path, "two_sided = false\n"))
+        assert own.scene.objects[0].two_sided is False
