@@ -205,13 +205,53 @@ def test_texture_without_uvs_is_an_error_or_warning():
         material_from_trimesh(tm.visual)
 
 
-def test_shared_textured_head_through_trimesh():
+def _bilinear(image, u, v):
+    """The documented sampler, written out: UV (0, 0) bottom-left, texel centres at
+    ((c + 0.5)/W, 1 - (r + 0.5)/H), repeat wrapping."""
+    h, w = image.shape[:2]
+    x, y = u * w - 0.5, (1.0 - v) * h - 0.5
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    at = lambda r, c: image[r % h, c % w]                            # noqa: E731
+    return ((1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x0 + 1))
+            + fy * ((1 - fx) * at(y0 + 1, x0) + fx * at(y0 + 1, x0 + 1)))
+
+
+def test_shared_textured_head_samples_the_texel_its_ray_hits():
+    """The textured head through trimesh, checked pixel by pixel against an independent
+    computation: the pixel centre's ray hits face_id's triangle at some barycentrics, whose
+    UV the documented sampler reads (a flipped or swapped UV fails this; "many colours"
+    did not)."""
     tm = trimesh.load(mesh_path("african_head/african_head.obj"), force="mesh")
     tex = rz.Texture(mesh_path("african_head/african_head_diffuse.tga"))
-    frame = rz.render([rz.Object(tm, rz.Material(1.0, texture=tex))], 128, 128)
-    covered = frame.object_id >= 0
-    assert covered.mean() > 0.2
-    assert len(np.unique(frame.color[covered].reshape(-1, 3), axis=0)) > 500
+    obj = rz.Object(tm, rz.Material(1.0, texture=tex), shading="unlit")
+    cam = rz.Camera.look_at((0.6, 0.3, 2.6), (0, 0, 0), fov_y_deg=40)
+    W = H = 128
+    frame = rz.render([obj], W, H, camera=cam, outputs=("object_id", "face_id"))
+    rows, cols = np.nonzero(frame.object_id >= 0)
+    assert len(rows) > 0.2 * W * H
+    pick = np.random.default_rng(1).choice(len(rows), 400, replace=False)
+    rows, cols = rows[pick], cols[pick]
+    # The ray through each pixel centre, from the inverse view-projection.
+    ndc = np.stack([(cols + 0.5) / W * 2 - 1, 1 - (rows + 0.5) / H * 2], axis=1)
+    inv = np.linalg.inv(cam.view_projection(W, H))
+    far = np.c_[ndc, np.ones(len(ndc)), np.ones(len(ndc))] @ inv.T
+    far = far[:, :3] / far[:, 3:]
+    d = far - cam.eye
+    mesh = obj.mesh
+    tri = mesh.vertices.astype(np.float64)[mesh.faces[frame.face_id[rows, cols]]]
+    e1, e2, s = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], cam.eye - tri[:, 0]
+    p, q = np.cross(d, e2), np.cross(s, e1)                         # Moller-Trumbore
+    det = np.einsum("ij,ij->i", e1, p)
+    b1, b2 = np.einsum("ij,ij->i", s, p) / det, np.einsum("ij,ij->i", d, q) / det
+    # (inside, up to the 1/256 pixel snapping of small triangles)
+    assert (b1 > -3e-3).all() and (b2 > -3e-3).all() and (b1 + b2 < 1 + 3e-3).all()
+    uv = mesh.uv.astype(np.float64)[mesh.faces[frame.face_id[rows, cols]]]
+    u = (1 - b1 - b2) * uv[:, 0, 0] + b1 * uv[:, 1, 0] + b2 * uv[:, 2, 0]
+    v = (1 - b1 - b2) * uv[:, 0, 1] + b1 * uv[:, 1, 1] + b2 * uv[:, 2, 1]
+    expect = np.round(_bilinear(tex.image.astype(np.float64), u, v) * 255)
+    diff = np.abs(frame.color[rows, cols].astype(int) - expect).max(axis=1)
+    assert np.mean(diff <= 2) > 0.99, np.percentile(diff, [50, 99, 100])
 
 
 # ----------------------------------------------------------------------------- Renderer
@@ -230,13 +270,31 @@ def test_renderer_frames_equal_one_off_renders():
     assert renderer.render(scene) == rz.render(scene, 96, 72)
 
 
-def test_orbit_yields_n_views_around_the_content():
-    renderer = rz.Renderer(64, 48)
-    frames = list(renderer.orbit(trimesh.creation.box((2, 1, 0.5)), n=4))
+def test_orbit_turns_the_camera_about_the_axis_through_the_centre():
+    """Marked points (small cubes) seen from each orbit step land where the camera turned
+    by k * 90 degrees about +y through the content's centre projects them (a wrong axis,
+    direction or centre moves them; "the frames differ" did not notice)."""
+    markers = [(0.8, 0.1, 0.0), (-0.3, 0.5, 0.4), (0.1, -0.4, -0.6)]
+    objects = [rz.Object(trimesh.creation.box((0.06,) * 3,
+                                              transform=trimesh.transformations.translation_matrix(m)),
+                         shading="unlit") for m in markers]
+    W, H = 160, 120
+    start = rz.Camera.look_at((0.5, 1.0, 4.0), (0, 0, 0), fov_y_deg=50)
+    scene = rz.Scene(start, [], 1.0, objects)
+    centre, _ = scene.bounding_sphere()
+    frames = list(rz.Renderer(W, H).orbit(scene, n=4, degrees=360.0))
     assert len(frames) == 4
-    assert frames[0] != frames[1]
-    covered = [int((f.object_id >= 0).sum()) for f in frames]
-    assert abs(covered[0] - covered[2]) < 0.1 * covered[0]        # opposite sides look alike
+    for k, frame in enumerate(frames):
+        a = np.radians(90.0 * k)
+        rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        cam = rz.Camera.look_at(centre + rot @ (start.eye - centre), centre, rot @ start.pose[:3, 1],
+                                fov_y_deg=50, near=start.near, far=start.far)
+        for index, m in enumerate(markers):
+            clip = cam.view_projection(W, H) @ np.append(m, 1.0)
+            x, y = (clip[0] / clip[3] + 1) / 2 * W, (1 - clip[1] / clip[3]) / 2 * H
+            rows, cols = np.nonzero(frame.object_id == index)
+            assert len(rows), (k, index)
+            assert abs(cols.mean() + 0.5 - x) < 1.0 and abs(rows.mean() + 0.5 - y) < 1.0, (k, index)
 
 
 # ----------------------------------------------------------------------------- concurrency

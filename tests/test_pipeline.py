@@ -511,12 +511,22 @@ def test_too_large_image_is_refused():
 
 
 def test_packed_scene_renders_many_views():
+    """One packing and one workspace, several cameras: each view agrees with the reference
+    renderer's for that camera (not with another fast render, which would share a bug)."""
+    from rasterizer.pipeline import Workspace
     scene = rz.default_scene()
-    packed = pack_scene(scene)
-    for eye in [(0, 2, 5), (3, 1, 3)]:
+    packed, ws = pack_scene(scene), Workspace()
+    seen = []
+    for eye in [(0, 2, 5), (3, 1, 3), (-4, 3, 1)]:
         cam = rz.Camera.look_at(eye, (0, 0.5, 0), fov_y_deg=40)
-        scene.camera = cam
-        assert render_packed(packed, cam, 64, 48) == rz.render(scene, 64, 48)
+        fast = render_packed(packed, cam, 64, 48, workspace=ws)
+        ref = reference.render(rz.Scene(cam, scene.lights, scene.ambient, scene.objects,
+                                        scene.background), 64, 48)
+        np.testing.assert_array_equal(fast.object_id, ref.object_id)
+        np.testing.assert_array_equal(fast.face_id, ref.face_id)
+        assert np.abs(fast.color.astype(int) - ref.color.astype(int)).max() <= 2
+        assert all(not np.array_equal(fast.face_id, other) for other in seen)
+        seen.append(fast.face_id)
 
 
 def test_timing_the_passes_leaves_the_frame_unchanged():
