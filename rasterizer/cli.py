@@ -190,6 +190,7 @@ def _cmd_render(args, parser):
             write_frame(frame, output, outputs, args.alpha)
             n_frames = 1
         except (ValueError, TypeError, OSError) as exc:
+            _failure_or_interrupt(exc)
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures = 1
         if not quiet:
@@ -204,6 +205,7 @@ def _cmd_render(args, parser):
             loaded.append((path, scenefile.load(path, _overrides(args),
                                                 allow_outside_paths=outside)))
         except (ValueError, TypeError, OSError) as exc:
+            _failure_or_interrupt(exc)
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures += 1
     jobs = []
@@ -230,6 +232,7 @@ def _cmd_render(args, parser):
             try:
                 _render_scene_file(sf, output, args.reference, progress, written)
             except (ValueError, TypeError, OSError) as exc:
+                _failure_or_interrupt(exc)
                 print(f"rasterizer: error: {path}: {exc}", file=sys.stderr)
                 failures += 1
     n_frames = count[0]
@@ -244,6 +247,7 @@ def _cmd_info(args):
     try:
         sf = scenefile.load(args.scene, args.set, preview=True)
     except (ValueError, TypeError, OSError) as exc:
+        _failure_or_interrupt(exc)
         print(f"rasterizer: error: {exc}", file=sys.stderr)
         return 1
     s = sf.scene
@@ -287,6 +291,7 @@ def _cmd_validate(args):
             print(f"ok: {path} ({len(sf.scene.objects)} objects, "
                   f"{sum(sf.triangle_counts)} triangles, {sf.frame_count} frame(s))")
         except (ValueError, TypeError, OSError) as exc:
+            _failure_or_interrupt(exc)
             print(f"rasterizer: error: {exc}", file=sys.stderr)
             failures += 1
     return 1 if failures else 0
@@ -313,7 +318,21 @@ def _terminate(signum, frame):
     # condition" for a signal already pending when its handler becomes SIG_IGN.
     signal.signal(signal.SIGINT, _ignore)
     signal.signal(signal.SIGTERM, _ignore)
+    _INTERRUPTED.set()
     raise KeyboardInterrupt
+
+
+#: Set by the first SIGINT/SIGTERM. The KeyboardInterrupt it raises can be replaced on
+#: its way out by an error of the code it interrupted (zipfile closing an archive with a
+#: half-written member raises ValueError): such an error is then the interrupt, not a
+#: failed scene (exit 130, not 1).
+_INTERRUPTED = threading.Event()
+
+
+def _failure_or_interrupt(exc):
+    """Re-raise as KeyboardInterrupt when ``exc`` happened because of a signal."""
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt from exc
 
 
 def _ignore(signum, frame):
@@ -323,17 +342,22 @@ def _ignore(signum, frame):
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
+    _INTERRUPTED.clear()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
         signal.signal(signal.SIGINT, _terminate)
     try:
         if args.command == "render":
-            return _cmd_render(args, parser)
-        if args.command == "info":
-            return _cmd_info(args)
-        if args.command == "warmup":
-            return _cmd_warmup(args)
-        return _cmd_validate(args)
+            code = _cmd_render(args, parser)
+        elif args.command == "info":
+            code = _cmd_info(args)
+        elif args.command == "warmup":
+            code = _cmd_warmup(args)
+        else:
+            code = _cmd_validate(args)
+        if _INTERRUPTED.is_set():       # a signal after the last write: still an interrupt
+            raise KeyboardInterrupt
+        return code
     except KeyboardInterrupt:
         print("rasterizer: interrupted", file=sys.stderr)
         return 130

@@ -271,3 +271,31 @@ def test_two_scenes_writing_one_file_are_refused_before_rendering(tmp_path, caps
     assert main(["render", str(tmp_path / "a" / "one.toml"), str(tmp_path / "a" / "two.toml"),
                  "--quiet"]) == 0
     assert (tmp_path / "a" / "shared.png").exists() and (tmp_path / "a" / "other.png").exists()
+
+
+def test_an_error_caused_by_the_interrupt_is_the_interrupt(scenes, monkeypatch, capsys):
+    """A real SIGINT whose KeyboardInterrupt the interrupted code turns into another error
+    (zipfile, closing an archive with a half-written member, raises ValueError): exit 130,
+    not "1 failed" (it was 1, about once in 20 interrupted runs)."""
+    import rasterizer.writers
+
+    def interrupted_write(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)                           # the handler raises in here
+        except KeyboardInterrupt:
+            raise ValueError("Can't close the ZIP file while there is an open writing "
+                             "handle on it") from None
+        raise AssertionError("no KeyboardInterrupt")
+
+    monkeypatch.setattr(rasterizer.writers, "write_frame", interrupted_write)
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        assert main(["render", str(scenes / "good.toml"), "-o", str(scenes / "g.png")]) == 130
+    finally:                    # main leaves the signals ignored (it exits right after)
+        signal.signal(signal.SIGINT, handlers[0])
+        signal.signal(signal.SIGTERM, handlers[1])
+    assert "rasterizer: interrupted" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert main(["render", str(scenes / "good.toml"), "-o", str(scenes / "g.png"),
+                 "--quiet"]) == 0                     # the next run starts afresh
