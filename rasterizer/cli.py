@@ -18,11 +18,14 @@ atomically (see ``rasterizer.writers``).
 """
 
 import argparse
+import logging
 import os
 import signal
 import sys
 import threading
 import time
+
+from rasterizer.batch import collisions, numbered_path
 
 __all__ = ["main", "console_main"]
 
@@ -56,6 +59,21 @@ def _parser():
     render.add_argument("--allow-outside-paths", action="store_true",
                         help="let a scene file's render.output leave the scene file's folder")
     render.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    farm = render.add_argument_group("batches (rasterizer.batch)")
+    cluster = farm.add_mutually_exclusive_group()
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help="run on an existing Dask cluster (tcp://HOST:PORT)")
+    cluster.add_argument("--workers", type=int, metavar="N",
+                         help="start a local Dask cluster of N worker processes")
+    farm.add_argument("--threads-per-worker", type=int, metavar="T",
+                      help="Numba threads per local worker (default: cores / N)")
+    farm.add_argument("--chunk", type=int, metavar="K",
+                      help="frames of an animation per task (default 12)")
+    farm.add_argument("--resume", action="store_true",
+                      help="skip frames whose outputs exist and match the manifest")
+    farm.add_argument("--manifest", metavar="FILE",
+                      help="JSON-lines record of every output (default: "
+                           "rasterizer-manifest.jsonl beside the outputs)")
 
     info = sub.add_parser("info", help="print what a scene contains, without rendering")
     info.add_argument("scene", metavar="SCENE")
@@ -84,35 +102,6 @@ def _overrides(args):
     if getattr(args, "alpha", False):
         sets.append("render.alpha=true")
     return sets
-
-
-def _numbered(path, k):
-    stem, ext = os.path.splitext(path)
-    return f"{stem}_{k:04d}{ext}"
-
-
-def _planned_paths(sf, output):
-    """Every file rendering SceneFile ``sf`` to ``output`` writes."""
-    from rasterizer.writers import frame_paths
-    if sf.animation is None or output.lower().endswith(".gif"):
-        return frame_paths(output, sf.outputs)
-    return [p for k in range(sf.frame_count) for p in frame_paths(_numbered(output, k),
-                                                                  sf.outputs)]
-
-
-def _collisions(jobs):
-    """Error lines for outputs that two scene files would both write (never overwrite
-    one scene's output with another's silently)."""
-    owner, errors = {}, []
-    for path, sf, output in jobs:
-        for target in _planned_paths(sf, output):
-            key = os.path.realpath(target)
-            first = owner.setdefault(key, path)
-            if first != path:
-                errors.append(f"{path} and {first} would both write {target}; give them "
-                              "different render.output values (or render them separately)")
-                break
-    return errors
 
 
 def _render_scene_file(sf, output, use_reference, progress, written):
@@ -157,7 +146,7 @@ def _render_scene_file(sf, output, use_reference, progress, written):
         written(sf.frame_count)
     else:
         for k, frame in enumerate(frames()):
-            write_frame(frame, _numbered(output, k), outputs, sf.alpha)
+            write_frame(frame, numbered_path(output, k), outputs, sf.alpha)
             written(1)
 
 
@@ -198,6 +187,10 @@ def _cmd_render(args, parser):
                   f"{time.perf_counter() - start:.2f} s, {failures} failed")
         return 1 if failures else 0
 
+    if args.scheduler or args.workers is not None or args.resume or args.manifest \
+            or args.chunk is not None:
+        return _cmd_render_batch(args, parser, start)
+
     loaded = []
     for path in args.scenes:
         try:
@@ -214,7 +207,7 @@ def _cmd_render(args, parser):
         if args.out_dir:
             output = os.path.join(args.out_dir, os.path.basename(output))
         jobs.append((path, sf, output))
-    clashes = _collisions(jobs)
+    clashes = collisions(jobs)
     if clashes:
         for line in clashes:
             print(f"rasterizer: error: {line}", file=sys.stderr)
@@ -239,6 +232,76 @@ def _cmd_render(args, parser):
     if not quiet:
         print(f"{len(args.scenes)} scenes, {n_frames} frames, "
               f"{time.perf_counter() - start:.2f} s, {failures} failed")
+    return 1 if failures else 0
+
+
+def _cmd_render_batch(args, parser, start):
+    """``render`` through :func:`rasterizer.batch.render_many`: on a Dask cluster
+    (``--scheduler``/``--workers``), or in this process with a manifest (``--resume``,
+    ``--manifest``)."""
+    from rasterizer import batch
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers: must be at least 1, got {args.workers}")
+    if args.threads_per_worker is not None and args.workers is None:
+        parser.error("--threads-per-worker: only with --workers")
+    if args.threads_per_worker is not None and args.threads_per_worker < 1:
+        parser.error(f"--threads-per-worker: must be at least 1, got {args.threads_per_worker}")
+    if args.chunk is not None and args.chunk < 1:
+        parser.error(f"--chunk: must be at least 1, got {args.chunk}")
+    client = cluster = None
+    threads = None
+    failures, count = [], [0]
+
+    def on_error(path, exc):
+        _failure_or_interrupt(exc)
+        text = str(exc)
+        print(f"rasterizer: error: {text if text.startswith(str(path)) else f'{path}: {text}'}",
+              file=sys.stderr)
+        failures.append(path)
+
+    from tqdm import tqdm
+    try:
+        if args.scheduler or args.workers is not None:
+            # Dask's INFO lines (workers starting, closing) are not the CLI's output.
+            logging.getLogger("distributed").setLevel(logging.WARNING)
+            try:
+                import distributed
+            except ImportError:
+                print(f"rasterizer: error: {batch.missing_extra_message()}", file=sys.stderr)
+                return 2
+            if args.workers is not None:
+                try:
+                    cluster, threads = batch.local_cluster(args.workers, args.threads_per_worker)
+                except ValueError as exc:
+                    parser.error(str(exc))
+                client = distributed.Client(cluster)
+            else:
+                client = distributed.Client(args.scheduler, timeout="20s")
+        with tqdm(unit="frame", file=sys.stderr,
+                  disable=args.quiet or not sys.stderr.isatty()) as bar:
+            def progress(n):
+                count[0] += n
+                bar.update(n)
+            try:
+                batch.render_many(args.scenes, client, _overrides(args), args.output,
+                                  args.out_dir, args.allow_outside_paths,
+                                  args.chunk or batch.DEFAULT_CHUNK, args.resume,
+                                  args.manifest, args.reference, progress, on_error, threads)
+            except ValueError as exc:       # outputs that two scenes would both write
+                _failure_or_interrupt(exc)
+                print(f"rasterizer: error: {exc}", file=sys.stderr)
+                return 2
+    finally:
+        if _INTERRUPTED.is_set():       # tearing down mid-task: Dask's complaints are noise
+            for name in ("distributed", "tornado", "asyncio"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    if not args.quiet:
+        print(f"{len(args.scenes)} scenes, {count[0]} frames, "
+              f"{time.perf_counter() - start:.2f} s, {len(failures)} failed")
     return 1 if failures else 0
 
 

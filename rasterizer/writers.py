@@ -34,7 +34,7 @@ import numpy as np
 
 from rasterizer.frame import ALPHA_EXTENSIONS
 
-__all__ = ["write_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write"]
+__all__ = ["write_frame", "encode_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write"]
 
 _COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
@@ -167,12 +167,11 @@ def frame_paths(path, outputs=("color",)):
                      for f in _buffer_files(stem, name)]
 
 
-def write_frame(frame, path, outputs=("color",), alpha=False):
-    """Write the requested buffers of a Frame (see the module docstring for names);
-    ``alpha`` writes the colour as RGBA (needs the frame's coverage).
+def encode_frame(frame, path, outputs=("color",), alpha=False):
+    """The files :func:`write_frame` writes, encoded in memory: a list of (path, bytes) in
+    ``frame_paths(path, outputs)`` order (what a remote worker sends back)."""
+    import io
 
-    Returns the list of paths written (``frame_paths(path, outputs)``).
-    """
     import imageio.v3 as iio
     path = os.fspath(path)
     stem, ext = os.path.splitext(path)
@@ -181,17 +180,17 @@ def write_frame(frame, path, outputs=("color",), alpha=False):
         arrays = {name: getattr(frame, name) for name in outputs
                   if getattr(frame, name) is not None}
         arrays["color"] = frame.rgba() if alpha else frame.color
-        with atomic_file(path) as fh:
-            np.savez_compressed(fh, **arrays)
-        return [path]
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        return [(path, buf.getvalue())]
     if ext not in _COLOR_EXTENSIONS:
         raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
                          ".jpg, .npz (or .gif for an animation)")
     if alpha and ext not in ALPHA_EXTENSIONS:
         raise ValueError(f"output: {path!r} cannot hold an alpha channel; use "
                          f"{', '.join(ALPHA_EXTENSIONS)}")
-    atomic_write(path, iio.imwrite("<bytes>", frame.rgba() if alpha else frame.color,
-                                   extension=ext))
+    files = [(path, iio.imwrite("<bytes>", frame.rgba() if alpha else frame.color,
+                                extension=ext))]
     for name in _EXTRA_BUFFERS:
         if name not in outputs:
             continue
@@ -208,10 +207,22 @@ def write_frame(frame, path, outputs=("color",), alpha=False):
         else:
             image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
         png, npy = _buffer_files(stem, name)
-        atomic_write(png, _png(image))
-        with atomic_file(npy) as fh:
-            np.save(fh, data)
-    return frame_paths(path, outputs)
+        buf = io.BytesIO()
+        np.save(buf, data)
+        files += [(png, _png(image)), (npy, buf.getvalue())]
+    return files
+
+
+def write_frame(frame, path, outputs=("color",), alpha=False):
+    """Write the requested buffers of a Frame (see the module docstring for names);
+    ``alpha`` writes the colour as RGBA (needs the frame's coverage).
+
+    Returns the list of paths written (``frame_paths(path, outputs)``).
+    """
+    files = encode_frame(frame, path, outputs, alpha)
+    for target, data in files:
+        atomic_write(target, data)
+    return [target for target, _ in files]
 
 
 def write_gif(frames, path, fps=24.0):
