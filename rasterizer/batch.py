@@ -110,7 +110,6 @@ def render_task(sf, packed, output, frames, use_reference=False):
     """Render frames ``frames`` of SceneFile ``sf``; returns one (frame, files, seconds,
     worker) per frame, ``files`` a list of (path, bytes) as :func:`encode_frame` gives
     (for a .gif, the colour frame as PNG bytes, assembled by the client)."""
-    import rasterizer
     from rasterizer import reference
     from rasterizer.pack import pack_scene, refresh_packed
     from rasterizer.pipeline import Workspace, render_packed
@@ -124,11 +123,8 @@ def render_task(sf, packed, output, frames, use_reference=False):
         if use_reference:
             frame = reference.render(scene, sf.width, sf.height, outputs=wanted,
                                      samples=samples)
-        elif sf.animation is None:
-            frame = rasterizer.render(scene, sf.width, sf.height, outputs=wanted,
-                                      samples=samples)
-        else:
-            if not refresh_packed(packed, scene):
+        else:               # the shipped packing (a still's is its scene's as it is)
+            if sf.animation is not None and not refresh_packed(packed, scene):
                 packed = pack_scene(scene)
             frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
                                   workspace=ws, samples=samples)
