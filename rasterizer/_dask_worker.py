@@ -15,9 +15,10 @@ class WorkerSetup(WorkerPlugin):
 
     name = "rasterizer-setup"
 
-    def __init__(self, stand_ins, numba_threads=None):
+    def __init__(self, stand_ins, numba_threads=None, workers_per_host=None):
         self.stand_ins = stand_ins          # [(Scene, outputs, samples)]
         self.numba_threads = numba_threads
+        self.workers_per_host = workers_per_host or {}      # as the client saw the cluster
 
     async def setup(self, worker):
         import asyncio
@@ -25,7 +26,8 @@ class WorkerSetup(WorkerPlugin):
         import numba
         threads = self.numba_threads
         if threads is None:                 # a user's cluster: share this host's cores
-            threads = max(1, (os.cpu_count() or 1) // _workers_on_host(worker))
+            workers = self.workers_per_host.get(worker.address.rsplit(":", 1)[0], 1)
+            threads = max(1, (os.cpu_count() or 1) // workers)
         #: Numba's thread count is per calling thread: each task applies it
         #: (``rasterizer.batch.render_task``).
         self.threads = max(1, min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -40,13 +42,3 @@ class WorkerSetup(WorkerPlugin):
         for scene, outputs, samples in self.stand_ins:
             rasterizer.render(scene, 8, 8, outputs=outputs, samples=samples)
 
-
-def _workers_on_host(worker):
-    host = worker.address.rsplit(":", 1)[0]
-    try:
-        info = worker.scheduler_info() if callable(getattr(worker, "scheduler_info", None)) \
-            else None
-        addresses = list(info["workers"]) if info else [worker.address]
-    except Exception:       # unreachable or older scheduler: count this worker alone
-        addresses = [worker.address]
-    return max(1, sum(1 for a in addresses if a.rsplit(":", 1)[0] == host))

@@ -47,21 +47,22 @@ def numbered_path(path, k):
     return f"{stem}_{k:04d}{ext}"
 
 
-def _is_gif(output):
-    return output.lower().endswith(".gif")
+def _animated_gif(sf, output):
+    """Whether SceneFile ``sf`` is an animation written as one GIF file."""
+    return sf.animation is not None and output.lower().endswith(".gif")
 
 
 def _frame_files(sf, output, k):
     """The files frame k of SceneFile ``sf`` writes (a .gif: the animation's one file)."""
     from rasterizer.writers import frame_paths
-    if sf.animation is None or _is_gif(output):
+    if sf.animation is None or _animated_gif(sf, output):
         return frame_paths(output, sf.outputs)
     return frame_paths(numbered_path(output, k), sf.outputs)
 
 
 def planned_paths(sf, output):
     """Every file rendering SceneFile ``sf`` to ``output`` writes."""
-    if sf.animation is None or _is_gif(output):
+    if sf.animation is None or _animated_gif(sf, output):
         return _frame_files(sf, output, 0)
     return [p for k in range(sf.frame_count) for p in _frame_files(sf, output, k)]
 
@@ -128,7 +129,7 @@ def render_task(sf, packed, output, frames, use_reference=False):
                 packed = pack_scene(scene)
             frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
                                   workspace=ws, samples=samples)
-        if sf.animation is not None and _is_gif(output):
+        if _animated_gif(sf, output):
             files = encode_frame(frame, numbered_path(output, k) + ".png")
         else:
             path = output if sf.animation is None else numbered_path(output, k)
@@ -145,7 +146,6 @@ def _stand_in(scene):
     import numpy as np
 
     from rasterizer.scene import Mesh, Object, Scene
-    from shading.lights import DirectionalLight, PointLight, SpotLight
     from shading.materials import Material
     from shading.textures import Texture
     objects = []
@@ -163,7 +163,7 @@ def _stand_in(scene):
     lights = []
     for light in scene.lights:
         light = copy.copy(light)
-        if isinstance(light, (PointLight, DirectionalLight, SpotLight)) and light.shadows:
+        if light.shadows:
             light.shadow_resolution = 16
         lights.append(light)
     return Scene(scene.camera, lights, scene.ambient, objects, scene.background)
@@ -282,6 +282,7 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
     """
     from rasterizer import scenefile
     from rasterizer.pack import pack_scene
+    from rasterizer.writers import atomic_write, write_gif
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk: must be a positive integer, got {chunk!r}")
     if output is not None and len(scene_paths) != 1:
@@ -303,7 +304,7 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
         target = output or sf.output
         if out_dir:
             target = os.path.join(out_dir, os.path.basename(target))
-        if sf.animation is not None and _is_gif(target) and set(sf.outputs) - {"color"}:
+        if _animated_gif(sf, target) and set(sf.outputs) - {"color"}:
             fail(path, ValueError(f"render.outputs: a .gif holds colour only, got {sf.outputs}"))
             continue
         jobs.append((path, sf, target))
@@ -311,17 +312,16 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
     if clashes:
         raise ValueError("; ".join(clashes))
     manifest = manifest or default_manifest(jobs)
-    previous = read_manifest(manifest) if resume else {}
-    previous = {os.path.abspath(p): r for p, r in previous.items()}
+    previous = read_manifest(manifest) if resume else {}       # keyed by absolute path
     log = _Manifest(manifest)
     records, futures, gifs = [], [], {}
     try:
         # Tasks: (job index, frames); frames already done are skipped.
         tasks = []
         for j, (path, sf, target) in enumerate(jobs):
-            todo = [k for k in range(sf.frame_count)]
+            todo = list(range(sf.frame_count))
             if resume:
-                if sf.animation is not None and _is_gif(target):
+                if _animated_gif(sf, target):
                     todo = [] if _done(sf, target, 0, previous) else todo
                 else:
                     todo = [k for k in todo if not _done(sf, target, k, previous)]
@@ -339,40 +339,30 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
         def land(j, results):
             path, sf, target = jobs[j]
             for k, files, seconds, worker in results:
-                if sf.animation is not None and _is_gif(target):
+                if _animated_gif(sf, target):       # assembled once every frame is here
                     gifs.setdefault(j, {})[k] = files[0][1]
-                    if len(gifs[j]) == len(_gif_frames(sf)):
-                        _write_gif(j, sf, target, gifs.pop(j), seconds, worker)
+                    if len(gifs[j]) == sf.frame_count:
+                        import imageio.v3 as iio
+                        frames = gifs.pop(j)
+                        write_gif((iio.imread(frames[i]) for i in sorted(frames)), target,
+                                  sf.animation["fps"])
+                        record(path, 0, target, _sha256(target), seconds, worker)
+                        if progress:
+                            progress(len(frames))
                     continue
                 for file_path, data in files:
-                    from rasterizer.writers import atomic_write
                     atomic_write(file_path, data)
-                    _record(path, k, file_path, data, seconds, worker)
+                    record(path, k, file_path, hashlib.sha256(data).hexdigest(), seconds,
+                           worker)
                 if progress:
                     progress(1)
 
-        def _record(path, k, file_path, data, seconds, worker):
+        def record(path, k, file_path, sha256, seconds, worker):
             rec = {"scene": os.path.abspath(path), "frame": k,
-                   "path": os.path.abspath(file_path),
-                   "sha256": hashlib.sha256(data).hexdigest(), "seconds": round(seconds, 6),
-                   "worker": worker}
+                   "path": os.path.abspath(file_path), "sha256": sha256,
+                   "seconds": round(seconds, 6), "worker": worker}
             log.add(rec)
             records.append(rec)
-
-        def _write_gif(j, sf, target, frames, seconds, worker):
-            import imageio.v3 as iio
-
-            from rasterizer.writers import write_gif
-            write_gif((iio.imread(frames[k]) for k in sorted(frames)), target,
-                      sf.animation["fps"])
-            with open(target, "rb") as fh:
-                data = fh.read()
-            _record(jobs[j][0], 0, target, data, seconds, worker)
-            if progress:
-                progress(len(frames))
-
-        def _gif_frames(sf):
-            return range(sf.frame_count)
 
         if client is None:
             for j, frames in tasks:
@@ -390,7 +380,12 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
         from rasterizer._dask_worker import WorkerSetup
         stand_ins = [(_stand_in(jobs[j][1].scene), jobs[j][1].render_outputs,
                       jobs[j][1].samples) for j in packed]
-        client.register_plugin(WorkerSetup(stand_ins, numba_threads), name=WorkerSetup.name)
+        per_host = {}                       # workers per host, to share each host's cores
+        for address in client.scheduler_info()["workers"]:
+            host = address.rsplit(":", 1)[0]
+            per_host[host] = per_host.get(host, 0) + 1
+        client.register_plugin(WorkerSetup(stand_ins, numba_threads, per_host),
+                               name=WorkerSetup.name)
         shipped = {j: client.scatter([jobs[j][1], packed[j]], broadcast=True) for j in packed}
         owner = {}
         for n, (j, frames) in enumerate(tasks):

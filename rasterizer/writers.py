@@ -167,11 +167,10 @@ def frame_paths(path, outputs=("color",)):
                      for f in _buffer_files(stem, name)]
 
 
-def encode_frame(frame, path, outputs=("color",), alpha=False):
-    """The files :func:`write_frame` writes, encoded in memory: a list of (path, bytes) in
-    ``frame_paths(path, outputs)`` order (what a remote worker sends back)."""
-    import io
-
+def _frame_payloads(frame, path, outputs, alpha):
+    """(path, payload) for every file of :func:`write_frame`, in ``frame_paths`` order: a
+    payload is encoded bytes (PNG/JPEG), an array (for ``np.save``) or a dict of arrays
+    (for ``np.savez_compressed``), so large buffers can be streamed to their file."""
     import imageio.v3 as iio
     path = os.fspath(path)
     stem, ext = os.path.splitext(path)
@@ -180,9 +179,7 @@ def encode_frame(frame, path, outputs=("color",), alpha=False):
         arrays = {name: getattr(frame, name) for name in outputs
                   if getattr(frame, name) is not None}
         arrays["color"] = frame.rgba() if alpha else frame.color
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
-        return [(path, buf.getvalue())]
+        return [(path, arrays)]
     if ext not in _COLOR_EXTENSIONS:
         raise ValueError(f"output: unsupported extension {ext!r} for {path!r}; use .png, "
                          ".jpg, .npz (or .gif for an animation)")
@@ -207,9 +204,28 @@ def encode_frame(frame, path, outputs=("color",), alpha=False):
         else:
             image = np.clip(data.astype(np.int64) + 1, 0, 65535).astype(np.uint16)
         png, npy = _buffer_files(stem, name)
+        files += [(png, _png(image)), (npy, data)]
+    return files
+
+
+def _write_payload(fh, payload):
+    if isinstance(payload, bytes):
+        fh.write(payload)
+    elif isinstance(payload, dict):
+        np.savez_compressed(fh, **payload)
+    else:
+        np.save(fh, payload)
+
+
+def encode_frame(frame, path, outputs=("color",), alpha=False):
+    """The files :func:`write_frame` writes, encoded in memory: a list of (path, bytes) in
+    ``frame_paths(path, outputs)`` order (what a remote worker sends back)."""
+    import io
+    files = []
+    for target, payload in _frame_payloads(frame, path, outputs, alpha):
         buf = io.BytesIO()
-        np.save(buf, data)
-        files += [(png, _png(image)), (npy, buf.getvalue())]
+        _write_payload(buf, payload)
+        files.append((target, buf.getvalue()))
     return files
 
 
@@ -219,10 +235,12 @@ def write_frame(frame, path, outputs=("color",), alpha=False):
 
     Returns the list of paths written (``frame_paths(path, outputs)``).
     """
-    files = encode_frame(frame, path, outputs, alpha)
-    for target, data in files:
-        atomic_write(target, data)
-    return [target for target, _ in files]
+    written = []
+    for target, payload in _frame_payloads(frame, path, outputs, alpha):
+        with atomic_file(target) as fh:         # arrays streamed, not copied to bytes
+            _write_payload(fh, payload)
+        written.append(target)
+    return written
 
 
 def write_gif(frames, path, fps=24.0):
