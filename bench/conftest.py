@@ -73,6 +73,17 @@ def pytest_terminal_summary(terminalreporter):
                           f"point light 6x1024 {_ms(g('point 6x1024'))} ms "
                           f"({_ratio(g('point 6x1024'), g('frame'))})")
             continue
+        if group.startswith("textures "):
+            g = peers.get
+            _NOTES.append(f"{group}: bilinear {_ms(g('bilinear'))} ms, trilinear "
+                          f"{_ms(g('trilinear'))} ms ({_ratio(g('trilinear'), g('bilinear'))}x), "
+                          f"anisotropic 16x {_ms(g('anisotropic'))} ms "
+                          f"({_ratio(g('anisotropic'), g('bilinear'))}x)")
+            continue
+        if group.startswith("mipmaps "):
+            _NOTES.append(f"{group} construction (once per texture): "
+                          f"{_ms(peers.get('ours'))} ms")
+            continue
         if group.startswith("msaa "):
             g = peers.get
             msaa.append(f"| {group[5:]} | {_ms(g('ours 1x'))} | {_ms(g('ours 4x'))} | "

@@ -78,3 +78,33 @@ def textured_scene(width, height):
                     shading="phong")
     return rz.Scene(framed_camera(mesh.vertices, width, height), [rz.PointLight((3, 3, 5), 0.9)],
                     0.1, [obj], background=(0.1, 0.1, 0.1))
+
+
+@functools.lru_cache(maxsize=None)
+def checker_texture(size=1024, square=16):
+    """A black-and-white checkerboard texture, ``square`` texels per square."""
+    cells = (np.indices((size, size)) // square).sum(axis=0) % 2
+    return rz.Texture(np.repeat(cells[:, :, None], 3, axis=2).astype(np.float32))
+
+
+def checker_plane_scene(filter, width, height, repeats=16):
+    """A ground plane 200 units deep under a low camera, the checkerboard repeated
+    ``repeats`` times: minified from a few texels per pixel to thousands at the horizon
+    (the case mipmaps and anisotropic filtering exist for)."""
+    v = np.array([[-100, 0, 10], [100, 0, 10], [100, 0, -190], [-100, 0, -190]], float)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * repeats
+    mesh = rz.Mesh(v, [[0, 1, 2], [0, 2, 3]], normals=np.tile([0, 1.0, 0], (4, 1)), uv=uv)
+    mat = rz.Material(diffuse=1.0, texture=checker_texture(), filter=filter)
+    camera = rz.Camera.look_at((0, 1.5, 4), (0, 0.5, -20), (0, 1, 0), fov_y_deg=50, near=0.1,
+                               far=400)
+    return rz.Scene(camera, [rz.DirectionalLight((0.2, -1, -0.3), 0.9)], 0.1,
+                    [rz.Object(mesh, mat, shading="phong")], background=(0.6, 0.7, 0.9))
+
+
+def textured_filter_scene(filter, width, height):
+    """The textured head (``textured_scene``) with the given texture filter, or None."""
+    scene = textured_scene(width, height)
+    if scene is None:
+        return None
+    scene.objects[0].material.filter = filter
+    return scene

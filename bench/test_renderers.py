@@ -13,7 +13,8 @@ is one full frame into new images, compared like for like:
 import numpy as np
 import pytest
 
-from bench.scenes import MESHES, load_mesh, mesh_scene
+from bench.scenes import (MESHES, checker_plane_scene, load_mesh, mesh_scene, textured_head,
+                          textured_filter_scene)
 from rasterizer import reference
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
@@ -96,6 +97,37 @@ def test_multisampling(timed, request, peer, name):
             timed(group, peer, gl.render, rounds=15)
         finally:
             gl.release()
+
+
+# Texture filters against bilinear (the issue's bounds: trilinear at most 1.5x, anisotropic
+# 16x at most 3x), default outputs, on the textured head and the receding checkerboard
+# plane at 1920x1080; the peers of a scene are timed back to back.
+@pytest.mark.parametrize("peer", ["bilinear", "trilinear", "anisotropic"])
+@pytest.mark.parametrize("name", ["head", "checker plane"])
+def test_texture_filters(timed, peer, name):
+    width, height = 1920, 1080
+    if name == "head":
+        scene = textured_filter_scene(peer, width, height)
+        if scene is None:
+            pytest.skip("../shared/meshes/african_head not available")
+    else:
+        scene = checker_plane_scene(peer, width, height)
+    timed(f"textures {name} phong {width}x{height}", peer, _ours(scene, width, height, ALL),
+          rounds=15)
+
+
+def test_mipmap_construction(timed, note):
+    """Once per texture (kept on the Texture): the head's 1024x1024 map, RGB + alpha."""
+    head = textured_head()
+    if head is None:
+        pytest.skip("../shared/meshes/african_head not available")
+    texture = head[1]
+
+    def build():
+        texture._mipmaps.clear()
+        return texture.mipmaps("srgb")
+
+    timed("mipmaps 1024x1024", "ours", build, rounds=7)
 
 
 # Shadow passes against the frame they shadow: the bunny at 1920x1080, Phong, default

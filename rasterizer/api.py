@@ -121,7 +121,8 @@ def as_scene(x, width, height, camera=None, lights=None, shading=None, illuminat
 
 
 def render(x, width=640, height=480, *, outputs=DEFAULT_OUTPUTS, samples=1, camera=None,
-           lights=None, shading=None, illumination=None, background=None, ambient=None):
+           lights=None, shading=None, illumination=None, background=None, ambient=None,
+           output_encoding="linear"):
     """Render ``x`` with the fast renderer and return a :class:`~rasterizer.Frame`.
 
     Parameters
@@ -146,6 +147,8 @@ def render(x, width=640, height=480, *, outputs=DEFAULT_OUTPUTS, samples=1, came
         "phong", "blinn-phong").
     background : float or (3,), optional
         Default: the scene's, else white. ``ambient`` likewise (else 0.15).
+    output_encoding : {"linear", "srgb"}
+        Colour bytes as computed, or sRGB-encoded (with sRGB textures, for display).
 
     Meshes given as such (not inside a Scene) are drawn two-sided, so meshes wound
     inside-out still render lit.
@@ -155,6 +158,7 @@ def render(x, width=640, height=480, *, outputs=DEFAULT_OUTPUTS, samples=1, came
     width, height = as_image_size(width, height)
     if isinstance(x, Scene) and camera is None and lights is None and shading is None \
             and illumination is None and background is None and ambient is None:
-        return render_scene(x, width, height, outputs, samples)
+        return render_scene(x, width, height, outputs, samples, output_encoding)
     return render_scene(as_scene(x, width, height, camera, lights, shading, illumination,
-                                 background, ambient), width, height, outputs, samples)
+                                 background, ambient), width, height, outputs, samples,
+                        output_encoding)

@@ -123,12 +123,13 @@ def render_task(sf, packed, output, frames, use_reference=False):
         scene = sf.scene if sf.animation is None else sf.scene_at(k)
         if use_reference:
             frame = reference.render(scene, sf.width, sf.height, outputs=wanted,
-                                     samples=samples)
+                                     samples=samples, output_encoding=sf.output_encoding)
         else:               # the shipped packing (a still's is its scene's as it is)
             if sf.animation is not None and not refresh_packed(packed, scene):
                 packed = pack_scene(scene)
             frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
-                                  workspace=ws, samples=samples)
+                                  workspace=ws, samples=samples,
+                                  output_encoding=sf.output_encoding)
         if _animated_gif(sf, output):
             files = encode_frame(frame, numbered_path(output, k) + ".png")
         else:

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Bins", "Pieces", "Surface", "Shading", "Prelit", "Colors",
+__all__ = ["Bins", "Pieces", "Masks", "Surface", "Shading", "Prelit", "Colors",
            "Targets", "Wants", "Scratch", "TileViews"]
 
 
@@ -40,6 +40,19 @@ class Pieces(NamedTuple):
     bary_index: np.ndarray      # (T,) int32 CORNERS, CORNERS_SWAPPED or a clip_bary row
     clip_bary: np.ndarray       # (C, 3, 3) float64 barycentrics of clipped pieces' vertices
     face: np.ndarray            # (T,) int32 global source face
+
+
+class Masks(NamedTuple):
+    """What the raster pass needs for alpha-masked objects (``shading.textures``): always
+    the packed scene's arrays (one compiled raster pass whatever the scene), ``enabled``
+    False when no object is masked (or for depth-only renders: shadows ignore masks)."""
+    enabled: bool
+    face_object: np.ndarray     # (F,) int32
+    faces: np.ndarray           # (F, 3) int32 global vertex indices
+    uv: np.ndarray              # (V, 2) float32
+    tex_levels: np.ndarray      # (O, 2, MAX_LEVELS, 3) int64
+    tex_params: np.ndarray      # (O, PARAM_WIDTH) float64
+    texels: np.ndarray          # (N, 4) float32
 
 
 class Surface(NamedTuple):
@@ -77,16 +90,18 @@ class Prelit(NamedTuple):
 
 
 class Colors(NamedTuple):
-    """What multiplies kd and ka (T): vertex and face colours (ones where a mesh has none)
-    and every texture of the scene, back to back; object o's is ``tex_width[o]`` wide
-    (0 = none) starting at texel ``tex_offset[o]``."""
+    """What multiplies kd and ka (T), and what the textures need: vertex and face colours
+    (ones where a mesh has none), UVs, every texture's mip levels back to back
+    (``shading.textures``: object o's texture ``slot`` level k is ``tex_levels[o, slot,
+    k]``), the per-object sampler settings, and world tangents for normal maps."""
     vertex_colors: np.ndarray   # (V, 3) float32
     face_colors: np.ndarray     # (F, 3) float32
     uv: np.ndarray              # (V, 2) float32
-    tex_offset: np.ndarray      # (O,) int64
-    tex_width: np.ndarray       # (O,) int32
-    tex_height: np.ndarray      # (O,) int32
-    texels: np.ndarray          # (N, 3) float32 row-major, row 0 at the top
+    tex_levels: np.ndarray      # (O, 2, MAX_LEVELS, 3) int64 first texel, width, height
+    tex_params: np.ndarray      # (O, PARAM_WIDTH) float64 shading.textures.P_* columns
+    texels: np.ndarray          # (N, 4) float32 linear RGBA, row-major, row 0 at the top
+    tangent: np.ndarray         # (V, 4) float32 world unit tangent, handedness; (1, 4)
+                                # zeros when no object has a normal map
 
 
 class Targets(NamedTuple):
@@ -103,6 +118,7 @@ class Targets(NamedTuple):
     background: np.ndarray      # (3,) uint8
     width: int
     height: int
+    srgb: bool                  # encode colour as sRGB at write-out (output_encoding)
 
 
 class Wants(NamedTuple):

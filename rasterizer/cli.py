@@ -113,10 +113,11 @@ def _render_scene_file(sf, output, use_reference, progress, written):
     from rasterizer.pipeline import Workspace, pack_scene, render_packed
     from rasterizer.writers import write_frame, write_gif
     outputs, wanted, samples = sf.outputs, sf.render_outputs, sf.samples
+    encoding = sf.output_encoding
     render = reference.render if use_reference else rasterizer.render
     if sf.animation is None:
-        write_frame(render(sf.scene, sf.width, sf.height, outputs=wanted, samples=samples),
-                    output, outputs, sf.alpha)
+        write_frame(render(sf.scene, sf.width, sf.height, outputs=wanted, samples=samples,
+                           output_encoding=encoding), output, outputs, sf.alpha)
         progress.update(1)
         written(1)
         return
@@ -132,12 +133,14 @@ def _render_scene_file(sf, output, use_reference, progress, written):
         for k in range(sf.frame_count):
             scene = sf.scene_at(k)
             if use_reference:
-                frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples)
+                frame = render(scene, sf.width, sf.height, outputs=wanted, samples=samples,
+                               output_encoding=encoding)
             else:
                 if not refresh_packed(packed, scene):   # same meshes: only matrices move
                     packed = pack_scene(scene)
                 frame = render_packed(packed, scene.camera, sf.width, sf.height, wanted,
-                                      workspace=workspace, samples=samples)
+                                      workspace=workspace, samples=samples,
+                                      output_encoding=encoding)
             yield frame
             progress.update(1)
 

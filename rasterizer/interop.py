@@ -5,8 +5,13 @@
 - ``SimpleMaterial`` (OBJ/MTL): diffuse -> kd, ambient -> ka, specular -> ks,
   glossiness -> shininess, image -> texture. An exponent below 1 (``Ns 0``, which MeshLab
   writes for "no highlight") means no specular term, as pyrender and Blender show it.
-- ``PBRMaterial`` (glTF): baseColorFactor -> kd, baseColorTexture -> texture,
-  doubleSided -> two_sided.
+- ``PBRMaterial`` (glTF): baseColorFactor -> kd, baseColorTexture -> texture (RGBA, marked
+  sRGB as glTF requires), alphaMode MASK / alphaCutoff -> alpha_mode "mask" / alpha_cutoff
+  (BLEND is drawn opaque), normalTexture (and its scale) -> normal_texture / normal_scale,
+  doubleSided -> two_sided. trimesh drops glTF samplers, so ``load_trimesh`` reads them
+  from the file itself: the base colour texture's wrapS / wrapT (REPEAT, CLAMP_TO_EDGE,
+  MIRRORED_REPEAT) -> wrap, its minFilter (NEAREST, LINEAR, or a mipmapped one) -> filter
+  "nearest", "bilinear" or "trilinear".
 - ``trimesh.Scene``: one Object per instance in its graph, with the graph's transform, and
   its camera when it has one.
 
@@ -58,6 +63,8 @@ def load_trimesh(path, force=None):
     finally:
         logger.removeHandler(handler)
         logger.setLevel(level)
+    if str(path).lower().endswith((".gltf", ".glb")):
+        _attach_samplers(loaded, path)
     for name in handler.missing:
         warnings.warn(f"{path}: its material names a texture image that could not be loaded "
                       f"({name!r}); rendering with the material's colour", stacklevel=2)
@@ -69,6 +76,63 @@ def load_trimesh(path, force=None):
                       "dropped, e.g. for NaN vertices); it renders as background",
                       stacklevel=2)
     return loaded
+
+
+#: glTF sampler codes (WebGL enums).
+_GLTF_WRAPS = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
+_GLTF_MIN_FILTERS = {9728: "nearest", 9729: "bilinear", 9984: "trilinear", 9985: "trilinear",
+                     9986: "trilinear", 9987: "trilinear"}
+
+
+def gltf_json(path):
+    """The JSON document of a .gltf or .glb file (None if it cannot be read)."""
+    import json
+    import struct
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+        if data[:4] == b"glTF":                     # binary: header, then the JSON chunk
+            length, kind = struct.unpack_from("<II", data, 12)
+            if kind != 0x4E4F534A:
+                return None
+            return json.loads(data[20:20 + length])
+        return json.loads(data)
+    except (OSError, ValueError, struct.error):
+        return None
+
+
+def _attach_samplers(loaded, path):
+    """Give each PBRMaterial of a loaded glTF the sampler settings of its base colour
+    texture (``_rasterizer_sampler``: Material keywords), matched by material name."""
+    import trimesh
+    doc = gltf_json(path)
+    if not doc:
+        return
+    by_name = {}
+    for mat in doc.get("materials", []):
+        if not isinstance(mat, dict):
+            continue
+        keys = {}
+        normal = mat.get("normalTexture")
+        if isinstance(normal, dict) and isinstance(normal.get("scale"), (int, float)):
+            keys["normal_scale"] = float(normal["scale"])
+        ref = mat.get("pbrMetallicRoughness", {}).get("baseColorTexture")
+        try:
+            sampler = doc["samplers"][doc["textures"][ref["index"]]["sampler"]]
+        except (KeyError, IndexError, TypeError):
+            sampler = {}
+        wrap = (_GLTF_WRAPS.get(sampler.get("wrapS", 10497), "repeat"),
+                _GLTF_WRAPS.get(sampler.get("wrapT", 10497), "repeat"))
+        if wrap != ("repeat", "repeat"):
+            keys["wrap"] = wrap
+        if sampler.get("minFilter") in _GLTF_MIN_FILTERS:
+            keys["filter"] = _GLTF_MIN_FILTERS[sampler["minFilter"]]
+        by_name[mat.get("name")] = keys
+    geometry = loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded]
+    for g in geometry:
+        mat = getattr(getattr(g, "visual", None), "material", None)
+        if isinstance(mat, trimesh.visual.material.PBRMaterial) and mat.name in by_name:
+            mat._rasterizer_sampler = by_name[mat.name]
 
 
 def _rgb(color):
@@ -103,6 +167,17 @@ def material_fields(visual, name="mesh"):
         image = mat.baseColorTexture
         two_sided = bool(mat.doubleSided) if mat.doubleSided is not None else None
         result = dict(diffuse=kd)
+        result.update(getattr(mat, "_rasterizer_sampler", {}))   # (load_trimesh)
+        if image is not None:
+            result["texture_color_space"] = "srgb"      # glTF: base colour is sRGB
+        if str(mat.alphaMode).upper() == "MASK":
+            result["alpha_mode"] = "mask"
+            if mat.alphaCutoff is not None:
+                result["alpha_cutoff"] = float(mat.alphaCutoff)
+        normal_image = getattr(mat, "normalTexture", None)
+        if normal_image is not None and has_uv:
+            result["normal_texture"] = Texture(np.asarray(normal_image.convert("RGB")))
+
     else:
         from trimesh.visual.color import DEFAULT_COLOR
         image = getattr(mat, "image", None)
@@ -135,7 +210,9 @@ def material_fields(visual, name="mesh"):
             warnings.warn(f"{name}: has a texture image but no UV coordinates; "
                           "rendering it untextured", stacklevel=3)
         else:
-            result["texture"] = Texture(np.asarray(image.convert("RGB")))
+            keep_alpha = "A" in image.getbands() or image.mode == "P"
+            result["texture"] = Texture(np.asarray(image.convert("RGBA" if keep_alpha
+                                                                 else "RGB")))
     return result, two_sided
 
 

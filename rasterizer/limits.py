@@ -30,7 +30,7 @@ from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
 __all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
            "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
-           "guard_factors", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
+           "guard_factors", "check_encoding", "OUTPUT_ENCODINGS", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
            "available_memory", "check_memory", "render_bytes", "BUILD_BYTES_PER_TRIANGLE"]
 
 MAX_IMAGE_SIZE = 16384
@@ -84,6 +84,18 @@ def check_samples(samples):
         raise ValueError(f"samples: must be one of {', '.join(map(str, SAMPLE_COUNTS))}, "
                          f"got {samples!r}")
     return int(samples)
+
+
+#: Output encodings of the colour buffer (``render(..., output_encoding=...)``).
+OUTPUT_ENCODINGS = ("linear", "srgb")
+
+
+def check_encoding(encoding):
+    """Validate an output encoding: "linear" or "srgb"."""
+    if not isinstance(encoding, str) or encoding not in OUTPUT_ENCODINGS:
+        raise ValueError(f"output_encoding: must be one of "
+                         f"{', '.join(map(repr, OUTPUT_ENCODINGS))}, got {encoding!r}")
+    return encoding
 
 
 def guard_factors(width, height):

@@ -11,6 +11,10 @@ import numpy as np
 from shading._validate import MAX_COORDINATE
 from shading.illumination import MATERIAL_WIDTH, pack_material
 from shading.lights import pack_lights
+from shading.normal_maps import compute_tangents
+from shading.textures import (BASE_SLOT, FILTERS, MAX_LEVELS, NORMAL_SLOT, P_ALPHA_MASK,
+                              P_ANISOTROPY, P_CUTOFF, P_FILTER, P_LEVELS, P_NORMAL_LEVELS,
+                              P_NORMAL_SCALE, P_WRAP_S, P_WRAP_T, PARAM_WIDTH, WRAPS)
 from shading.materials import (CULL_MODES, FACE_COLORS, ILLUMINATION_MODELS, MODE_COLORS,
                                MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                MODE_WIDTH, SHADING_MODES, VERTEX_COLORS)
@@ -36,8 +40,15 @@ class PackedScene:
     modes : (O, 5) int32                    columns MODE_SHADING, MODE_ILLUMINATION,
                                             MODE_TWO_SIDED, MODE_CULL, MODE_COLORS
                                             (shading.materials)
-    tex_offset : (O,) int64; tex_width, tex_height : (O,) int32   0 = no texture
-    texels : (N, 3) float32                 all textures, row-major, back to back
+    tex_levels : (O, 2, MAX_LEVELS, 3) int64  (first texel, width, height) of every mip
+                                            level of each object's base colour texture
+                                            (slot 0) and normal map (slot 1)
+    tex_params : (O, PARAM_WIDTH) float64   sampler settings (shading.textures.P_*);
+                                            P_LEVELS / P_NORMAL_LEVELS 0 = none
+    texels : (N, 4) float32                 every level of every texture, linear RGBA,
+                                            row-major, back to back
+    tangents : (V, 4) float32               model-space unit tangents and handedness
+                                            (zeros where an object has no normal map)
     lights : (L, LIGHT_WIDTH) float64       rows of shading.lights.pack_lights
     light_objects : list                    the lights themselves (their shadow settings)
     ambient, background : (3,) float64
@@ -61,8 +72,20 @@ class PackedScene:
 
     @property
     def has_textures(self):
-        """Whether any object has a texture."""
-        return bool(np.any(self.tex_width > 0))
+        """Whether any object has a texture or a normal map."""
+        return bool(np.any(self.tex_params[:, P_LEVELS] > 0)
+                    or np.any(self.tex_params[:, P_NORMAL_LEVELS] > 0))
+
+    @property
+    def has_alpha_masks(self):
+        """Whether any object is alpha-masked and textured."""
+        return bool(np.any((self.tex_params[:, P_ALPHA_MASK] != 0)
+                           & (self.tex_params[:, P_LEVELS] > 0)))
+
+    @property
+    def has_normal_maps(self):
+        """Whether any object has a normal map."""
+        return bool(np.any(self.tex_params[:, P_NORMAL_LEVELS] > 0))
 
     def uses(self, mode):
         """Whether any object uses the named shading mode."""
@@ -136,11 +159,11 @@ def pack_scene(scene):
     normal_mats = np.zeros((n_obj, 3, 3))
     materials = np.zeros((n_obj, MATERIAL_WIDTH))
     modes = np.zeros((n_obj, MODE_WIDTH), np.int32)
-    tex_offset = np.zeros(n_obj, np.int64)
-    tex_w = np.zeros(n_obj, np.int32)
-    tex_h = np.zeros(n_obj, np.int32)
-    texels = [np.zeros((1, 3), np.float32)]
-    n_texels = 1
+    tex_levels = np.zeros((n_obj, 2, MAX_LEVELS, 3), np.int64)
+    tex_params = np.zeros((n_obj, PARAM_WIDTH))
+    texels = [np.zeros((1, 4), np.float32)]
+    placed = {}                 # (texture, colour space) -> its levels' table rows
+    tangents = []
     base = 0
     for o, obj in enumerate(objs):
         m = obj.mesh
@@ -165,12 +188,28 @@ def pack_scene(scene):
         modes[o, MODE_CULL] = CULL_MODES[obj.cull]
         modes[o, MODE_COLORS] = ((VERTEX_COLORS if m.vertex_colors is not None else 0)
                                  | (FACE_COLORS if m.face_colors is not None else 0))
-        tex = obj.material.texture
-        if tex is not None:
-            th, tw = tex.image.shape[:2]
-            tex_offset[o], tex_w[o], tex_h[o] = n_texels, tw, th
-            texels.append(tex.image.reshape(-1, 3))
-            n_texels += tw * th
+        mat = obj.material
+        tex_params[o] = sampler_row(mat)
+        for slot, tex, space in ((BASE_SLOT, mat.texture, mat.texture_color_space),
+                                 (NORMAL_SLOT, mat.normal_texture, "linear")):
+            if tex is None:
+                continue
+            key = (id(tex), space)
+            if key not in placed:           # a texture shared by objects is stored once
+                rows = []
+                for level in tex.mipmaps(space):
+                    rows.append((sum(len(t) for t in texels), level.shape[1], level.shape[0]))
+                    texels.append(level.reshape(-1, 4))
+                placed[key] = rows
+            rows = placed[key]
+            tex_levels[o, slot, :len(rows)] = rows
+            tex_params[o, P_LEVELS if slot == BASE_SLOT else P_NORMAL_LEVELS] = len(rows)
+        if mat.normal_texture is not None and m.uv is not None:
+            tangents.append(compute_tangents(m.vertices, m.faces, m.normals, m.uv))
+        else:
+            tangents.append(np.zeros((nv, 4), np.float32))
+        if m.uv is None:
+            tex_params[o, P_LEVELS] = tex_params[o, P_NORMAL_LEVELS] = 0
         base += nv
 
     def cat(parts, shape, dtype):
@@ -188,12 +227,26 @@ def pack_scene(scene):
         face_local=cat(flocal, (0,), np.int32),
         face_colors=cat(fcols, (0, 3), np.float32),
         models=models, normal_matrices=normal_mats, materials=materials, modes=modes,
-        tex_offset=tex_offset, tex_width=tex_w, tex_height=tex_h,
+        tex_levels=tex_levels, tex_params=tex_params,
         texels=np.ascontiguousarray(np.concatenate(texels), dtype=np.float32),
+        tangents=cat(tangents, (0, 4), np.float32),
+        color_spaces=[obj.material.texture_color_space for obj in objs],
         lights=pack_lights(scene.lights), light_objects=list(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
         sources=_sources(objs),
     )
+
+
+def sampler_row(material):
+    """A material's row of the per-object sampler array (levels left 0)."""
+    row = np.zeros(PARAM_WIDTH)
+    row[P_FILTER] = FILTERS[material.filter]
+    row[P_WRAP_S], row[P_WRAP_T] = WRAPS[material.wrap[0]], WRAPS[material.wrap[1]]
+    row[P_ANISOTROPY] = material.max_anisotropy
+    row[P_ALPHA_MASK] = material.alpha_mode == "mask"
+    row[P_CUTOFF] = material.alpha_cutoff
+    row[P_NORMAL_SCALE] = material.normal_scale
+    return row
 
 
 def _sources(objects):
@@ -201,9 +254,11 @@ def _sources(objects):
     meshes and their arrays, the textures and their images (compared by identity)."""
     out = []
     for obj in objects:
-        m, tex = obj.mesh, obj.material.texture
+        m, mat = obj.mesh, obj.material
+        tex, ntex = mat.texture, mat.normal_texture
         out.append((m, m.vertices, m.faces, m.normals, m.uv, m.vertex_colors, m.face_colors,
-                    tex, None if tex is None else tex.image))
+                    tex, None if tex is None else tex.image, None if tex is None else tex.alpha,
+                    ntex, None if ntex is None else ntex.image))
     return tuple(out)
 
 
@@ -220,12 +275,17 @@ def refresh_packed(packed, scene):
     if len(old) != len(new) or any(a is not b for was, now in zip(old, new)
                                    for a, b in zip(was, now)):
         return False
+    if packed.color_spaces != [obj.material.texture_color_space for obj in scene.objects]:
+        return False                # the texels themselves change
     for o, obj in enumerate(scene.objects):     # checked before anything changes
         check_world_bounds(obj, f"scene.objects[{o}]")
     for o, obj in enumerate(scene.objects):
         packed.models[o] = obj.transform
         packed.normal_matrices[o] = obj.normal_matrix
         packed.materials[o] = pack_material(obj.material)
+        row = sampler_row(obj.material)
+        row[P_LEVELS:] = packed.tex_params[o, P_LEVELS:]
+        packed.tex_params[o] = row
         packed.modes[o, MODE_SHADING] = SHADING_MODES[obj.shading]
         packed.modes[o, MODE_ILLUMINATION] = ILLUMINATION_MODELS[obj.illumination]
         packed.modes[o, MODE_TWO_SIDED] = obj.two_sided

@@ -35,20 +35,21 @@ import numba
 import numpy as np
 
 from rasterizer.binning import bin_pieces
-from rasterizer.bundles import (Bins, Colors, Pieces, Prelit, Scratch, Shading, Surface,
-                                Targets, Wants)
+from rasterizer.bundles import (Bins, Colors, Masks, Pieces, Prelit, Scratch, Shading,
+                                Surface, Targets, Wants)
 from rasterizer.camera import Camera
 from rasterizer.conventions import HALF_SUBPIXEL, raster_offsets, sample_offsets
 from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame, check_outputs
 from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size,
-                               check_memory, check_samples, guard_factors, render_bytes)
+                               check_encoding, check_memory, check_samples, guard_factors,
+                               render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        project_vertices, setup_pieces)
-from rasterizer.vertex_stage import light_vertices, transform_vertices
+from rasterizer.vertex_stage import light_vertices, transform_tangents, transform_vertices
 from shading.batch import BATCH, SCRATCH_ROWS
 from shading.lights import PointLight
 from shading.materials import MODE_CULL
@@ -72,7 +73,8 @@ def _parallel_section():
     return _WORKQUEUE_LOCK if layer in (None, "workqueue") else contextlib.nullcontext()
 
 
-def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
+def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1,
+           output_encoding="linear"):
     """Render ``scene`` at ``width`` x ``height`` with the fast renderer.
 
     Parameters
@@ -86,6 +88,9 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     samples : {1, 2, 4, 8, 16}
         Samples per pixel (multisampling, ``rasterizer.conventions``): edges are
         anti-aliased, depth, normal and ids stay those of the pixel centre.
+    output_encoding : {"linear", "srgb"}
+        How the resolved colour becomes bytes: as it is (the lecture's convention), or
+        sRGB-encoded (the background colour is given encoded either way).
 
     Returns
     -------
@@ -98,11 +103,11 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     check_memory(render_bytes(scene.triangle_count, width, height),
                  f"render of {scene.triangle_count} triangles at {width}x{height}")
     return render_packed(pack_scene(scene), scene.camera, width, height, outputs,
-                         samples=samples)
+                         samples=samples, output_encoding=output_encoding)
 
 
 def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timings=None,
-                  workspace=None, samples=1):
+                  workspace=None, samples=1, output_encoding="linear"):
     """Render an already packed scene from ``camera`` (see :func:`render`).
 
     ``timings``, if a dict, receives the seconds spent in each stage ("vertex", "clip",
@@ -121,16 +126,17 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
     samples = check_samples(samples)
+    srgb = check_encoding(output_encoding) == "srgb"
     maps = sum(light.shadow_resolution ** 2 * (6 if isinstance(light, PointLight) else 1)
                for light in packed.light_objects if light.shadows)
     check_memory(render_bytes(packed.n_faces, width, height) + maps * 16,
                  f"render of {packed.n_faces} triangles at {width}x{height}")
     with _parallel_section():
         return _render_packed(packed, camera, width, height, outputs, timings, workspace,
-                              samples)
+                              samples, srgb)
 
 
-def _render_packed(packed, camera, width, height, outputs, timings, workspace, samples):
+def _render_packed(packed, camera, width, height, outputs, timings, workspace, samples, srgb):
     clock = _Clock(timings)
     ws = Workspace() if workspace is None else workspace
     p = packed
@@ -194,14 +200,23 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
         "coverage": np.empty((height, width) if want["coverage"] else (1, 1), np.float32),
     }
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
-    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height)
+    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height,
+                      srgb)
     surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
     dm = camera.depth_map()
     shading = Shading(p.modes, p.materials, lights, p.ambient, eye, maps, map_depth,
                       np.zeros(3), np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
-    colors = (Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_offset, p.tex_width,
-                     p.tex_height, p.texels) if p.has_colors or p.has_textures else None)
+    colors = None
+    if p.has_colors or p.has_textures:
+        tangent = ws.get("tangent", (n_vert if p.has_normal_maps else 1, 4), np.float32)
+        if p.has_normal_maps:
+            transform_tangents(p.tangents, p.vertex_object, p.models, tangent)
+        else:
+            tangent[:] = 0.0
+        colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,
+                        p.texels, tangent)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
+    masks = _masks(p, p.has_alpha_masks)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
@@ -210,12 +225,12 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
             upto = []                   # seconds to stop after the raster, the shade pass
             for passes in (1, 2):
                 start = time.perf_counter()
-                render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
-                             scratch, offsets, tiles_x, chunks, passes)
+                render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
+                             wants, scratch, offsets, tiles_x, chunks, passes)
                 upto.append(time.perf_counter() - start)
             clock.lap(None)
-        render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                     offsets, tiles_x, chunks)
+        render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
+                     scratch, offsets, tiles_x, chunks)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
@@ -257,8 +272,8 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         with numba.parallel_chunksize(1):
-            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples),
-                        tiles_x, out)
+            depth_tiles(bins, pieces, _masks(packed, False), sample_offsets(samples),
+                        _scratch(ws, samples), tiles_x, out)
     return out
 
 
@@ -273,9 +288,16 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace):
     tiles_x, bins = _bin(pieces, size, size, ws)
     out = np.empty(size * size, np.float32)
     with numba.parallel_chunksize(1):
-        shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
-                         bool(ortho), float(near), float(far), out)
+        shadow_map_tiles(bins, pieces, _masks(packed, False), sample_offsets(1),
+                         _scratch(ws, 1), tiles_x, size, bool(ortho), float(near), float(far),
+                         out)
     return out
+
+
+def _masks(p, enabled):
+    """The raster pass's ``Masks`` bundle of a packed scene."""
+    return Masks(bool(enabled), p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params,
+                 p.texels)
 
 
 def _transform(p, view_proj, ws, prefix=""):

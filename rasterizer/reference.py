@@ -29,13 +29,16 @@ import math
 
 import numpy as np
 
-from rasterizer.limits import as_image_size, check_memory, check_samples, render_bytes
+from rasterizer.limits import (as_image_size, check_encoding, check_memory, check_samples,
+                               render_bytes)
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL, sample_offsets
 from rasterizer.limits import guard_factors
 from rasterizer.pack import check_mesh, check_world_bounds
 from rasterizer.frame import DEFAULT_OUTPUTS, Frame, check_outputs
 from rasterizer.scene import Scene
 from shading.lights import DirectionalLight, SpotLight, spot_factor
+from shading.normal_maps import compute_tangents
+from shading.textures import linear_to_srgb, srgb_to_linear
 
 __all__ = ["render"]
 
@@ -124,6 +127,8 @@ class _Buffers:
         self.sample_owner = np.full((height, width, samples), -1, np.int64)
         self.pieces = []    # per piece: (X, Y, 1/w, bary) after reordering, object, face
         self.depth_map = None   # (a, b) of an orthographic camera (Camera.depth_map)
+        self.dbary = np.zeros((height, width, 3, 2))    # their screen derivatives
+        self.textures = _Textures()
 
 
 def _edge_functions(X, Y, px, py):
@@ -152,10 +157,14 @@ def _inside(X, Y, e):
     return inside
 
 
-def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, buf):
+def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, buf,
+                       mask=None):
     """Steps 3-5 for one clipped, fanned triangle.
 
-    ``verts``: three 7-tuples (clip x, y, z, w, b0, b1, b2).
+    ``verts``: three 7-tuples (clip x, y, z, w, b0, b1, b2). ``mask``: for an
+    alpha-masked object, ``mask(face_index, X, Y, iw, bary, inv_area, e)`` is True where
+    the texture's alpha at the positions of edge functions ``e`` passes the cutoff; other
+    positions are not covered.
     """
     snapped = [snap(v, width, height) for v in verts]
     bary = [v[4:7] for v in verts]
@@ -196,6 +205,8 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
                 share = [np.float64(a * dx + b * dy) for a, b in zip(*_edge_steps(X, Y))]
                 z = zc + (share[0] * z0 + share[1] * z1 + share[2] * z2) * inv_area
                 win = _inside(X, Y, e) & (z < buf.sample_z[region][:, :, k])
+                if mask is not None and win.any():
+                    win &= mask(face_index, X, Y, (iw0, iw1, iw2), bary, inv_area, e)
                 buf.sample_z[region][:, :, k][win] = z[win]
                 buf.sample_owner[region][:, :, k][win] = piece
 
@@ -211,6 +222,8 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
     z = depth(e)
     region = (slice(i0, i1 + 1), slice(j0, j1 + 1))
     win = _inside(X, Y, e) & (z < buf.z[region])        # strict: ties keep the earlier one
+    if mask is not None and win.any():
+        win &= mask(face_index, X, Y, (iw0, iw1, iw2), bary, inv_area, e)
     if not win.any():
         return
     buf.z[region][win] = z[win]
@@ -220,6 +233,7 @@ def rasterize_triangle(verts, width, height, cull_back, obj_index, face_index, b
     f0, f1, f2 = (ek[win].astype(np.float64) for ek in e)
     b, w = _perspective(f0, f1, f2, inv_area, (iw0, iw1, iw2), bary)
     buf.bary[region][win] = b
+    buf.dbary[region][win] = _bary_gradients(b, w, inv_area, (iw0, iw1, iw2), bary, X, Y)
     # depth along the view axis: clip w, or for an orthographic camera (w = 1) the
     # affine z/w mapped back to the axis
     buf.w[region][win] = w if buf.depth_map is None else \
@@ -236,12 +250,27 @@ def _perspective(f0, f1, f2, inv_area, iw, bary):
     return b, 1.0 / s
 
 
+def _bary_gradients(b, w, inv_area, iw, bary, X, Y):
+    """Exact screen derivatives of the perspective-correct barycentrics (per pixel, x
+    right, y down): b = sum_k q_k B_k / s with q_k = e_k * inv_area / w_k affine in
+    screen space, so db/dx = (sum_k dq_k/dx B_k - b * sum_k dq_k/dx) / s (the quotient
+    rule; s = 1 / w). Returns (N, 3, 2): [..., 0] along x, [..., 1] along y."""
+    a, c = _edge_steps(X, Y)
+    out = np.empty(b.shape + (2,))
+    for axis, steps in enumerate((a, c)):
+        dq = [np.float64(steps[k]) * SUBPIXEL * inv_area * iw[k] for k in range(3)]
+        d = sum(dq[k] * np.asarray(bary[k], np.float64) for k in range(3))
+        out[:, :, axis] = (d[None, :] - b * sum(dq)) * w[:, None]
+    return out
+
+
 def rasterize_object(obj, obj_index, view_proj, width, height, buf):
     """Steps 1-5 for every face of one object, in face order."""
     gx, gy = guard_factors(width, height)
     world = transform_points(obj.transform, obj.mesh.vertices)
     clip = transform_points(view_proj, world[:, :3])
     cull_back = obj.cull == "back"
+    mask = _alpha_mask(obj, buf.textures)
     corners = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     for face_index, face in enumerate(obj.mesh.faces):
         poly = [tuple(clip[face[k]]) + corners[k] for k in range(3)]
@@ -252,7 +281,7 @@ def rasterize_object(obj, obj_index, view_proj, width, height, buf):
             poly = clip_polygon(poly, gx, gy)
         for k in range(1, len(poly) - 1):   # fan: (0, k, k+1)
             rasterize_triangle((poly[0], poly[k], poly[k + 1]), width, height, cull_back,
-                               obj_index, face_index, buf)
+                               obj_index, face_index, buf, mask)
 
 
 # ----------------------------------------------------------------------------- shading
@@ -355,24 +384,200 @@ def visibility(points, light, tris, eps):
     return lit.astype(np.float64)
 
 
-def sample_texture(image, uv):
-    """Bilinear, repeat-wrapped lookup of (N, 2) UVs ((0, 0) = bottom-left) -> (N, 3)."""
-    h, w = image.shape[:2]
-    x = uv[:, 0].astype(np.float64) * w - 0.5
-    y = (1.0 - uv[:, 1].astype(np.float64)) * h - 0.5
+# ----------------------------------------------------------------------------- textures
+
+def mip_levels(rgba):
+    """Mip levels of an (H, W, 4) float64 image by the box filter of ``shading.textures``,
+    written independently: each output texel is the integral of the (piecewise constant)
+    input over its footprint [i*r, (i+1)*r), from the cumulative sums, divided by r."""
+    levels = [np.asarray(rgba, np.float64)]
+    while levels[-1].shape[0] > 1 or levels[-1].shape[1] > 1:
+        level = levels[-1]
+        for axis in (0, 1):
+            level = _box_down(level, axis)
+        levels.append(level)
+    return levels
+
+
+def _box_down(a, axis):
+    n = a.shape[axis]
+    if n == 1:
+        return a
+    m = n // 2
+    r = n / m
+    a = np.moveaxis(a, axis, 0)
+    cumulative = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(a, axis=0)])
+
+    def integral(x):                    # of the input over [0, x]
+        k = np.minimum(np.floor(x).astype(np.int64), n - 1)
+        frac = (x - k).reshape((-1,) + (1,) * (a.ndim - 1))
+        return cumulative[k] + frac * a[k]
+
+    edges = np.arange(m + 1) * r
+    out = (integral(edges[1:]) - integral(edges[:-1])) / r
+    return np.moveaxis(out, 0, axis)
+
+
+class _Textures:
+    """Mip levels per (texture, colour space), built once per render."""
+
+    def __init__(self):
+        self._kept = {}
+
+    def levels(self, texture, color_space):
+        key = (id(texture), color_space)
+        if key not in self._kept:
+            rgb = texture.image.astype(np.float64)
+            if color_space == "srgb":
+                rgb = srgb_to_linear(rgb)
+            rgba = np.concatenate([rgb, texture.alpha[:, :, None].astype(np.float64)], axis=2)
+            self._kept[key] = (texture, mip_levels(rgba))
+        return self._kept[key][1]
+
+
+def _wrap_index(i, n, mode):
+    if mode == "clamp":
+        return np.clip(i, 0, n - 1)
+    if mode == "mirror":
+        t = np.mod(i, 2 * n)
+        return np.where(t < n, t, 2 * n - 1 - t)
+    return np.mod(i, n)
+
+
+def _bilinear(level, u, v, wrap):
+    """Bilinear RGBA of one level (h, w, 4) at UVs u, v (N,)."""
+    h, w = level.shape[:2]
+    x = u * w - 0.5
+    y = (1.0 - v) * h - 0.5
     x0, y0 = np.floor(x), np.floor(y)
     tx, ty = (x - x0)[:, None], (y - y0)[:, None]
-    x0, y0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
-    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
-    return ((1 - tx) * (1 - ty) * image[y0, x0] + tx * (1 - ty) * image[y0, x1]
-            + (1 - tx) * ty * image[y1, x0] + tx * ty * image[y1, x1])
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    xa, xb = _wrap_index(x0, w, wrap[0]), _wrap_index(x0 + 1, w, wrap[0])
+    ya, yb = _wrap_index(y0, h, wrap[1]), _wrap_index(y0 + 1, h, wrap[1])
+    return ((1 - tx) * (1 - ty) * level[ya, xa] + tx * (1 - ty) * level[ya, xb]
+            + (1 - tx) * ty * level[yb, xa] + tx * ty * level[yb, xb])
 
 
-def shade_object(obj, scene, pix_faces, bary, shadows=None):
+def _trilinear(levels, u, v, lam, wrap):
+    """Bilinear at floor(lam) and the next level mixed by the fraction, lam clamped to
+    [0, levels - 1]."""
+    top = len(levels) - 1
+    lam = np.clip(np.where(lam > 0.0, lam, 0.0), 0.0, top)
+    d = np.floor(lam).astype(np.int64)
+    f = (lam - d)[:, None]
+    out = np.zeros((len(u), 4))
+    for k in np.unique(d):
+        sel = d == k
+        lo = _bilinear(levels[k], u[sel], v[sel], wrap)
+        if k == top:
+            out[sel] = lo
+        else:
+            out[sel] = lo + f[sel] * (_bilinear(levels[k + 1], u[sel], v[sel], wrap) - lo)
+    return out
+
+
+def sample_texture(levels, uv, duv, material):
+    """RGBA (N, 4) of a texture's mip ``levels`` at UVs (N, 2) with screen derivatives
+    ``duv`` (N, 4): du/dx, dv/dx, du/dy, dv/dy; the filter, wrap modes and anisotropy of
+    ``material`` (the rules are in ``shading.textures``)."""
+    u, v = uv[:, 0].astype(np.float64), uv[:, 1].astype(np.float64)
+    wrap = material.wrap
+    h, w = levels[0].shape[:2]
+    if material.filter == "nearest":
+        x = _wrap_index(np.floor(u * w).astype(np.int64), w, wrap[0])
+        y = _wrap_index(np.floor((1.0 - v) * h).astype(np.int64), h, wrap[1])
+        return levels[0][y, x]
+    if material.filter == "bilinear" or len(levels) == 1:
+        return _bilinear(levels[0], u, v, wrap)
+    ax, ay, bx, by = duv[:, 0] * w, duv[:, 1] * h, duv[:, 2] * w, duv[:, 3] * h
+    rho_x, rho_y = np.sqrt(ax * ax + ay * ay), np.sqrt(bx * bx + by * by)
+    rho_max = np.maximum(rho_x, rho_y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if material.filter == "trilinear":
+            return _trilinear(levels, u, v, np.where(rho_max > 0, np.log2(rho_max), -np.inf),
+                              wrap)
+        rho_min = np.minimum(rho_x, rho_y)
+        top = float(material.max_anisotropy)
+        eta = np.where(rho_min > 0, np.minimum(rho_max / rho_min, top), top)
+        eta = np.where(rho_max > 0, eta, 1.0)
+        lam = np.where(rho_max > 0, np.log2(rho_max / eta), -np.inf)
+    taps = np.ceil(eta).astype(np.int64)
+    major_x = rho_x > rho_y
+    du = np.where(major_x, duv[:, 0], duv[:, 2])
+    dv = np.where(major_x, duv[:, 1], duv[:, 3])
+    out = np.zeros((len(u), 4))
+    for i in range(1, int(taps.max(initial=1)) + 1):
+        sel = taps >= i
+        d = i / (taps[sel] + 1.0) - 0.5
+        out[sel] += _trilinear(levels, u[sel] + d * du[sel], v[sel] + d * dv[sel], lam[sel],
+                               wrap)
+    return out / taps[:, None]
+
+
+def _uv_at(mesh, faces, bary, dbary):
+    """UVs (N, 2) and their screen derivatives (N, 4) at barycentrics of ``faces``."""
+    corners = mesh.uv.astype(np.float64)[mesh.faces[faces]]             # (N, 3, 2)
+    uv = np.einsum("nk,nkc->nc", bary, corners)
+    dx = np.einsum("nk,nkc->nc", dbary[:, :, 0], corners)
+    dy = np.einsum("nk,nkc->nc", dbary[:, :, 1], corners)
+    return uv, np.c_[dx[:, 0], dx[:, 1], dy[:, 0], dy[:, 1]]
+
+
+def _alpha_mask(obj, textures):
+    """``rasterize_triangle``'s mask test for an alpha-masked object, else None."""
+    mat = obj.material
+    if mat.alpha_mode != "mask" or mat.texture is None or obj.mesh.uv is None:
+        return None
+    levels = textures.levels(mat.texture, mat.texture_color_space)
+
+    def passes(face_index, X, Y, iw, bary, inv_area, e):
+        shape = np.broadcast(*e).shape
+        f0, f1, f2 = (np.broadcast_to(ek, shape).reshape(-1).astype(np.float64) for ek in e)
+        b, w = _perspective(f0, f1, f2, inv_area, iw, bary)
+        db = _bary_gradients(b, w, inv_area, iw, bary, X, Y)
+        faces = np.full(len(b), face_index)
+        uv, duv = _uv_at(obj.mesh, faces, b, db)
+        alpha = sample_texture(levels, uv, duv, mat)[:, 3]
+        return (alpha >= mat.alpha_cutoff).reshape(shape)
+
+    return passes
+
+
+def _normal_mapped(obj, normal, back, faces, bary, uv, duv, textures):
+    """Phong shading normals (N, 3) with the object's normal map (``shading.normal_maps``):
+    ``normal`` is the unit interpolated normal after the two-sided flip (``back`` where
+    flipped); the frame is built on the unflipped normal and flipped with it."""
+    mesh, mat = obj.mesh, obj.material
+    tangents = compute_tangents(mesh.vertices, mesh.faces, mesh.normals, mesh.uv)
+    lin = obj.transform[:3, :3]
+    t_world = tangents[:, :3].astype(np.float64) @ lin.T
+    t_world = _normalize(t_world)
+    hand = tangents[:, 3] * (-1.0 if np.linalg.det(lin) < 0 else 1.0)
+    tri = mesh.faces[faces]
+    t = sum(bary[:, k:k + 1] * t_world[tri[:, k]] for k in range(3))
+    n = np.where(back[:, None], -normal, normal)
+    m = sample_texture(textures.levels(mat.normal_texture, "linear"), uv, duv, mat)[:, :3]
+    m = (2.0 * m - 1.0) * np.array([mat.normal_scale, mat.normal_scale, 1.0])
+    mlen = np.linalg.norm(m, axis=1, keepdims=True)
+    m = np.where(mlen > 0, m / np.where(mlen > 0, mlen, 1.0), [[0.0, 0.0, 1.0]])
+    t = t - n * np.sum(t * n, axis=1, keepdims=True)
+    tlen = np.linalg.norm(t, axis=1, keepdims=True)
+    ok = tlen[:, 0] > 0
+    t = t / np.where(ok[:, None], tlen, 1.0)
+    sign = np.where(hand[tri[:, 0]] < 0, -1.0, 1.0)[:, None]
+    b = sign * np.cross(n, t)
+    p = _normalize(m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n)
+    p = np.where((ok & (np.linalg.norm(p, axis=1) > 0))[:, None], p, n)
+    return np.where(back[:, None], -p, p)
+
+
+def shade_object(obj, scene, pix_faces, bary, shadows=None, dbary=None, textures=None):
     """Colour and shading normal of the visible pixels of one object.
 
     pix_faces : (N,) face indices; bary : (N, 3) perspective-correct barycentrics;
-    shadows : None, or (triangles, eps) for ``visibility`` when a light has shadows.
+    shadows : None, or (triangles, eps) for ``visibility`` when a light has shadows;
+    dbary : (N, 3, 2) their screen derivatives (zeros if None: textures at level 0);
+    textures : the render's mip levels (``_Textures``).
     Returns colour (N, 3) float64 in [0, 1] and normal (N, 3).
 
     A light with shadows is visible or not from each pixel's surface point (V_l, per
@@ -390,18 +595,25 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None):
 
     p = interp(world)
     T = np.ones_like(p)                                          # multiplies kd and ka
-    if mat.texture is not None:
-        T = T * sample_texture(mat.texture.image, interp(mesh.uv.astype(np.float64)))
+    textures = _Textures() if textures is None else textures
+    if mesh.uv is not None and (mat.texture is not None or mat.normal_texture is not None):
+        uv, duv = _uv_at(mesh, pix_faces, bary,
+                         np.zeros(bary.shape + (2,)) if dbary is None else dbary)
+    if mat.texture is not None and mesh.uv is not None:
+        T = T * sample_texture(textures.levels(mat.texture, mat.texture_color_space), uv,
+                               duv, mat)[:, :3]
     if mesh.vertex_colors is not None:
         T = T * interp(mesh.vertex_colors.astype(np.float64))
     if mesh.face_colors is not None:
         T = T * mesh.face_colors[pix_faces]
 
-    def toward_eye(n, at):
+    def is_back(n, at):
         if not obj.two_sided:
-            return n
-        back = np.sum(n * (eye[None, :3] - at * eye[3]), axis=1) < 0.0
-        return np.where(back[:, None], -n, n)
+            return np.zeros(len(n), bool)
+        return np.sum(n * (eye[None, :3] - at * eye[3]), axis=1) < 0.0
+
+    def toward_eye(n, at):
+        return np.where(is_back(n, at)[:, None], -n, n)
 
     shadowed = [light for light in scene.lights if light.shadows] if shadows else []
     plain = [light for light in scene.lights if not (shadows and light.shadows)]
@@ -430,7 +642,11 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None):
         normal = toward_eye(_normalize(interp(vnormals)), p)
         color = T * A + S
     else:
-        normal = toward_eye(_normalize(interp(vnormals)), p)
+        raw = _normalize(interp(vnormals))
+        back = is_back(raw, p)
+        normal = np.where(back[:, None], -raw, raw)
+        if obj.shading == "phong" and mat.normal_texture is not None and mesh.uv is not None:
+            normal = _normal_mapped(obj, normal, back, pix_faces, bary, uv, duv, textures)
         if obj.shading == "phong":
             by_light = dict(zip(map(id, shadowed), vis))
             A, S = illuminate(p, normal, eye, scene, mat, obj.illumination, scene.lights,
@@ -483,18 +699,20 @@ def _fragments(buf):
 
 def _resolve(scene, buf, background, shadows):
     """Multisampled colour: each covering piece shaded once per pixel, the pixel the mean
-    of its samples' clamped colours (background where none covers one). (H, W, 3) float64."""
+    of its samples' clamped colours (background where none covers one, given as
+    ``background`` (3,) float in the output's linear space). (H, W, 3) float64."""
     h, w, n = buf.sample_owner.shape
     pix, piece, count, sx, sy, at_centre = _fragments(buf)
     acc = np.zeros((h * w, 3))
     uncovered = (buf.sample_owner < 0).sum(axis=2).reshape(-1)
-    acc += (uncovered / n)[:, None] * (background / 255.0)[None, :]
+    acc += (uncovered / n)[:, None] * background[None, :]
     obj_of = np.array([p[4] for p in buf.pieces], np.int64)
     for obj_index, obj in enumerate(scene.objects):
         sel = np.nonzero(obj_of[piece] == obj_index)[0]
         if not len(sel):
             continue
         bary = np.empty((len(sel), 3))
+        dbary = np.empty((len(sel), 3, 2))
         faces = np.empty(len(sel), np.int64)
         for m, f in enumerate(sel):
             (X, Y, iw, b, _, face) = buf.pieces[piece[f]]
@@ -510,14 +728,16 @@ def _resolve(scene, buf, background, shadows):
                 fe = [np.float64(e[k]) + np.float64(a[k]) * dx + np.float64(c[k]) * dy
                       for k in range(3)]
             area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
-            bb, _ = _perspective(*(np.array([v]) for v in fe), 1.0 / float(area), iw, b)
+            bb, ww = _perspective(*(np.array([v]) for v in fe), 1.0 / float(area), iw, b)
             bary[m], faces[m] = bb[0], face
-        rgb, _ = shade_object(obj, scene, faces, bary, shadows)
+            dbary[m] = _bary_gradients(bb, ww, 1.0 / float(area), iw, b, X, Y)[0]
+        rgb, _ = shade_object(obj, scene, faces, bary, shadows, dbary, buf.textures)
         np.add.at(acc, pix[sel], (count[sel] / n)[:, None] * rgb)
     return acc.reshape(h, w, 3)
 
 
-def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
+def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1,
+           output_encoding="linear"):
     """Render ``scene`` at ``width`` x ``height`` following the conventions literally.
 
     Parameters
@@ -530,6 +750,9 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         told; ``coverage`` on request).
     samples : {1, 2, 4, 8, 16}
         Samples per pixel (``rasterizer.conventions`` for the positions and the rules).
+    output_encoding : {"linear", "srgb"}
+        Colour bytes as ``round(255 * c)`` or ``round(255 * srgb(c))`` (the background
+        is given encoded; with several samples it is decoded, mixed, encoded again).
 
     Returns
     -------
@@ -540,6 +763,8 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
     width, height = as_image_size(width, height)
     outputs = check_outputs(outputs)
     samples = check_samples(samples)
+    srgb = check_encoding(output_encoding) == "srgb"
+    encode = linear_to_srgb if srgb else (lambda c: c)
     for k, obj in enumerate(scene.objects):      # arrays may have changed since validation
         check_mesh(obj.mesh, f"scene.objects[{k}].mesh")
         check_world_bounds(obj, f"scene.objects[{k}]")
@@ -562,12 +787,16 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
         mask = buf.object_id == obj_index
         if not mask.any():
             continue
-        rgb, n = shade_object(obj, scene, buf.face_id[mask], buf.bary[mask], shadows)
-        color[mask] = np.floor(rgb * 255.0 + 0.5).astype(np.uint8)
+        rgb, n = shade_object(obj, scene, buf.face_id[mask], buf.bary[mask], shadows,
+                              buf.dbary[mask], buf.textures)
+        color[mask] = np.floor(encode(rgb) * 255.0 + 0.5).astype(np.uint8)
         normal[mask] = n
     if samples > 1:
-        color = np.floor(_resolve(scene, buf, background, shadows) * 255.0
-                         + 0.5).astype(np.uint8)
+        linear_bg = background / 255.0
+        if srgb:
+            linear_bg = srgb_to_linear(linear_bg)
+        resolved = np.clip(_resolve(scene, buf, linear_bg, shadows), 0.0, 1.0)
+        color = np.floor(encode(resolved) * 255.0 + 0.5).astype(np.uint8)
         coverage = (buf.sample_owner >= 0).mean(axis=2).astype(np.float32)
     else:
         coverage = (buf.object_id >= 0).astype(np.float32)

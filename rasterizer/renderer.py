@@ -3,7 +3,7 @@ between calls (dataset generation, turntables, interactive viewers)."""
 
 import threading
 
-from rasterizer.limits import as_image_size, check_samples
+from rasterizer.limits import as_image_size, check_encoding, check_samples
 from rasterizer.api import as_scene, default_lights
 from rasterizer.camera import Camera
 from rasterizer.frame import DEFAULT_OUTPUTS, check_outputs
@@ -27,10 +27,12 @@ class Renderer:
     in parallel.
     """
 
-    def __init__(self, width, height, outputs=DEFAULT_OUTPUTS, samples=1):
+    def __init__(self, width, height, outputs=DEFAULT_OUTPUTS, samples=1,
+                 output_encoding="linear"):
         self.width, self.height = as_image_size(width, height)
         self.outputs = check_outputs(outputs)
         self.samples = check_samples(samples)
+        self.output_encoding = check_encoding(output_encoding)
         self._lock = threading.Lock()
         self._workspace = Workspace()
         self._source = self._options = self._scene = self._packed = None
@@ -65,7 +67,8 @@ class Renderer:
                 if not refresh_packed(self._packed, refreshed):
                     self._packed = pack_scene(refreshed)
             return render_packed(self._packed, camera, self.width, self.height, self.outputs,
-                                 workspace=self._workspace, samples=self.samples)
+                                 workspace=self._workspace, samples=self.samples,
+                                 output_encoding=self.output_encoding)
 
     def orbit(self, x, n=36, degrees=360.0, axis=(0.0, 1.0, 0.0), camera=None, **options):
         """Yield ``n`` Frames with the camera turned ``k * degrees / n`` about ``axis``

@@ -23,12 +23,14 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from rasterizer.frame import OUTPUTS
-from rasterizer.limits import (BUILD_BYTES_PER_TRIANGLE, MAX_PRIMITIVE_TRIANGLES, SAMPLE_COUNTS,
-                               InsufficientMemoryError, check_memory)
+from rasterizer.limits import (BUILD_BYTES_PER_TRIANGLE, MAX_PRIMITIVE_TRIANGLES,
+                               OUTPUT_ENCODINGS, SAMPLE_COUNTS, InsufficientMemoryError,
+                               check_memory)
 from rasterizer.scene import Mesh, Object, Scene, _load_trimesh, world_vertices
 from shading.lights import DirectionalLight, PointLight, SpotLight
-from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
-from shading.textures import Texture
+from shading.materials import (ALPHA_MODES, CULL_MODES, ILLUMINATION_MODELS, MAX_ANISOTROPY,
+                               SHADING_MODES, Material)
+from shading.textures import COLOR_SPACES, FILTERS, WRAPS, Texture
 
 __all__ = ["SceneFileError", "SceneFile", "load", "read", "parse", "apply_override", "schema",
            "reference_markdown", "PRIMITIVES", "SPEC"]
@@ -80,7 +82,25 @@ MATERIAL = {
     "specular": F("rgb", 0.0, "ks, per channel"),
     "shininess": F("number", 32.0, "Phong exponent alpha", minimum=0, maximum=100000),
     "ambient": F("rgb", None, "ka (default: diffuse)"),
-    "texture": F("string", None, "image file multiplying kd and ka (needs UVs)"),
+    "texture": F("string", None, "image file multiplying kd and ka (needs UVs); RGBA keeps "
+                                 "its alpha"),
+    "texture_color_space": F("choice", "linear", "the texture's RGB encoding (\"srgb\": "
+                             "decoded to linear before filtering)", choices=list(COLOR_SPACES)),
+    "filter": F("choice", "trilinear", "texture filtering", choices=list(FILTERS)),
+    "max_anisotropy": F("integer", 16, "most taps of the anisotropic filter", minimum=1,
+                        maximum=MAX_ANISOTROPY),
+    "wrap": F("choice", "repeat", "texture wrap mode outside [0, 1] (both axes)",
+              choices=list(WRAPS)),
+    "wrap_s": F("choice", None, "wrap mode along u (default: wrap)", choices=list(WRAPS)),
+    "wrap_t": F("choice", None, "wrap mode along v (default: wrap)", choices=list(WRAPS)),
+    "alpha_mode": F("choice", "opaque", "\"mask\": no surface where the texture's alpha < "
+                    "alpha_cutoff", choices=list(ALPHA_MODES)),
+    "alpha_cutoff": F("number", 0.5, "alpha threshold of alpha_mode = \"mask\"", minimum=0,
+                      maximum=1),
+    "normal_texture": F("string", None, "tangent-space normal map image (Phong shading; "
+                                        "needs UVs)"),
+    "normal_scale": F("number", 1.0, "scale of the normal map's x and y", minimum=-1000,
+                      maximum=1000),
 }
 
 OBJECT = {
@@ -136,6 +156,8 @@ SPEC = {
         "samples": F("choice", 1, "samples per pixel (multisampling anti-aliasing)",
                      choices=list(SAMPLE_COUNTS)),
         "alpha": F("boolean", False, "write colour as RGBA, alpha = coverage (a .png output)"),
+        "output_encoding": F("choice", "linear", "colour bytes as they are, or sRGB-encoded",
+                             choices=list(OUTPUT_ENCODINGS)),
     }),
     "camera": F("table", REQUIRED, "the viewpoint", fields={
         "eye": F("vec3", None, "camera position (required unless frame = \"all\")"),
@@ -469,14 +491,21 @@ def _build_object(obj, index, base_dir, source, built, preview):
     # A mesh file's own material (OBJ+MTL colours and texture, glTF base colour and
     # doubleSided) is the default; each key the scene file gives overrides it.
     keys = dict(file_material)
-    keys.update({k: m[k] for k in ("diffuse", "specular", "shininess", "ambient")
+    keys.update({k: m[k] for k in ("diffuse", "specular", "shininess", "ambient", "filter",
+                                   "max_anisotropy", "alpha_mode", "alpha_cutoff",
+                                   "normal_scale", "texture_color_space")
                  if k in m["_given"] or k not in keys})
+    if any(k in m["_given"] for k in ("wrap", "wrap_s", "wrap_t")) or "wrap" not in keys:
+        file_wrap = keys.get("wrap", (m["wrap"], m["wrap"]))
+        base = (m["wrap"], m["wrap"]) if "wrap" in m["_given"] else file_wrap
+        keys["wrap"] = (m["wrap_s"] or base[0], m["wrap_t"] or base[1])
     two_sided = obj["two_sided"] if "two_sided" in obj["_given"] or file_two_sided is None \
         else file_two_sided
     try:
-        if m["texture"] is not None:
-            keys["texture"] = Texture(_resolve(m["texture"], base_dir, source,
-                                               f"{path}.material.texture"))
+        for key in ("texture", "normal_texture"):
+            if m[key] is not None:
+                keys[key] = Texture(_resolve(m[key], base_dir, source,
+                                             f"{path}.material.{key}"))
         return Object(mesh, Material(**keys), _transform(obj, source, path), obj["shading"],
                       obj["illumination"], two_sided, obj["cull"], obj["name"]), count
     except (ValueError, TypeError) as exc:
@@ -591,6 +620,8 @@ class SceneFile:
         Samples per pixel.
     alpha : bool
         Colour is written as RGBA with alpha = coverage.
+    output_encoding : str
+        "linear" or "srgb" (``rasterizer.render``'s ``output_encoding``).
     animation : dict or None
     data : dict
         The validated document, defaults filled in.
@@ -611,6 +642,7 @@ class SceneFile:
         self.outputs = r["outputs"] or ["color"]
         self.samples = r["samples"]
         self.alpha = r["alpha"]
+        self.output_encoding = r["output_encoding"]
         stem = Path(source).stem if source and source != "<scene>" else "scene"
         self.output = _output_path(r["output"] or f"{stem}.png", base_dir, source,
                                    allow_outside_paths)

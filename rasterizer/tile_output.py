@@ -4,10 +4,12 @@ colour, depth 0, normal 0, ids -1); the shade pass overwrites the covered pixels
 several samples, scales the background by the uncovered share and adds each piece's
 share; it also writes the coverage); then
 ``write_tile`` copies each tile row with plain contiguous loops, which LLVM vectorises.
-Colour becomes bytes here: ``round(255 * clamp(c, 0, 1))``.
+Colour becomes bytes here: ``round(255 * clamp(c, 0, 1))``, or with sRGB output encoding
+``round(255 * srgb(clamp(c, 0, 1)))`` (IEC 61966-2-1).
 
-The background colour is kept in scratch as ``byte / 255`` in float32, which converts back
-to exactly that byte. The outputs arrive as flat (H*W*k,) views (``rasterizer.bundles.Targets``), made
+The background colour is kept in scratch as ``byte / 255`` in float32 (sRGB output: that
+decoded to linear, so multisampled edges mix in linear light), which converts back to
+exactly that byte. The outputs arrive as flat (H*W*k,) views (``rasterizer.bundles.Targets``), made
 once per frame: every row is one base pointer plus a unit stride (a reshape per row would
 update the array's reference count each time; slice assignment would pay an overlap check
 per call).
@@ -30,6 +32,22 @@ def _to_byte(c):
     return np.uint8(np.int32(c * 255.0 + 0.5))    # non-negative: truncation is floor
 
 
+@inline_kernel
+def _to_srgb_byte(c):
+    """round(255 * srgb(clamp(c, 0, 1))) as uint8."""
+    c = min(max(np.float64(c), 0.0), 1.0)
+    e = c * 12.92 if c <= 0.0031308 else 1.055 * c ** (1.0 / 2.4) - 0.055
+    return np.uint8(np.int32(e * 255.0 + 0.5))
+
+
+@inline_kernel
+def _background_value(byte, srgb):
+    c = byte / 255.0
+    if srgb:
+        c = c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+    return np.float32(c)
+
+
 @kernel
 def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     """Fill row ``tid`` of the scratch with an empty pixel's values over the used
@@ -40,9 +58,9 @@ def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     color, depth, normal, ids = (scratch.color[tid], scratch.depth[tid], scratch.normal[tid],
                                  scratch.ids[tid])
     bg = targets.background
-    b0 = np.float32(bg[0] / 255.0)
-    b1 = np.float32(bg[1] / 255.0)
-    b2 = np.float32(bg[2] / 255.0)
+    b0 = _background_value(bg[0], targets.srgb)
+    b1 = _background_value(bg[1], targets.srgb)
+    b2 = _background_value(bg[2], targets.srgb)
     three = np.uint64(3)
     n = np.uint64(ux1 - ux0 + 1)
     for i in range(uy0, uy1 + 1):
@@ -84,8 +102,12 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
         _background_span(i, ux1 + 1, x1, targets, wants)
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))  # tile pixel index of (i, ux0)
         out = np.uint64(i * width + ux0)                     # frame pixel index of (i, ux0)
-        for q in range(three * n):
-            out_color[three * out + q] = _to_byte(color[three * row + q])
+        if targets.srgb:
+            for q in range(three * n):
+                out_color[three * out + q] = _to_srgb_byte(color[three * row + q])
+        else:
+            for q in range(three * n):
+                out_color[three * out + q] = _to_byte(color[three * row + q])
         if wants.depth:
             for c in range(n):
                 out_depth[out + c] = depth[row + c]

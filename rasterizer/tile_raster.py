@@ -15,6 +15,11 @@ Coverage and depth use the same integer and float64 arithmetic as
 ``rasterizer.reference.rasterize_triangle``. Fill rule:
 https://learn.microsoft.com/windows/win32/direct3d11/d3d10-graphics-programming-guide-rasterizer-stage-rules
 
+Pieces of an alpha-masked object (``Material(alpha_mode="mask")``) take a plain scalar path
+instead: an entry the piece wins by depth is kept only where the texture's alpha at that
+entry's own position (the sample, or the centre) is at least the cutoff, so the surface is
+simply absent elsewhere (no depth, no ids) and cut-out edges are multisampled too.
+
 Indices in the hot loops are unsigned (``np.uint64``): Numba adds a negative-index
 wraparound check to every signed index, which costs a compare per access and stops LLVM
 from vectorising.
@@ -22,8 +27,11 @@ from vectorising.
 import numpy as np
 
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
+from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.limits import TILE_SIZE
 from shading._jit import inline_kernel, kernel
+from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
+                              sample_texture, uv_at)
 
 __all__ = ["raster_tile", "tile_bounds"]
 
@@ -140,8 +148,66 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_tabl
 
 
 @kernel
-def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis, edge_table,
-                depth_table):
+def _raster_masked(t, slot, o, pieces, masks, x0, y0, x1, y1, offsets, zbuf, vis):
+    """``_raster_piece`` for a piece of an alpha-masked object (object o): the same
+    coverage and depth arithmetic per entry, then the alpha test at the entry's position
+    (perspective-correct UV and its exact derivatives, the material's filter)."""
+    bbox = pieces.bbox
+    cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
+    ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
+    if cj0 > cj1 or ci0 > ci1:
+        return
+    px, py, pz, pinvw = pieces.x, pieces.y, pieces.z, pieces.invw
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    inv_area = 1.0 / np.float64(pieces.area[t])
+    a0, b0 = Y1 - Y2, X2 - X1
+    a1, b1 = Y2 - Y0, X0 - X2
+    a2, b2 = Y0 - Y1, X1 - X0
+    bias0, bias1, bias2 = _top_left_bias(b0, -a0), _top_left_bias(b1, -a1), _top_left_bias(b2, -a2)
+    swapped, clipped, m = source_map(t, pieces)
+    corners, sums = face_uv(np.uint64(pieces.face[t]), masks.faces, masks.uv,
+                            uv_gradients(t, pieces))
+    cutoff = masks.tex_params[o, P_CUTOFF]
+    entries = np.uint64(offsets.shape[0])
+    for i in range(ci0, ci1 + 1):
+        sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
+        for j in range(cj0, cj1 + 1):
+            sx = np.int64(j) * SUBPIXEL + HALF_SUBPIXEL
+            e0 = a0 * (sx - X1) + b0 * (sy - Y1)
+            e1 = a1 * (sx - X2) + b1 * (sy - Y2)
+            e2 = a2 * (sx - X0) + b2 * (sy - Y0)
+            zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
+            base = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * entries
+            for s in range(entries):
+                dx, dy = offsets[s, 0], offsets[s, 1]
+                o0, o1, o2 = a0 * dx + b0 * dy, a1 * dx + b1 * dy, a2 * dx + b2 * dy
+                if ((e0 + o0 + bias0) | (e1 + o1 + bias1) | (e2 + o2 + bias2)) < 0:
+                    continue
+                z = zc
+                if entries > 1:     # as the depth table of _raster_piece
+                    z = zc + (np.float64(o0) * z0 + np.float64(o1) * z1
+                              + np.float64(o2) * z2) * inv_area
+                if not z < zbuf[base + s]:
+                    continue
+                q0 = np.float64(e0 + o0) * w0
+                q1 = np.float64(e1 + o1) * w1
+                q2 = np.float64(e2 + o2) * w2
+                inv_s = 1.0 / (q0 + q1 + q2)
+                c0, c1, c2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+                u, v, dudx, dvdx, dudy, dvdy = uv_at(c0, c1, c2, inv_s, corners, sums)
+                alpha = sample_texture(masks.texels, masks.tex_levels, masks.tex_params, o,
+                                       BASE_SLOT, u, v, dudx, dvdx, dudy, dvdy)[3]
+                if alpha >= cutoff:
+                    zbuf[base + s] = z
+                    vis[base + s] = slot
+
+
+@kernel
+def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf, vis,
+                edge_table, depth_table):
     """Raster pass of one tile: clear its buffers where its pieces' bounding boxes reach,
     then depth-test every piece of its bin.
 
@@ -150,6 +216,8 @@ def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis, 
     tile : int
     bins : rasterizer.bundles.Bins
     pieces : rasterizer.bundles.Pieces
+    masks : rasterizer.bundles.Masks
+        For alpha-masked objects (not looked at unless ``masks.enabled``).
     tiles_x, width, height : int
         Tiles per row; image size in pixels.
     offsets : (S, 2) int64
@@ -190,6 +258,12 @@ def raster_tile(tile, bins, pieces, tiles_x, width, height, offsets, zbuf, vis, 
             vis[row + k] = -1
     for slot in range(n):
         t = np.uint64(bins.bins[np.uint64(start + slot)])
+        if masks.enabled:
+            o = masks.face_object[np.uint64(pieces.face[t])]
+            if masks.tex_params[o, P_ALPHA_MASK] != 0.0 and masks.tex_params[o, P_LEVELS] > 0:
+                _raster_masked(t, np.int32(slot), o, pieces, masks, x0, y0, x1, y1, offsets,
+                               zbuf, vis)
+                continue
         _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis,
                       edge_table, depth_table)
     return ux0, uy0, ux1, uy1

@@ -26,14 +26,15 @@ https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
 import numpy as np
 
 from rasterizer.bundles import TileViews
+from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
-from rasterizer.triangle_setup import CORNERS_SWAPPED
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
                            TG, TR, face_colors_run, flat_run, gouraud_run, illuminate_batch,
-                           interpolate_surface, reset_t, shadowed_light_run, texture_run,
-                           unlit_batch, vertex_colors_run)
+                           interpolate_surface, normal_map_run, reset_t, shadowed_light_run,
+                           texture_run, unlit_batch, uv_run, vertex_colors_run)
+from shading.textures import P_LEVELS, P_NORMAL_LEVELS
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
                                MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
 
@@ -133,34 +134,6 @@ def _gather_samples(tv, used, want_coverage):
 
 
 @inline_kernel
-def _source_map(t, pieces):
-    """How piece t's vertex weights map into its source face: (swapped, clipped, m), m the
-    clip matrix's 9 entries row-major (zeros unless clipped)."""
-    bi = pieces.bary_index[t]
-    swapped = bi == CORNERS_SWAPPED
-    clipped = bi >= 0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-    if clipped:
-        cb = pieces.clip_bary
-        ub = np.uint64(bi)
-        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
-        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
-        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
-    return swapped, clipped, (m00, m01, m02, m10, m11, m12, m20, m21, m22)
-
-
-@inline_kernel
-def _in_source(q0, q1, q2, inv_s, swapped, clipped, m):
-    """Barycentrics in the source face from a piece's perspective weights q_k (and
-    1 / sum q): the corners, the corners with the last two swapped, or the clip matrix."""
-    if clipped:
-        return ((q0 * m[0] + q1 * m[3] + q2 * m[6]) * inv_s,
-                (q0 * m[1] + q1 * m[4] + q2 * m[7]) * inv_s,
-                (q0 * m[2] + q1 * m[5] + q2 * m[8]) * inv_s)
-    return q0 * inv_s, (q2 if swapped else q1) * inv_s, (q1 if swapped else q2) * inv_s
-
-
-@inline_kernel
 def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
     """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
     in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
@@ -175,7 +148,7 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    swapped, clipped, m = _source_map(t, pieces)
+    swapped, clipped, m = source_map(t, pieces)
     area = np.float64(pieces.area[t])
     w = tv.batch
     at = np.uint64(first)
@@ -187,7 +160,7 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
         q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * w1
         q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * w2
         inv_s = 1.0 / (q0 + q1 + q2)
-        b0, b1, b2 = _in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+        b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth:
             tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
@@ -216,7 +189,7 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
     a0, a1, a2 = np.float64(Y1 - Y2), np.float64(Y2 - Y0), np.float64(Y0 - Y1)
     c0, c1, c2 = np.float64(X2 - X1), np.float64(X0 - X2), np.float64(X1 - X0)
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    swapped, clipped, m = _source_map(t, pieces)
+    swapped, clipped, m = source_map(t, pieces)
     area = np.float64(pieces.area[t])
     w = tv.batch
     cap = np.uint64(tv.cap)
@@ -245,7 +218,7 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
             f2 = f2 + a2 * dx + c2 * dy
         q0, q1, q2 = f0 * w0, f1 * w1, f2 * w2
         inv_s = 1.0 / (q0 + q1 + q2)
-        b0, b1, b2 = _in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+        b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
         w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
         if want_depth and info & CENTRE:
             tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
@@ -285,6 +258,10 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
     need_surface = mode == PHONG or (wants.normal and mode != FLAT) or shadowed
     # Flat and unlit colours without T do not depend on where in the face a pixel is.
     need_bary = need_surface or has_t or wants.depth or mode == GOURAUD
+    textured = mapped = False
+    if colors is not None:
+        textured = colors.tex_params[o, P_LEVELS] > 0
+        mapped = mode == PHONG and colors.tex_params[o, P_NORMAL_LEVELS] > 0
     w = tv.batch
     r = i0
     while r < i1:
@@ -297,12 +274,16 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
             if modes[o, MODE_COLORS] & FACE_COLORS:
                 face_colors_run(f, first, m, colors.face_colors, w)
-            if colors.tex_width[o] > 0:
-                texture_run(f, first, m, surface.faces, colors.uv, colors.texels,
-                            colors.tex_offset[o], colors.tex_width[o], colors.tex_height[o], w)
+            if textured or mapped:
+                uv_run(f, first, m, surface.faces, colors.uv, uv_gradients(t, pieces), w)
+            if textured:
+                texture_run(first, m, o, colors, w)
         if need_surface:
             interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
                                 modes[o, MODE_TWO_SIDED], shading.eye, w)
+            if colors is not None:
+                if mapped:
+                    normal_map_run(f, first, m, o, surface.faces, surface.normal, colors, w)
         if prelit is not None:
             if mode == FLAT:
                 flat_run(f, first, m, prelit.face_a, prelit.face_s, w)
@@ -546,7 +527,7 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         n = np.int64(j - i)
         has_t = False
         if colors is not None:
-            has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_width[o] > 0
+            has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_params[o, P_LEVELS] > 0
         mode = shading.modes[o, MODE_SHADING]
         # Flat (its normal is the face's), or unlit when no normal is wanted: one colour
         # per piece, the constant-colour runs.

@@ -21,13 +21,13 @@ from shading._jit import kernel, parallel_kernel
 __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
 @parallel_kernel
-def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants, scratch,
-                 offsets, tiles_x, chunks, passes=3):
+def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
+                 scratch, offsets, tiles_x, chunks, passes=3):
     """Rasterize, shade and write out every tile.
 
     Parameters
     ----------
-    bins, pieces, surface, shading : rasterizer.bundles
+    bins, pieces, masks, surface, shading : rasterizer.bundles
     prelit, colors : rasterizer.bundles or None
     targets : rasterizer.bundles.Targets
         Out: every buffer ``wants`` names, and colour.
@@ -44,14 +44,14 @@ def render_tiles(bins, pieces, surface, shading, prelit, colors, targets, wants,
         unwritten: only for timing the passes separately.
     """
     for index in numba.prange(chunks):
-        _render_chunk(np.int64(index), chunks, bins, pieces, surface, shading, prelit, colors,
-                      targets, wants, scratch, offsets, tiles_x, numba.get_thread_id(),
+        _render_chunk(np.int64(index), chunks, bins, pieces, masks, surface, shading, prelit,
+                      colors, targets, wants, scratch, offsets, tiles_x, numba.get_thread_id(),
                       passes)
 
 
 @kernel
-def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors, targets,
-                  wants, scratch, offsets, tiles_x, tid, passes):
+def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, colors,
+                  targets, wants, scratch, offsets, tiles_x, tid, passes):
     """The tiles of one chunk: a run of consecutive tiles (neighbours share pieces, which
     stay in cache). Chunks are handed to threads one at a time, so threads stay busy. Each
     pass is its own compiled function (a call costs ~5 ns: bundles are passed by
@@ -62,9 +62,9 @@ def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors,
         if bins.tile_start[tile + 1] == bins.tile_start[tile]:
             write_background(tile, tiles_x, targets, wants)
             continue
-        used = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
-                           scratch.zbuf[tid], scratch.vis[tid], scratch.edge_table[tid],
-                           scratch.depth_table[tid])
+        used = raster_tile(tile, bins, pieces, masks, tiles_x, width, height,
+                           offsets, scratch.zbuf[tid], scratch.vis[tid],
+                           scratch.edge_table[tid], scratch.depth_table[tid])
         if passes >= 2:
             clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
             shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
@@ -74,12 +74,12 @@ def _render_chunk(chunk, chunks, bins, pieces, surface, shading, prelit, colors,
 
 
 @parallel_kernel
-def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
+def depth_tiles(bins, pieces, masks, offsets, scratch, tiles_x, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
     ----------
-    bins, pieces : rasterizer.bundles
+    bins, pieces, masks : rasterizer.bundles
     offsets : (S, 2) int64
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
@@ -94,9 +94,9 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
         tile = np.int64(index)
         tid = numba.get_thread_id()
         zbuf = scratch.zbuf[tid]
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, tiles_x, width, height, offsets,
-                                         zbuf, scratch.vis[tid], scratch.edge_table[tid],
-                                         scratch.depth_table[tid])
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, width,
+                                         height, offsets, zbuf, scratch.vis[tid],
+                                         scratch.edge_table[tid], scratch.depth_table[tid])
         x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
         for i in range(y0, y1 + 1):
             for j in range(x0, x1 + 1):
@@ -107,7 +107,7 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
 
 
 @parallel_kernel
-def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near, far,
+def shadow_map_tiles(bins, pieces, masks, offsets, scratch, tiles_x, size, ortho, near, far,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
@@ -116,7 +116,8 @@ def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near,
 
     Parameters
     ----------
-    bins, pieces : rasterizer.bundles
+    bins, pieces, masks : rasterizer.bundles
+        (Shadow maps ignore alpha masks: ``masks.enabled`` is False.)
     offsets : (1, 2) int64
         The pixel centre (``rasterizer.conventions.sample_offsets(1)``).
     scratch : rasterizer.bundles.Scratch
@@ -128,22 +129,22 @@ def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near,
         Out: row-major linear depth.
     """
     for index in numba.prange(bins.tile_start.shape[0] - 1):
-        _shadow_tile(np.int64(index), bins, pieces, offsets, scratch, numba.get_thread_id(),
-                     tiles_x, size, ortho, near, far, out_depth)
+        _shadow_tile(np.int64(index), bins, pieces, masks, offsets, scratch,
+                     numba.get_thread_id(), tiles_x, size, ortho, near, far, out_depth)
 
 
 @kernel
-def _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho, near, far,
-                 out_depth):
+def _shadow_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, size, ortho, near,
+                 far, out_depth):
     """One tile of ``shadow_map_tiles``."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, size, size)
     empty = bins.tile_start[tile + 1] == bins.tile_start[tile]
     ux0, uy0, ux1, uy1 = x1 + 1, y1 + 1, x0 - 1, y0 - 1
     zbuf = scratch.zbuf[tid]
     if not empty:
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, tiles_x, size, size, offsets,
-                                         zbuf, scratch.vis[tid], scratch.edge_table[tid],
-                                         scratch.depth_table[tid])
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, size, size,
+                                         offsets, zbuf, scratch.vis[tid],
+                                         scratch.edge_table[tid], scratch.depth_table[tid])
     a, b = (far - near) * 0.5, (far + near) * 0.5
     two_nf, fpn, fmn = 2.0 * near * far, far + near, far - near
     inf = np.float32(np.inf)

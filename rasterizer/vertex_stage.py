@@ -14,7 +14,7 @@ from shading._jit import parallel_kernel
 from shading.illumination import face_toward, illuminate
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
-__all__ = ["transform_vertices", "light_vertices"]
+__all__ = ["transform_vertices", "light_vertices", "transform_tangents"]
 
 GOURAUD = SHADING_MODES["gouraud"]
 
@@ -110,3 +110,36 @@ def light_vertices(world, normal, vertex_object, modes, materials, lights, ambie
         out_s[i, 0] = sr
         out_s[i, 1] = sg
         out_s[i, 2] = sb
+
+
+@parallel_kernel
+def transform_tangents(tangents, vertex_object, models, out_tangent):
+    """World tangents for normal maps.
+
+    Parameters
+    ----------
+    tangents : (V, 4) float32
+        Model-space unit tangents and handedness (``shading.normal_maps``).
+    vertex_object : (V,) int32
+    models : (O, 4, 4) float64
+    out_tangent : (V, 4) float32
+        Unit world tangents (tangents transform with the linear part of the model
+        matrix); handedness times the sign of its determinant (a mirror flips it).
+    """
+    for i in numba.prange(tangents.shape[0]):
+        m = models[vertex_object[i]]
+        x = np.float64(tangents[i, 0])
+        y = np.float64(tangents[i, 1])
+        z = np.float64(tangents[i, 2])
+        tx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z
+        ty = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z
+        tz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z
+        length = math.sqrt(tx * tx + ty * ty + tz * tz)
+        inv = 1.0 / length if length > 0.0 else 0.0
+        det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
+               - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+               + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+        out_tangent[i, 0] = tx * inv
+        out_tangent[i, 1] = ty * inv
+        out_tangent[i, 2] = tz * inv
+        out_tangent[i, 3] = -tangents[i, 3] if det < 0.0 else tangents[i, 3]

@@ -8,9 +8,11 @@ The tile shade pass (``rasterizer.tile_shade``) writes each fragment's perspecti
 barycentrics into rows B0..B2 of a scratch array, then calls, per run of fragments of one
 face, the functions below that fill the other rows:
 
+    UV and its screen derivatives   uv_run (textures, normal maps)
     T (what multiplies kd and ka)   vertex_colors_run, face_colors_run, texture_run
     A, S for flat / gouraud         flat_run, gouraud_run
     surface point, normal, view     interpolate_surface (Phong, and wherever normals are wanted)
+    normal-mapped normal            normal_map_run (Phong)
 
 and per batch :func:`illuminate_batch` (Phong: lights outside, fragments inside, ``if``s as
 selects) or :func:`unlit_batch`. The colour is then ``T*A + S``. Triangle setup lights flat
@@ -28,10 +30,12 @@ from shading._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG, face_toward, illuminate, light_falloff
 from shading.lights import DIRECTIONAL
 from shading.shadowing import visibility
-from shading.textures import sample_bilinear
+from shading.normal_maps import perturb_normal
+from shading.textures import BASE_SLOT, NORMAL_SLOT, P_NORMAL_SCALE, face_uv, sample_rows, uv_at
 
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
-           "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "TR", "TG", "TB",
+           "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "TR", "TG", "TB", "U", "V",
+           "DUDX", "DVDX", "DUDY", "DVDY", "uv_run", "normal_map_run",
            "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
            "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
            "shadow_row", "shadowed_light_run"]
@@ -42,9 +46,14 @@ BATCH = 64
 #: vector, A and S, the specular term's working rows, and T.
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 28
+SCRATCH_ROWS = 38
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE, TR, TG, TB, FALL, VIS) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
+ POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB, XA) = (
+    np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
+#: Where ``shading.textures.sample_rows`` reads a fragment's UV and derivatives, and
+#: writes the texel (RGBA).
+_UV_ROWS = (U, V, DUDX, DVDX, DUDY, DVDY)
+_TEXEL_ROWS = (XR, XG, XB, XA)
 
 
 @inline_kernel
@@ -332,17 +341,56 @@ def face_colors_run(f, first, n, face_colors, w):
 
 
 @inline_kernel
-def texture_run(f, first, n, faces, uv, texels, offset, width, height, w):
-    """T *= the texture (bilinear, repeat) at the UV interpolated in face f."""
+def uv_run(f, first, n, faces, uv, grad, w):
+    """UV and its derivatives per pixel (rows U, V, DUDX..DVDY) of fragments first ..
+    first+n-1 in face f, from their barycentrics and 1/s (rows B0..B2, INV_S) and the
+    piece's barycentric gradients ``grad`` (``shading.textures.uv_at``)."""
+    corners, sums = face_uv(f, faces, uv, grad)
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        u, v, dudx, dvdx, dudy, dvdy = uv_at(w[B0 + k], w[B1 + k], w[B2 + k], w[INV_S + k],
+                                             corners, sums)
+        w[U + k], w[V + k] = u, v
+        w[DUDX + k], w[DVDX + k], w[DUDY + k], w[DVDY + k] = dudx, dvdx, dudy, dvdy
+
+
+@inline_kernel
+def texture_run(first, n, o, colors, w):
+    """T *= the base colour texture's RGB (shading.textures.sample_rows) at the UV
+    rows written by :func:`uv_run`."""
+    sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(BASE_SLOT), w,
+                _UV_ROWS, first, n, _TEXEL_ROWS)
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        w[TR + k] *= w[XR + k]
+        w[TG + k] *= w[XG + k]
+        w[TB + k] *= w[XB + k]
+
+
+@kernel
+def normal_map_run(f, first, n, o, faces, normal, colors, w):
+    """Replace the unit normals (rows NX..NZ, from :func:`interpolate_surface`) of
+    fragments first .. first+n-1 in face f by the normal-mapped ones
+    (``shading.normal_maps``), with the world tangents of ``colors.tangent``. A normal
+    that was flipped toward the eye (two-sided) flips its whole frame."""
     i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
-    u0, v0 = uv[i0, 0], uv[i0, 1]
-    u1, v1 = uv[i1, 0], uv[i1, 1]
-    u2, v2 = uv[i2, 0], uv[i2, 1]
+    tan = colors.tangent
+    scale = colors.tex_params[o, P_NORMAL_SCALE]
+    tw = np.float64(tan[i0, 3])
+    sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(NORMAL_SLOT), w,
+                _UV_ROWS, first, n, _TEXEL_ROWS)
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
-        u = b0 * u0 + b1 * u1 + b2 * u2
-        v = b0 * v0 + b1 * v1 + b2 * v2
-        xr, xg, xb = sample_bilinear(texels, offset, width, height, u, v)
-        w[TR + k] *= xr
-        w[TG + k] *= xg
-        w[TB + k] *= xb
+        tx = b0 * tan[i0, 0] + b1 * tan[i1, 0] + b2 * tan[i2, 0]
+        ty = b0 * tan[i0, 1] + b1 * tan[i1, 1] + b2 * tan[i2, 1]
+        tz = b0 * tan[i0, 2] + b1 * tan[i1, 2] + b2 * tan[i2, 2]
+        rx = b0 * normal[i0, 0] + b1 * normal[i1, 0] + b2 * normal[i2, 0]
+        ry = b0 * normal[i0, 1] + b1 * normal[i1, 1] + b2 * normal[i2, 1]
+        rz = b0 * normal[i0, 2] + b1 * normal[i1, 2] + b2 * normal[i2, 2]
+        nx, ny, nz = w[NX + k], w[NY + k], w[NZ + k]
+        flipped = nx * rx + ny * ry + nz * rz < 0.0
+        if flipped:
+            nx, ny, nz = -nx, -ny, -nz
+        px, py, pz = perturb_normal(nx, ny, nz, tx, ty, tz, tw, w[XR + k], w[XG + k], w[XB + k],
+                                    scale)
+        if flipped:
+            px, py, pz = -px, -py, -pz
+        w[NX + k], w[NY + k], w[NZ + k] = px, py, pz

@@ -1,8 +1,36 @@
-"""Textures: validated RGB images and the bilinear, repeat-wrapped sampler the kernels use.
+"""Textures: validated RGBA images, their mipmaps, and the sampler the kernels use.
 
-Convention: UV (0, 0) is the bottom-left corner of the image and (1, 1) the top-right
-(OBJ/OpenGL); texel (row r, column c) has its centre at ``u = (c + 0.5)/W``,
-``v = 1 - (r + 0.5)/H``. Texel values are used as they are (no sRGB decoding).
+Conventions (README "Conventions", both renderers):
+
+- UV (0, 0) is the bottom-left corner of the image and (1, 1) the top-right (OBJ/OpenGL);
+  texel (row r, column c) of a level W x H has its centre at ``u = (c + 0.5)/W``,
+  ``v = 1 - (r + 0.5)/H``.
+- Colour space: texel values are used as they are ("linear", the default) or decoded from
+  sRGB first ("srgb", IEC 61966-2-1); alpha is never decoded. Mipmaps are built from the
+  decoded values.
+- Mipmaps: level k+1 halves each side of level k (``max(1, n // 2)``) with an exact box
+  filter: output texel i averages the input over [i*r, (i+1)*r), r = n / (n // 2), each
+  input texel weighted by how much of it lies inside (2 texels for even n, 3 with two
+  partial ones for odd n). Built once per texture and colour space, kept on the Texture.
+- Level of detail from the exact screen derivatives of (u, v) (``rasterizer.tile_shade``
+  and the reference carry the barycentric gradients through the perspective divide):
+  ``rho_x = |(du/dx * W, dv/dx * H)|``, ``rho_y`` likewise, W x H the level-0 size.
+- Filters: "nearest" (level 0, the texel containing (u, v)); "bilinear" (level 0);
+  "trilinear" (``lambda = log2(max(rho_x, rho_y))``, clamped to [0, levels - 1]: bilinear
+  at floor(lambda) and the next level, mixed by the fraction); "anisotropic" (the Vulkan
+  specification's example method: ``eta = min(rho_max / rho_min, max_anisotropy)``,
+  ``N = ceil(eta)`` trilinear taps at ``lambda = log2(rho_max / eta)``, at pixel offsets
+  ``i / (N + 1) - 1/2``, i = 1..N, along the screen axis of ``rho_max``, averaged;
+  positions follow the derivatives: ``u + d * du/dx``).
+- Wrap modes per axis, applied to texel indices of each level: "repeat" (i mod n),
+  "clamp" (to the edge texel), "mirror" (mirrored repeat: i mod 2n, reflected).
+
+``sample_texture`` is compiled out of line (not inlined into every caller: it holds eight
+bilinear lookups, and inlining it everywhere multiplied the first compile by three).
+
+Kernels read every texture of a scene from one flat (N, 4) float32 array: object o's
+texture ``slot`` (0 base colour, 1 normal map) has its level k at ``levels[o, slot, k]``
+= (first texel, width, height), row-major, row 0 at the top.
 """
 
 import math
@@ -10,29 +38,99 @@ import os
 
 import numpy as np
 
-from shading._jit import inline_kernel
+from shading._jit import inline_kernel, kernel
 
-__all__ = ["Texture", "sample_bilinear"]
+__all__ = ["Texture", "FILTERS", "WRAPS", "COLOR_SPACES", "MAX_LEVELS", "build_mipmaps",
+           "srgb_to_linear", "linear_to_srgb", "sample_texture", "sample_bilinear",
+           "P_FILTER", "P_WRAP_S", "P_WRAP_T", "P_ANISOTROPY", "P_ALPHA_MASK", "P_CUTOFF",
+           "P_NORMAL_SCALE", "P_LEVELS", "P_NORMAL_LEVELS", "PARAM_WIDTH", "face_uv", "uv_at",
+           "sample_rows",
+           "BASE_SLOT", "NORMAL_SLOT"]
+
+#: Filter name -> integer code used inside the kernels.
+FILTERS = {"nearest": 0, "bilinear": 1, "trilinear": 2, "anisotropic": 3}
+#: Wrap mode name -> integer code.
+WRAPS = {"repeat": 0, "clamp": 1, "mirror": 2}
+#: Texture colour space name -> integer code.
+COLOR_SPACES = {"linear": 0, "srgb": 1}
+NEAREST, BILINEAR, TRILINEAR, ANISOTROPIC = range(4)
+REPEAT, CLAMP, MIRROR = range(3)
+#: Mip levels a texture can have (a 16384-texel side has 15).
+MAX_LEVELS = 16
+#: Texture slots of an object.
+BASE_SLOT, NORMAL_SLOT = 0, 1
+
+#: Columns of the per-object (O, PARAM_WIDTH) float64 sampler array the kernels read:
+#: filter, wrap s/t codes, max anisotropy, alpha mask (1 = mask), alpha cutoff, normal
+#: map scale, mip levels of the base colour texture and of the normal map (0 = none).
+(P_FILTER, P_WRAP_S, P_WRAP_T, P_ANISOTROPY, P_ALPHA_MASK, P_CUTOFF, P_NORMAL_SCALE,
+ P_LEVELS, P_NORMAL_LEVELS) = range(9)
+PARAM_WIDTH = 9
+
+
+def srgb_to_linear(c):
+    """IEC 61966-2-1 decoding of values in [0, 1] (float64 ndarray)."""
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c):
+    """IEC 61966-2-1 encoding of values in [0, 1] (float64 ndarray)."""
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+
+
+def _halve(a, axis):
+    """One axis of a mip step: exact box filter from n to max(1, n // 2) texels."""
+    n = a.shape[axis]
+    if n == 1:
+        return a
+    m = n // 2
+    a = np.moveaxis(a, axis, 0)
+    if n % 2 == 0:
+        out = (a[0::2] + a[1::2]) * 0.5
+    else:
+        r = n / m
+        start = np.arange(m) * r
+        end = start + r
+        out = np.zeros((m,) + a.shape[1:])
+        for tap in range(4):    # an interval of length r < 3 touches at most 4 texels
+            j = np.floor(start).astype(np.int64) + tap
+            weight = np.clip(np.minimum(end, j + 1) - np.maximum(start, j), 0.0, None) / r
+            jj = np.minimum(j, n - 1)
+            out += a[jj] * weight.reshape((m,) + (1,) * (a.ndim - 1))
+    return np.moveaxis(out, 0, axis)
+
+
+def build_mipmaps(image):
+    """Mip levels of an (H, W, C) float image: [level 0 (the image), ..., 1 x 1], each
+    float64 (see the module's conventions for the filter)."""
+    levels = [np.asarray(image, np.float64)]
+    while levels[-1].shape[0] > 1 or levels[-1].shape[1] > 1:
+        levels.append(_halve(_halve(levels[-1], 0), 1))
+    return levels
 
 
 class Texture:
-    """An RGB image for texture mapping.
+    """An RGB or RGBA image for texture mapping.
 
     Parameters
     ----------
     image : array_like or str or os.PathLike
-        (H, W, 3) or (H, W, 4) (alpha is ignored) or (H, W) grey; uint8 (0..255) or float
-        in [0, 1]. A path is read with imageio.
+        (H, W, 3), (H, W, 4) or (H, W) grey; uint8 (0..255) or float in [0, 1]. A path
+        is read with imageio.
 
     Attributes
     ----------
     image : (H, W, 3) float32 ndarray in [0, 1], row 0 at the top.
+    alpha : (H, W) float32 ndarray in [0, 1] (ones for an image without alpha).
     """
 
-    __slots__ = ("image", "source")
+    __slots__ = ("image", "alpha", "source", "_mipmaps")
 
     def __init__(self, image):
         self.source = None
+        self._mipmaps = {}
         if isinstance(image, (str, os.PathLike)):
             import imageio.v3 as iio
             path = os.fspath(image)
@@ -51,7 +149,9 @@ class Texture:
         if arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.shape[0] < 1 or arr.shape[1] < 1:
             raise ValueError(f"Texture.image: must have shape (H, W, 3) or (H, W, 4), "
                              f"got shape {arr.shape}")
-        arr = arr[:, :, :3]
+        if max(arr.shape[:2]) > 2 ** (MAX_LEVELS - 1):
+            raise ValueError(f"Texture.image: at most {2 ** (MAX_LEVELS - 1)} texels a side, "
+                             f"got {arr.shape[1]}x{arr.shape[0]}")
         if arr.dtype.kind in "ui":
             if arr.dtype != np.uint8:
                 raise TypeError(f"Texture.image: integer images must be uint8, got {arr.dtype}")
@@ -60,53 +160,231 @@ class Texture:
             if not np.all(np.isfinite(arr)) or arr.min() < 0.0 or arr.max() > 1.0:
                 raise ValueError("Texture.image: float images must be finite and in [0, 1]")
             arr = arr.astype(np.float32)
-        self.image = np.ascontiguousarray(arr)
+        self.image = np.ascontiguousarray(arr[:, :, :3])
+        self.alpha = (np.ascontiguousarray(arr[:, :, 3]) if arr.shape[2] == 4
+                      else np.ones(arr.shape[:2], np.float32))
 
     @property
     def shape(self):
         return self.image.shape
+
+    @property
+    def has_alpha(self):
+        """Whether any texel is not fully opaque."""
+        return bool(np.any(self.alpha < 1.0))
+
+    def mipmaps(self, color_space="linear"):
+        """The mip levels, RGBA float32 (h, w, 4), RGB decoded from ``color_space`` first;
+        built on first use and kept while ``image`` and ``alpha`` are the same arrays."""
+        kept = self._mipmaps.get(color_space)
+        if kept is not None and kept[0] is self.image and kept[1] is self.alpha:
+            return kept[2]
+        rgb = self.image.astype(np.float64)
+        if color_space == "srgb":
+            rgb = srgb_to_linear(rgb)
+        rgba = np.concatenate([rgb, self.alpha[:, :, None].astype(np.float64)], axis=2)
+        levels = [np.ascontiguousarray(level, np.float32) for level in build_mipmaps(rgba)]
+        self._mipmaps[color_space] = (self.image, self.alpha, levels)
+        return levels
 
     def __repr__(self):
         where = f", source={self.source!r}" if self.source else ""
         return f"Texture({self.image.shape[1]}x{self.image.shape[0]}{where})"
 
 
+# ----------------------------------------------------------------------------- kernels
+
 @inline_kernel
-def sample_bilinear(texels, offset, width, height, u, v):
-    """Bilinear, repeat-wrapped sample of one texture stored in a flat texel array.
+def _wrap(i, n, mode):
+    """Texel index i wrapped into 0 .. n-1 (repeat, clamp or mirrored repeat)."""
+    if mode == CLAMP:
+        return min(max(i, 0), n - 1)
+    if mode == MIRROR:
+        t = i % (2 * n)             # Python semantics: 0 <= t < 2n
+        return t if t < n else 2 * n - 1 - t
+    return i % n
 
-    Parameters
-    ----------
-    texels : (N, 3) float32
-        All textures of a scene, each stored row-major (row 0 at the top), back to back.
-    offset, width, height : int
-        Where this texture starts in ``texels`` and its size in texels.
-    u, v : float
-        Texture coordinates, (0, 0) = bottom-left.
 
-    Returns
-    -------
-    r, g, b : float
-    """
+@inline_kernel
+def _wrap_pair(i, n, mode):
+    """Indices i and i + 1 wrapped (one integer division, not two)."""
+    if mode == CLAMP:
+        return min(max(i, 0), n - 1), min(max(i + 1, 0), n - 1)
+    if mode == MIRROR:
+        n2 = 2 * n
+        t0 = i % n2
+        t1 = t0 + 1 if t0 + 1 < n2 else 0
+        return (t0 if t0 < n else n2 - 1 - t0), (t1 if t1 < n else n2 - 1 - t1)
+    a = i % n
+    return a, (a + 1 if a + 1 < n else 0)
+
+
+@inline_kernel
+def _bilinear(texels, offset, width, height, u, v, wrap_s, wrap_t):
+    """Bilinear RGBA at (u, v) of one level."""
     x = u * width - 0.5
     y = (1.0 - v) * height - 0.5
     fx0 = math.floor(x)
     fy0 = math.floor(y)
     tx = x - fx0
     ty = y - fy0
-    x0 = int(fx0) % width
-    y0 = int(fy0) % height
-    x1 = (x0 + 1) % width
-    y1 = (y0 + 1) % height
-    i00 = np.uint64(offset + y0 * width + x0)    # unsigned: no negative-index check
-    i01 = np.uint64(offset + y0 * width + x1)
-    i10 = np.uint64(offset + y1 * width + x0)
-    i11 = np.uint64(offset + y1 * width + x1)
+    ix, iy = np.int64(fx0), np.int64(fy0)
+    x0, x1 = _wrap_pair(ix, width, wrap_s)
+    y0, y1 = _wrap_pair(iy, height, wrap_t)
     w00 = (1.0 - tx) * (1.0 - ty)
     w01 = tx * (1.0 - ty)
     w10 = (1.0 - tx) * ty
     w11 = tx * ty
+    i00 = np.uint64(offset + y0 * width + x0)    # unsigned: no negative-index check
+    i01 = np.uint64(offset + y0 * width + x1)
+    i10 = np.uint64(offset + y1 * width + x0)
+    i11 = np.uint64(offset + y1 * width + x1)
     r = w00 * texels[i00, 0] + w01 * texels[i01, 0] + w10 * texels[i10, 0] + w11 * texels[i11, 0]
     g = w00 * texels[i00, 1] + w01 * texels[i01, 1] + w10 * texels[i10, 1] + w11 * texels[i11, 1]
     b = w00 * texels[i00, 2] + w01 * texels[i01, 2] + w10 * texels[i10, 2] + w11 * texels[i11, 2]
+    a = w00 * texels[i00, 3] + w01 * texels[i01, 3] + w10 * texels[i10, 3] + w11 * texels[i11, 3]
+    return r, g, b, a
+
+
+@inline_kernel
+def _nearest(texels, offset, width, height, u, v, wrap_s, wrap_t):
+    x = _wrap(np.int64(math.floor(u * width)), width, wrap_s)
+    y = _wrap(np.int64(math.floor((1.0 - v) * height)), height, wrap_t)
+    i = np.uint64(offset + y * width + x)
+    return (np.float64(texels[i, 0]), np.float64(texels[i, 1]), np.float64(texels[i, 2]),
+            np.float64(texels[i, 3]))
+
+
+@inline_kernel
+def _level(levels, o, slot, k):
+    return levels[o, slot, k, 0], levels[o, slot, k, 1], levels[o, slot, k, 2]
+
+
+@inline_kernel
+def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
+    """Filtered RGBA of object o's texture ``slot`` at (u, v) with screen derivatives.
+
+    Parameters
+    ----------
+    texels : (N, 4) float32
+        Every mip level of every texture of the scene (module docstring).
+    levels : (O, 2, MAX_LEVELS, 3) int64
+        (first texel, width, height) of each level of each object's textures.
+    params : (O, PARAM_WIDTH) float64
+        Sampler settings per object (``P_*`` columns).
+    o, slot : int
+    u, v : float
+        Texture coordinates, (0, 0) = bottom-left.
+    dudx, dvdx, dudy, dvdy : float
+        Their derivatives per pixel along the image's x (right) and y (down) axes.
+
+    Returns
+    -------
+    r, g, b, a : float
+
+    Every filter but "nearest" is one loop: ``taps`` positions (1, or N along the major
+    axis), each bilinear at one level or mixed from two (trilinear), so the bilinear
+    lookup is compiled once.
+    """
+    mode = np.int64(params[o, P_FILTER])
+    wrap_s, wrap_t = np.int64(params[o, P_WRAP_S]), np.int64(params[o, P_WRAP_T])
+    n_levels = np.int64(params[o, P_LEVELS if slot == BASE_SLOT else P_NORMAL_LEVELS])
+    off, w, h = _level(levels, o, slot, 0)
+    if mode == NEAREST:
+        return _nearest(texels, off, w, h, u, v, wrap_s, wrap_t)
+    lam = -math.inf                 # level of detail (bilinear: level 0)
+    taps = 1
+    du = dv = 0.0
+    if mode != BILINEAR and n_levels > 1:
+        ax, ay = dudx * w, dvdx * h
+        bx, by = dudy * w, dvdy * h
+        rho_x = math.sqrt(ax * ax + ay * ay)
+        rho_y = math.sqrt(bx * bx + by * by)
+        rho_max = max(rho_x, rho_y)
+        eta = 1.0
+        if mode == ANISOTROPIC and rho_max > 0.0:
+            rho_min = min(rho_x, rho_y)
+            max_aniso = params[o, P_ANISOTROPY]
+            eta = min(rho_max / rho_min, max_aniso) if rho_min > 0.0 else max_aniso
+            taps = np.int64(math.ceil(eta))
+            du, dv = (dudx, dvdx) if rho_x > rho_y else (dudy, dvdy)
+        if rho_max > 0.0:
+            lam = math.log2(rho_max / eta)
+    # trilinear: floor(lam) and the next level mixed by the fraction, lam in [0, top]
+    k0, f = np.int64(0), 0.0
+    if lam > 0.0:
+        d = math.floor(lam)
+        if d >= n_levels - 1:
+            k0 = n_levels - 1
+        else:
+            k0, f = np.int64(d), lam - d
+    n_mix = 2 if f > 0.0 else 1
+    r = g = b = a = 0.0
+    for i in range(1, taps + 1):
+        t = i / (taps + 1.0) - 0.5 if taps > 1 else 0.0
+        tu, tv = u + t * du, v + t * dv
+        for m in range(n_mix):
+            off, w, h = _level(levels, o, slot, k0 + m)
+            weight = (1.0 - f) if m == 0 else f
+            tr, tg, tb, ta = _bilinear(texels, off, w, h, tu, tv, wrap_s, wrap_t)
+            r += weight * tr
+            g += weight * tg
+            b += weight * tb
+            a += weight * ta
+    if taps == 1:
+        return r, g, b, a
+    return r / taps, g / taps, b / taps, a / taps
+
+
+@kernel
+def sample_texture(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
+    """:func:`_sample` at one point (the raster pass's alpha test)."""
+    return _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy)
+
+
+@kernel
+def sample_rows(texels, levels, params, o, slot, w, src, first, n, dst):
+    """:func:`_sample` for points first .. first+n-1 of a batch scratch array ``w``
+    (flat float64): u, v and the four derivatives read from the rows starting at
+    ``src`` (6 offsets), RGBA written to the rows at ``dst`` (4 offsets). One call per
+    run of fragments, not per fragment (an out-of-line call costs reference counts on
+    its array arguments)."""
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        r, g, b, a = _sample(texels, levels, params, o, slot, w[src[0] + k], w[src[1] + k],
+                             w[src[2] + k], w[src[3] + k], w[src[4] + k], w[src[5] + k])
+        w[dst[0] + k], w[dst[1] + k], w[dst[2] + k], w[dst[3] + k] = r, g, b, a
+
+
+@inline_kernel
+def face_uv(f, faces, uv, grad):
+    """Face f's corner UVs and the per-piece sums its UV derivatives need, from the
+    piece's barycentric gradients ``grad`` (``rasterizer.interpolation.uv_gradients``):
+    ((u0, v0, u1, v1, u2, v2), (sum u_j Dx_j, sum v_j Dx_j, sum u_j Dy_j, sum v_j Dy_j,
+    Dxs, Dys))."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    u0, v0 = np.float64(uv[i0, 0]), np.float64(uv[i0, 1])
+    u1, v1 = np.float64(uv[i1, 0]), np.float64(uv[i1, 1])
+    u2, v2 = np.float64(uv[i2, 0]), np.float64(uv[i2, 1])
+    return ((u0, v0, u1, v1, u2, v2),
+            (grad[0] * u0 + grad[1] * u1 + grad[2] * u2, grad[0] * v0 + grad[1] * v1 + grad[2] * v2,
+             grad[4] * u0 + grad[5] * u1 + grad[6] * u2, grad[4] * v0 + grad[5] * v1 + grad[6] * v2,
+             grad[3], grad[7]))
+
+
+@inline_kernel
+def uv_at(b0, b1, b2, inv_s, corners, sums):
+    """(u, v, du/dx, dv/dx, du/dy, dv/dy) at a point with source barycentrics b and
+    1/s (``face_uv``'s corners and sums): d b_j/dx = (Dx_j - b_j * Dxs) / s, so
+    du/dx = (sum_j u_j Dx_j - u * Dxs) / s."""
+    u = b0 * corners[0] + b1 * corners[2] + b2 * corners[4]
+    v = b0 * corners[1] + b1 * corners[3] + b2 * corners[5]
+    return (u, v, (sums[0] - u * sums[4]) * inv_s, (sums[1] - v * sums[4]) * inv_s,
+            (sums[2] - u * sums[5]) * inv_s, (sums[3] - v * sums[5]) * inv_s)
+
+
+@inline_kernel
+def sample_bilinear(texels, offset, width, height, u, v):
+    """Bilinear, repeat-wrapped RGB of one level stored at ``offset`` in ``texels``
+    ((N, 4) float32): today's sampler, kept for tests of the conventions."""
+    r, g, b, _ = _bilinear(texels, offset, width, height, u, v, REPEAT, REPEAT)
     return r, g, b

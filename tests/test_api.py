@@ -224,7 +224,7 @@ def test_shared_textured_head_samples_the_texel_its_ray_hits():
     did not)."""
     tm = trimesh.load(mesh_path("african_head/african_head.obj"), force="mesh")
     tex = rz.Texture(mesh_path("african_head/african_head_diffuse.tga"))
-    obj = rz.Object(tm, rz.Material(1.0, texture=tex), shading="unlit")
+    obj = rz.Object(tm, rz.Material(1.0, texture=tex, filter="bilinear"), shading="unlit")
     cam = rz.Camera.look_at((0.6, 0.3, 2.6), (0, 0, 0), fov_y_deg=40)
     W = H = 128
     frame = rz.render([obj], W, H, camera=cam, outputs=("object_id", "face_id"))

@@ -139,3 +139,66 @@ def test_the_three_ways_in_agree(tmp_path, make):
         # The scene file's own two_sided wins over the file's.
         own = scenefile.load(_scene_file(tmp_path, path, "two_sided = false\n"))
         assert own.scene.objects[0].two_sided is False
+
+
+# ----------------------------------------------------------------------------- glTF textures
+
+def _leaf_glb(tmp_path, sampler=None):
+    """A glTF quad with an RGBA base colour texture (its top-left quarter transparent),
+    alphaMode MASK, a normal map (scale 0.5) and, if given, a sampler patched into the
+    JSON (trimesh writes none and reads none)."""
+    import json
+    import struct
+
+    import trimesh
+    from PIL import Image
+    v = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[..., 0], rgba[..., 3] = 200, 255
+    rgba[:2, :2, 3] = 0
+    normal = np.full((4, 4, 3), (128, 128, 255), np.uint8)
+    mat = trimesh.visual.material.PBRMaterial(
+        name="leaf", baseColorTexture=Image.fromarray(rgba, "RGBA"),
+        normalTexture=Image.fromarray(normal), alphaMode="MASK", alphaCutoff=0.3)
+    tm = trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False,
+                         visual=trimesh.visual.TextureVisuals(uv=uv, material=mat))
+    data = tm.export(file_type="glb")
+    length, _ = struct.unpack_from("<II", data, 12)
+    doc = json.loads(data[20:20 + length])
+    doc["materials"][0]["normalTexture"]["scale"] = 0.5
+    if sampler is not None:
+        doc["samplers"] = [sampler]
+        for tex in doc["textures"]:
+            tex["sampler"] = 0
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + length:]
+    out = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
+    out += struct.pack("<II", len(text), 0x4E4F534A) + text + rest
+    path = tmp_path / "leaf.glb"
+    path.write_bytes(out)
+    return path
+
+
+def test_gltf_alpha_mask_normal_map_srgb_and_sampler(tmp_path):
+    from rasterizer.interop import load_trimesh, object_from_trimesh
+    path = _leaf_glb(tmp_path, {"wrapS": 33071, "wrapT": 33648, "magFilter": 9728,
+                                "minFilter": 9728})
+    mat = object_from_trimesh(load_trimesh(str(path), force="mesh")).material
+    assert mat.alpha_mode == "mask" and mat.alpha_cutoff == pytest.approx(0.3)
+    assert mat.texture_color_space == "srgb"
+    assert mat.texture.has_alpha and mat.texture.alpha[0, 0] == 0.0
+    assert mat.wrap == ("clamp", "mirror") and mat.filter == "nearest"
+    assert mat.normal_texture is not None and mat.normal_scale == 0.5
+    # rendered: the transparent quarter is not there (its pixels show the background)
+    cam = rz.Camera.orthographic((0, 0, 3), (0, 0, 0), (0, 1, 0), height=2.0)
+    frame = rz.render(str(path), 16, 16, camera=cam, outputs=("object_id",))
+    assert np.all(frame.object_id[:8, :8] == -1) and np.all(frame.object_id[8:, :] == 0)
+    assert np.all(frame.object_id[:8, 8:] == 0)
+
+
+def test_gltf_without_sampler_keeps_the_defaults(tmp_path):
+    from rasterizer.interop import load_trimesh, object_from_trimesh
+    mat = object_from_trimesh(load_trimesh(str(_leaf_glb(tmp_path)), force="mesh")).material
+    assert mat.wrap == ("repeat", "repeat") and mat.filter == "trilinear"

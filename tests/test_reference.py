@@ -283,8 +283,9 @@ def test_texture_coordinates_are_perspective_correct_at_a_grazing_angle(render):
     tex[:, :, 1] = ramp[::-1, None]
     verts = [(-10, 0, 0), (10, 0, 0), (10, 0, -200), (-10, 0, -200)]
     uv = [(0, 0), (1, 0), (1, 1), (0, 1)]
+    # bilinear (level 0): the coarse mip levels of a ramp wrap around at its edges
     plane = rz.Object(rz.Mesh(verts, [[0, 1, 2], [0, 2, 3]], uv=uv),
-                      rz.Material(diffuse=1.0, texture=tex), shading="unlit")
+                      rz.Material(diffuse=1.0, texture=tex, filter="bilinear"), shading="unlit")
     W, H = 64, 64
     cam = rz.Camera.look_at((0, 1, 0), (0, 0.6, -10), fov_y_deg=60, near=0.05, far=500)
     frame = render(rz.Scene(cam, objects=[plane]), W, H)

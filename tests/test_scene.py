@@ -88,9 +88,9 @@ def test_bad_objects(kwargs, error, message):
     (dict(diffuse=(1, -0.5, 0)), ValueError, r"Material.diffuse: every channel must be >= 0"),
     (dict(specular=(1, 1)), ValueError, r"Material.specular: must have shape \(3\)"),
     (dict(ambient=np.nan), ValueError, "Material.ambient: must be finite"),
-    (dict(texture=np.zeros((4, 4, 2))), ValueError, r"Texture.image: must have shape \(H, W, 3\)"),
-    (dict(texture=np.full((2, 2, 3), 1.5)), ValueError, r"Texture.image: float images must be"),
-    (dict(texture="no/such/file.png"), ValueError, "Texture.image: file not found: 'no/such/file.png'"),
+    (dict(texture=np.zeros((4, 4, 2))), ValueError, r"Material.texture: must have shape \(H, W, 3\)"),
+    (dict(texture=np.full((2, 2, 3), 1.5)), ValueError, r"Material.texture: float images must be"),
+    (dict(texture="no/such/file.png"), ValueError, "Material.texture: file not found: 'no/such/file.png'"),
 ])
 def test_bad_materials(kwargs, error, message):
     with pytest.raises(error, match=message):

@@ -464,3 +464,52 @@ def test_outputs_resolve_beside_the_scene_file_not_the_working_directory(tmp_pat
     text = BASE.replace("height = 48", 'height = 48\noutput = "renders/a/../out.png"')
     sf = scenefile.load(write(tmp_path / "scenes", text))
     assert sf.output == str(tmp_path / "scenes" / "renders" / "out.png")
+
+
+# ----------------------------------------------------------------------------- textures
+
+def test_texture_settings_and_output_encoding(tmp_path):
+    import imageio.v3 as iio
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[..., 3] = 255
+    iio.imwrite(tmp_path / "leaf.png", rgba)
+    iio.imwrite(tmp_path / "bumps.png", np.full((4, 4, 3), (128, 128, 255), np.uint8))
+    quad = "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n" \
+        "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n"
+    (tmp_path / "quad.obj").write_text(quad)
+    sf = load_text(tmp_path, BASE.replace('mesh = "icosphere"', 'mesh = "quad.obj"') + """
+[objects.material]
+texture = "leaf.png"
+texture_color_space = "srgb"
+filter = "anisotropic"
+max_anisotropy = 8
+wrap = "clamp"
+wrap_t = "mirror"
+alpha_mode = "mask"
+alpha_cutoff = 0.25
+normal_texture = "bumps.png"
+normal_scale = 2.0
+""", overrides=["render.output_encoding=srgb"])
+    mat = sf.scene.objects[0].material
+    assert (mat.filter, mat.max_anisotropy, mat.wrap) == ("anisotropic", 8, ("clamp", "mirror"))
+    assert (mat.alpha_mode, mat.alpha_cutoff, mat.normal_scale) == ("mask", 0.25, 2.0)
+    assert mat.texture_color_space == "srgb" and mat.texture.has_alpha is False
+    assert mat.normal_texture.image.shape == (4, 4, 3)
+    assert sf.output_encoding == "srgb"
+    defaults = load_text(tmp_path, BASE).scene.objects[0].material
+    assert (defaults.filter, defaults.wrap, defaults.alpha_mode) == \
+        ("trilinear", ("repeat", "repeat"), "opaque")
+
+
+@pytest.mark.parametrize("override,message", [
+    ("objects[0].material.filter=cubic", "objects[0].material.filter: must be one of "
+                                         "'nearest', 'bilinear', 'trilinear', 'anisotropic'"),
+    ("objects[0].material.wrap_s=border", "objects[0].material.wrap_s: must be one of"),
+    ("objects[0].material.max_anisotropy=17", "objects[0].material.max_anisotropy: must be "
+                                              "<= 16, got 17"),
+    ("objects[0].material.alpha_cutoff=-1", "objects[0].material.alpha_cutoff: must be >= 0"),
+    ("objects[0].material.normal_texture=nothere.png", "objects[0].material.normal_texture"),
+    ("render.output_encoding=gamma", "render.output_encoding: must be one of 'linear', 'srgb'"),
+])
+def test_bad_texture_settings_name_the_key(tmp_path, override, message):
+    assert message in error_of(tmp_path, BASE, overrides=[override])
