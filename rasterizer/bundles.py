@@ -43,10 +43,9 @@ class Pieces(NamedTuple):
 
 
 class Masks(NamedTuple):
-    """What the raster pass needs for alpha-masked objects (``shading.textures``): always
-    the packed scene's arrays (one compiled raster pass whatever the scene), ``enabled``
-    False when no object is masked (or for depth-only renders: shadows ignore masks)."""
-    enabled: bool
+    """What the raster pass needs for alpha-masked objects (``shading.textures``); None
+    when no object is masked and in depth-only renders (shadows ignore masks), so the
+    masked path is compiled only for scenes that have one."""
     face_object: np.ndarray     # (F,) int32
     faces: np.ndarray           # (F, 3) int32 global vertex indices
     uv: np.ndarray              # (V, 2) float32

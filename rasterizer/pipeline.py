@@ -9,7 +9,8 @@
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
     5 tiles      per tile, three passes (rasterizer.tiles):
       raster     coverage + depth per sample (S samples and the centre, or the centre
-                 alone) -> tile visibility buffer (bin slot per entry)
+                 alone; alpha-masked objects' alpha test per entry) -> tile visibility
+                 buffer (bin slot per entry)
                                                             rasterizer.tile_raster
       shade      fragments (pixel, piece) sorted by piece, batched by object
                  (flat / Gouraud / Phong / unlit; texture, vertex and face colours)
@@ -216,7 +217,8 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,
                         p.texels, tangent)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
-    masks = _masks(p, p.has_alpha_masks)
+    masks = (Masks(p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params, p.texels)
+             if p.has_alpha_masks else None)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
@@ -272,8 +274,8 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         with numba.parallel_chunksize(1):
-            depth_tiles(bins, pieces, _masks(packed, False), sample_offsets(samples),
-                        _scratch(ws, samples), tiles_x, out)
+            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
+                        out)
     return out
 
 
@@ -288,16 +290,9 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace):
     tiles_x, bins = _bin(pieces, size, size, ws)
     out = np.empty(size * size, np.float32)
     with numba.parallel_chunksize(1):
-        shadow_map_tiles(bins, pieces, _masks(packed, False), sample_offsets(1),
-                         _scratch(ws, 1), tiles_x, size, bool(ortho), float(near), float(far),
-                         out)
+        shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
+                         bool(ortho), float(near), float(far), out)
     return out
-
-
-def _masks(p, enabled):
-    """The raster pass's ``Masks`` bundle of a packed scene."""
-    return Masks(bool(enabled), p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params,
-                 p.texels)
 
 
 def _transform(p, view_proj, ws, prefix=""):

@@ -216,8 +216,9 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
     tile : int
     bins : rasterizer.bundles.Bins
     pieces : rasterizer.bundles.Pieces
-    masks : rasterizer.bundles.Masks
-        For alpha-masked objects (not looked at unless ``masks.enabled``).
+    masks : rasterizer.bundles.Masks or None
+        For alpha-masked objects; None when the scene has none (or for depth-only
+        renders), which compiles the masked path out.
     tiles_x, width, height : int
         Tiles per row; image size in pixels.
     offsets : (S, 2) int64
@@ -258,7 +259,7 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
             vis[row + k] = -1
     for slot in range(n):
         t = np.uint64(bins.bins[np.uint64(start + slot)])
-        if masks.enabled:
+        if masks is not None:
             o = masks.face_object[np.uint64(pieces.face[t])]
             if masks.tex_params[o, P_ALPHA_MASK] != 0.0 and masks.tex_params[o, P_LEVELS] > 0:
                 _raster_masked(t, np.int32(slot), o, pieces, masks, x0, y0, x1, y1, offsets,

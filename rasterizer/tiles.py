@@ -74,12 +74,12 @@ def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, 
 
 
 @parallel_kernel
-def depth_tiles(bins, pieces, masks, offsets, scratch, tiles_x, out_z):
+def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
     ----------
-    bins, pieces, masks : rasterizer.bundles
+    bins, pieces : rasterizer.bundles
     offsets : (S, 2) int64
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
@@ -94,7 +94,7 @@ def depth_tiles(bins, pieces, masks, offsets, scratch, tiles_x, out_z):
         tile = np.int64(index)
         tid = numba.get_thread_id()
         zbuf = scratch.zbuf[tid]
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, width,
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, width,
                                          height, offsets, zbuf, scratch.vis[tid],
                                          scratch.edge_table[tid], scratch.depth_table[tid])
         x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
@@ -107,7 +107,7 @@ def depth_tiles(bins, pieces, masks, offsets, scratch, tiles_x, out_z):
 
 
 @parallel_kernel
-def shadow_map_tiles(bins, pieces, masks, offsets, scratch, tiles_x, size, ortho, near, far,
+def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near, far,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
@@ -116,8 +116,8 @@ def shadow_map_tiles(bins, pieces, masks, offsets, scratch, tiles_x, size, ortho
 
     Parameters
     ----------
-    bins, pieces, masks : rasterizer.bundles
-        (Shadow maps ignore alpha masks: ``masks.enabled`` is False.)
+    bins, pieces : rasterizer.bundles
+        (Shadow maps ignore alpha masks.)
     offsets : (1, 2) int64
         The pixel centre (``rasterizer.conventions.sample_offsets(1)``).
     scratch : rasterizer.bundles.Scratch
@@ -129,20 +129,20 @@ def shadow_map_tiles(bins, pieces, masks, offsets, scratch, tiles_x, size, ortho
         Out: row-major linear depth.
     """
     for index in numba.prange(bins.tile_start.shape[0] - 1):
-        _shadow_tile(np.int64(index), bins, pieces, masks, offsets, scratch,
+        _shadow_tile(np.int64(index), bins, pieces, offsets, scratch,
                      numba.get_thread_id(), tiles_x, size, ortho, near, far, out_depth)
 
 
 @kernel
-def _shadow_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, size, ortho, near,
-                 far, out_depth):
+def _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho, near, far,
+                 out_depth):
     """One tile of ``shadow_map_tiles``."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, size, size)
     empty = bins.tile_start[tile + 1] == bins.tile_start[tile]
     ux0, uy0, ux1, uy1 = x1 + 1, y1 + 1, x0 - 1, y0 - 1
     zbuf = scratch.zbuf[tid]
     if not empty:
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, size, size,
+        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, size, size,
                                          offsets, zbuf, scratch.vis[tid],
                                          scratch.edge_table[tid], scratch.depth_table[tid])
     a, b = (far - near) * 0.5, (far + near) * 0.5

@@ -18,6 +18,8 @@ VARIANTS = {
     "prelit (flat, gouraud)": (("flat", ""), ("gouraud", "")),
     "colors (textures, vertex and face colours)": (("phong", "texture"), ("unlit", "vertex")),
     "prelit + colors": (("flat", "face"), ("gouraud", "texture")),
+    "colors + alpha masks": (("phong", "mask"),),
+    "prelit + colors + alpha masks": (("gouraud", "mask"),),
     "depth only": (("phong", ""),),
     "shadow maps": (("phong", ""), ("flat", "")),
 }
@@ -32,13 +34,14 @@ def _scene(objects):
     for k, (shading, extra) in enumerate(objects):
         n_v, n_f = len(sphere.vertices), len(sphere.faces)
         mesh = rz.Mesh(sphere.vertices, sphere.faces,
-                       uv=np.zeros((n_v, 2)) if extra == "texture" else None,
+                       uv=np.zeros((n_v, 2)) if extra in ("texture", "mask") else None,
                        vertex_colors=np.ones((n_v, 3)) if extra == "vertex" else None,
                        face_colors=np.ones((n_f, 3)) if extra == "face" else None)
-        texture = np.ones((2, 2, 3)) if extra == "texture" else None
+        texture = {"texture": np.ones((2, 2, 3)), "mask": np.ones((2, 2, 4))}.get(extra)
+        material = rz.Material(texture=texture, alpha_mode="mask" if extra == "mask" else "opaque")
         transform = np.eye(4)
         transform[0, 3] = 2.0 * k
-        built.append(rz.Object(mesh, rz.Material(texture=texture), transform, shading=shading))
+        built.append(rz.Object(mesh, material, transform, shading=shading))
     camera = rz.Camera.look_at((1.0, 1.0, 6.0), (1.0, 0.0, 0.0))
     return rz.Scene(camera, [rz.PointLight((2, 3, 4))], 0.1, built)
 

@@ -283,8 +283,8 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
     r, g, b, a : float
 
     Every filter but "nearest" is one loop: ``taps`` positions (1, or N along the major
-    axis), each bilinear at one level or mixed from two (trilinear), so the bilinear
-    lookup is compiled once.
+    axis), each bilinear at one level or mixed from two (trilinear), so no lookup is
+    compiled more than twice.
     """
     mode = np.int64(params[o, P_FILTER])
     wrap_s, wrap_t = np.int64(params[o, P_WRAP_S]), np.int64(params[o, P_WRAP_T])
@@ -318,19 +318,23 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
             k0 = n_levels - 1
         else:
             k0, f = np.int64(d), lam - d
-    n_mix = 2 if f > 0.0 else 1
+    off0, w0, h0 = _level(levels, o, slot, k0)
+    off1, w1, h1 = _level(levels, o, slot, min(k0 + 1, n_levels - 1))
     r = g = b = a = 0.0
     for i in range(1, taps + 1):
         t = i / (taps + 1.0) - 0.5 if taps > 1 else 0.0
         tu, tv = u + t * du, v + t * dv
-        for m in range(n_mix):
-            off, w, h = _level(levels, o, slot, k0 + m)
-            weight = (1.0 - f) if m == 0 else f
-            tr, tg, tb, ta = _bilinear(texels, off, w, h, tu, tv, wrap_s, wrap_t)
-            r += weight * tr
-            g += weight * tg
-            b += weight * tb
-            a += weight * ta
+        tr, tg, tb, ta = _bilinear(texels, off0, w0, h0, tu, tv, wrap_s, wrap_t)
+        if f > 0.0:             # trilinear: the next level too
+            r1, g1, b1, a1 = _bilinear(texels, off1, w1, h1, tu, tv, wrap_s, wrap_t)
+            tr += f * (r1 - tr)
+            tg += f * (g1 - tg)
+            tb += f * (b1 - tb)
+            ta += f * (a1 - ta)
+        r += tr
+        g += tg
+        b += tb
+        a += ta
     if taps == 1:
         return r, g, b, a
     return r / taps, g / taps, b / taps, a / taps

@@ -57,7 +57,7 @@ def test_after_warmup_no_variant_compiles():
         warm = subprocess.run([sys.executable, "-m", "rasterizer", "warmup"], cwd=ROOT,
                               env=env, capture_output=True, text=True, timeout=900)
         assert warm.returncode == 0, warm.stderr
-        assert "compiled 6 variants in" in warm.stdout
+        assert "compiled 8 variants in" in warm.stdout
         check = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, env=env,
                                capture_output=True, text=True, timeout=900)
         assert check.returncode == 0, check.stderr
