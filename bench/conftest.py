@@ -6,6 +6,8 @@ same group: ours/llvmpipe below 1 means we are faster.
 """
 
 import os
+import statistics
+import time
 
 import pytest
 
@@ -36,6 +38,31 @@ def timed(benchmark):
         result = benchmark.pedantic(fn, rounds=rounds, iterations=1, warmup_rounds=0)
         _RESULTS.setdefault(group, {})[peer] = benchmark.stats.stats.median
         return result
+
+    return run
+
+
+@pytest.fixture
+def interleaved(benchmark):
+    """interleaved(group, {peer: fn}, rounds): every peer once per round, in turn, so all
+    see the same machine load (peers timed one after the other drift apart by 1.5x on
+    this shared host); records each peer's median."""
+
+    def run(group, fns, rounds=15):
+        for fn in fns.values():
+            fn()                                # steady state
+        times = {peer: [] for peer in fns}
+
+        def one_round():
+            for peer, fn in fns.items():
+                start = time.perf_counter()
+                fn()
+                times[peer].append(time.perf_counter() - start)
+
+        benchmark.group = group
+        benchmark.pedantic(one_round, rounds=rounds, iterations=1, warmup_rounds=0)
+        for peer, seconds in times.items():
+            _RESULTS.setdefault(group, {})[peer] = statistics.median(seconds)
 
     return run
 

@@ -101,19 +101,20 @@ def test_multisampling(timed, request, peer, name):
 
 # Texture filters against bilinear (the bounds: trilinear at most 1.5x, anisotropic
 # 16x at most 3x), default outputs, on the textured head and the receding checkerboard
-# plane at 1920x1080; the peers of a scene are timed back to back.
-@pytest.mark.parametrize("peer", ["bilinear", "trilinear", "anisotropic"])
+# plane at 1920x1080; the three filters interleaved frame by frame.
 @pytest.mark.parametrize("name", ["head", "checker plane"])
-def test_texture_filters(timed, peer, name):
+def test_texture_filters(interleaved, name):
     width, height = 1920, 1080
-    if name == "head":
-        scene = textured_filter_scene(peer, width, height)
-        if scene is None:
-            pytest.skip("../shared/meshes/african_head not available")
-    else:
-        scene = checker_plane_scene(peer, width, height)
-    timed(f"textures {name} phong {width}x{height}", peer, _ours(scene, width, height, ALL),
-          rounds=15)
+    fns = {}
+    for peer in ("bilinear", "trilinear", "anisotropic"):
+        if name == "head":
+            scene = textured_filter_scene(peer, width, height)
+            if scene is None:
+                pytest.skip("../shared/meshes/african_head not available")
+        else:
+            scene = checker_plane_scene(peer, width, height)
+        fns[peer] = _ours(scene, width, height, ALL)
+    interleaved(f"textures {name} phong {width}x{height}", fns, rounds=15)
 
 
 def test_mipmap_construction(timed, note):

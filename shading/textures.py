@@ -215,7 +215,9 @@ def _wrap_pair(i, n, mode):
         t0 = i % n2
         t1 = t0 + 1 if t0 + 1 < n2 else 0
         return (t0 if t0 < n else n2 - 1 - t0), (t1 if t1 < n else n2 - 1 - t1)
-    a = i % n
+    # repeat: a power-of-two size (every level of a power-of-two texture) masks the
+    # index (two's complement: also right for negative i) instead of dividing
+    a = i & (n - 1) if n & (n - 1) == 0 else i % n
     return a, (a + 1 if a + 1 < n else 0)
 
 
