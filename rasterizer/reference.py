@@ -505,12 +505,26 @@ def sample_texture(levels, uv, duv, material):
     major_x = rho_x > rho_y
     du = np.where(major_x, duv[:, 0], duv[:, 2])
     dv = np.where(major_x, duv[:, 1], duv[:, 3])
+    top = len(levels) - 1
+    lam = np.clip(np.where(lam > 0.0, lam, 0.0), 0.0, top)
+    d = np.floor(lam).astype(np.int64)
+    f = (lam - d)[:, None]
+    lo = _tap_mean(levels, d, u, v, du, dv, taps, wrap)
+    hi = _tap_mean(levels, np.minimum(d + 1, top), u, v, du, dv, (taps + 1) // 2, wrap)
+    return np.where(f > 0.0, lo + f * (hi - lo), lo)
+
+
+def _tap_mean(levels, level, u, v, du, dv, taps, wrap):
+    """Mean of ``taps`` bilinear lookups per point at offsets i / (taps + 1) - 1/2
+    (i = 1..taps; the point itself for one tap) along (du, dv), on mip ``level``."""
     out = np.zeros((len(u), 4))
     for i in range(1, int(taps.max(initial=1)) + 1):
-        sel = taps >= i
-        d = i / (taps[sel] + 1.0) - 0.5
-        out[sel] += _trilinear(levels, u[sel] + d * du[sel], v[sel] + d * dv[sel], lam[sel],
-                               wrap)
+        idx = np.nonzero(taps >= i)[0]
+        t = np.where(taps[idx] > 1, i / (taps[idx] + 1.0) - 0.5, 0.0)
+        tu, tv = u[idx] + t * du[idx], v[idx] + t * dv[idx]
+        for k in np.unique(level[idx]):
+            sel = level[idx] == k
+            out[idx[sel]] += _bilinear(levels[k], tu[sel], tv[sel], wrap)
     return out / taps[:, None]
 
 

@@ -19,9 +19,11 @@ Conventions (README "Conventions", both renderers):
   "trilinear" (``lambda = log2(max(rho_x, rho_y))``, clamped to [0, levels - 1]: bilinear
   at floor(lambda) and the next level, mixed by the fraction); "anisotropic" (the Vulkan
   specification's example method: ``eta = min(rho_max / rho_min, max_anisotropy)``,
-  ``N = ceil(eta)`` trilinear taps at ``lambda = log2(rho_max / eta)``, at pixel offsets
-  ``i / (N + 1) - 1/2``, i = 1..N, along the screen axis of ``rho_max``, averaged;
-  positions follow the derivatives: ``u + d * du/dx``).
+  ``N = ceil(eta)`` taps at ``lambda = log2(rho_max / eta)``, at pixel offsets
+  ``i / (N + 1) - 1/2``, i = 1..N, along the screen axis of ``rho_max``, averaged, on
+  level floor(lambda); mixed (trilinear) with the mean of ``ceil(N / 2)`` taps placed
+  the same way on the next level, whose texels are twice as long; tap positions follow
+  the derivatives: ``u + d * du/dx``).
 - Wrap modes per axis, applied to texel indices of each level: "repeat" (i mod n),
   "clamp" (to the edge texel), "mirror" (mirrored repeat: i mod 2n, reflected).
 
@@ -284,9 +286,9 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
     -------
     r, g, b, a : float
 
-    Every filter but "nearest" is one loop: ``taps`` positions (1, or N along the major
-    axis), each bilinear at one level or mixed from two (trilinear), so no lookup is
-    compiled more than twice.
+    Every filter but "nearest" is one loop: per level (one, or two mixed: trilinear),
+    ``taps`` bilinear lookups (1, or N along the major axis; ceil(N / 2) on the coarser
+    level); one or two lookups straight for bilinear and trilinear.
     """
     mode = np.int64(params[o, P_FILTER])
     wrap_s, wrap_t = np.int64(params[o, P_WRAP_S]), np.int64(params[o, P_WRAP_T])
@@ -320,26 +322,37 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
             k0 = n_levels - 1
         else:
             k0, f = np.int64(d), lam - d
-    off0, w0, h0 = _level(levels, o, slot, k0)
-    off1, w1, h1 = _level(levels, o, slot, min(k0 + 1, n_levels - 1))
-    r = g = b = a = 0.0
-    for i in range(1, taps + 1):
-        t = i / (taps + 1.0) - 0.5 if taps > 1 else 0.0
-        tu, tv = u + t * du, v + t * dv
-        tr, tg, tb, ta = _bilinear(texels, off0, w0, h0, tu, tv, wrap_s, wrap_t)
-        if f > 0.0:             # trilinear: the next level too
-            r1, g1, b1, a1 = _bilinear(texels, off1, w1, h1, tu, tv, wrap_s, wrap_t)
-            tr += f * (r1 - tr)
-            tg += f * (g1 - tg)
-            tb += f * (b1 - tb)
-            ta += f * (a1 - ta)
-        r += tr
-        g += tg
-        b += tb
-        a += ta
-    if taps == 1:
-        return r, g, b, a
-    return r / taps, g / taps, b / taps, a / taps
+    off, w, h = _level(levels, o, slot, k0)
+    if taps == 1:               # bilinear or trilinear: no tap loop
+        r0, g0, b0, a0 = _bilinear(texels, off, w, h, u, v, wrap_s, wrap_t)
+        if not f > 0.0:
+            return r0, g0, b0, a0
+        off, w, h = _level(levels, o, slot, k0 + 1)
+        r1, g1, b1, a1 = _bilinear(texels, off, w, h, u, v, wrap_s, wrap_t)
+        return r0 + f * (r1 - r0), g0 + f * (g1 - g0), b0 + f * (b1 - b0), a0 + f * (a1 - a0)
+    r0 = g0 = b0 = a0 = r1 = g1 = b1 = a1 = 0.0
+    for m in range(2 if f > 0.0 else 1):
+        # the coarser level's texels are twice as long: half the taps (rounded up)
+        n_t = taps if m == 0 else (taps + 1) // 2
+        off, w, h = _level(levels, o, slot, k0 + m)
+        sr = sg = sb = sa = 0.0
+        for i in range(1, n_t + 1):
+            t = i / (n_t + 1.0) - 0.5 if n_t > 1 else 0.0
+            tr, tg, tb, ta = _bilinear(texels, off, w, h, u + t * du, v + t * dv, wrap_s,
+                                       wrap_t)
+            sr += tr
+            sg += tg
+            sb += tb
+            sa += ta
+        if n_t > 1:
+            sr, sg, sb, sa = sr / n_t, sg / n_t, sb / n_t, sa / n_t
+        if m == 0:
+            r0, g0, b0, a0 = sr, sg, sb, sa
+        else:
+            r1, g1, b1, a1 = sr, sg, sb, sa
+    if not f > 0.0:
+        return r0, g0, b0, a0
+    return r0 + f * (r1 - r0), g0 + f * (g1 - g0), b0 + f * (b1 - b0), a0 + f * (a1 - a0)
 
 
 @kernel
