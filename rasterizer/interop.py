@@ -224,6 +224,7 @@ def from_trimesh(tm, name="mesh"):
     fields, two_sided = material_fields(tm.visual, name)
     if mesh.uv is None:
         fields.pop("texture", None)
+        fields.pop("normal_texture", None)
     return mesh, fields, two_sided
 
 

@@ -210,9 +210,10 @@ class Object:
                                       tuple(ILLUMINATION_MODELS))
         self.two_sided = as_bool(two_sided, "Object.two_sided")
         self.cull = as_choice(cull, "Object.cull", tuple(CULL_MODES))
-        if material.texture is not None and mesh.uv is None:
-            raise ValueError("Object.material.texture: the mesh has no UV coordinates, "
-                             "so the texture cannot be mapped")
+        for key in ("texture", "normal_texture"):
+            if getattr(material, key) is not None and mesh.uv is None:
+                raise ValueError(f"Object.material.{key}: the mesh has no UV coordinates, "
+                                 "so the texture cannot be mapped")
         self.name = name
 
     @property

@@ -199,6 +199,10 @@ def test_missing_texture_warns_and_renders_the_material_colour(tmp_path):
 def test_texture_without_uvs_is_an_error_or_warning():
     with pytest.raises(ValueError, match="the mesh has no UV coordinates"):
         rz.Object(rz.Mesh.from_trimesh(quad(uv=False)), rz.Material(texture=np.ones((2, 2, 3))))
+    with pytest.raises(ValueError, match="Object.material.normal_texture: the mesh has no UV "
+                                         "coordinates"):
+        rz.Object(rz.Mesh.from_trimesh(quad(uv=False)),
+                  rz.Material(normal_texture=np.ones((2, 2, 3))))
     tm = quad()
     tm.visual.uv = None
     with pytest.warns(UserWarning, match="has a texture image but no UV coordinates"):
