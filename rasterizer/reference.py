@@ -458,22 +458,19 @@ def _bilinear(level, u, v, wrap):
             + (1 - tx) * ty * level[yb, xa] + tx * ty * level[yb, xb])
 
 
-def _trilinear(levels, u, v, lam, wrap):
-    """Bilinear at floor(lam) and the next level mixed by the fraction, lam clamped to
-    [0, levels - 1]."""
+def _mipmapped(levels, u, v, lam, wrap, taps=None, du=None, dv=None):
+    """``taps`` bilinear lookups per point (default one: the point itself; else along
+    (du, dv)) on level floor(lam), mixed by the fraction with ceil(taps / 2) on the next
+    level (trilinear); lam clamped to [0, levels - 1]."""
+    if taps is None:
+        taps, du, dv = np.ones(len(u), np.int64), np.zeros(len(u)), np.zeros(len(u))
     top = len(levels) - 1
     lam = np.clip(np.where(lam > 0.0, lam, 0.0), 0.0, top)
     d = np.floor(lam).astype(np.int64)
     f = (lam - d)[:, None]
-    out = np.zeros((len(u), 4))
-    for k in np.unique(d):
-        sel = d == k
-        lo = _bilinear(levels[k], u[sel], v[sel], wrap)
-        if k == top:
-            out[sel] = lo
-        else:
-            out[sel] = lo + f[sel] * (_bilinear(levels[k + 1], u[sel], v[sel], wrap) - lo)
-    return out
+    lo = _tap_mean(levels, d, u, v, du, dv, taps, wrap)
+    hi = _tap_mean(levels, np.minimum(d + 1, top), u, v, du, dv, (taps + 1) // 2, wrap)
+    return np.where(f > 0.0, lo + f * (hi - lo), lo)
 
 
 def sample_texture(levels, uv, duv, material):
@@ -494,7 +491,7 @@ def sample_texture(levels, uv, duv, material):
     rho_max = np.maximum(rho_x, rho_y)
     with np.errstate(divide="ignore", invalid="ignore"):
         if material.filter == "trilinear":
-            return _trilinear(levels, u, v, np.where(rho_max > 0, np.log2(rho_max), -np.inf),
+            return _mipmapped(levels, u, v, np.where(rho_max > 0, np.log2(rho_max), -np.inf),
                               wrap)
         rho_min = np.minimum(rho_x, rho_y)
         top = float(material.max_anisotropy)
@@ -505,13 +502,7 @@ def sample_texture(levels, uv, duv, material):
     major_x = rho_x > rho_y
     du = np.where(major_x, duv[:, 0], duv[:, 2])
     dv = np.where(major_x, duv[:, 1], duv[:, 3])
-    top = len(levels) - 1
-    lam = np.clip(np.where(lam > 0.0, lam, 0.0), 0.0, top)
-    d = np.floor(lam).astype(np.int64)
-    f = (lam - d)[:, None]
-    lo = _tap_mean(levels, d, u, v, du, dv, taps, wrap)
-    hi = _tap_mean(levels, np.minimum(d + 1, top), u, v, du, dv, (taps + 1) // 2, wrap)
-    return np.where(f > 0.0, lo + f * (hi - lo), lo)
+    return _mipmapped(levels, u, v, lam, wrap, taps, du, dv)
 
 
 def _tap_mean(levels, level, u, v, du, dv, taps, wrap):
