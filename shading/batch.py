@@ -46,14 +46,14 @@ BATCH = 64
 #: vector, A and S, the specular term's working rows, and T.
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 38
+SCRATCH_ROWS = 37
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB, XA) = (
+ POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB) = (
     np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 #: Where ``shading.textures.sample_rows`` reads a fragment's UV and derivatives, and
 #: writes the texel (RGBA).
 _UV_ROWS = (U, V, DUDX, DVDX, DUDY, DVDY)
-_TEXEL_ROWS = (XR, XG, XB, XA)
+_TEXEL_ROWS = (XR, XG, XB)
 
 
 @inline_kernel
