@@ -221,18 +221,19 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
              if p.has_alpha_masks else None)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
-    chunks = min(len(bins.tile_start) - 1, 16 * numba.get_num_threads())
-    with numba.parallel_chunksize(1):   # chunks differ in cost: hand out one at a time
+    workers = numba.get_num_threads()
+    chunks = min(len(bins.tile_start) - 1, 16 * workers)
+    with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
         if timings is not None:         # the passes are fused per tile: time them by parts
             upto = []                   # seconds to stop after the raster, the shade pass
             for passes in (1, 2):
                 start = time.perf_counter()
                 render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
-                             wants, scratch, offsets, tiles_x, chunks, passes)
+                             wants, scratch, offsets, tiles_x, chunks, workers, passes)
                 upto.append(time.perf_counter() - start)
             clock.lap(None)
         render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                     scratch, offsets, tiles_x, chunks)
+                     scratch, offsets, tiles_x, chunks, workers)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
@@ -275,7 +276,7 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         out = np.empty((height, width, samples), np.float64)
         with numba.parallel_chunksize(1):
             depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                        out)
+                        numba.get_num_threads(), out)
     return out
 
 
@@ -291,7 +292,7 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace):
     out = np.empty(size * size, np.float32)
     with numba.parallel_chunksize(1):
         shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
-                         bool(ortho), float(near), float(far), out)
+                         bool(ortho), float(near), float(far), numba.get_num_threads(), out)
     return out
 
 

@@ -6,13 +6,15 @@
 
 ``render_tiles`` runs all three; ``depth_tiles`` only the raster pass (a depth-only render,
 for shadow maps). Tiles are cut into chunks of consecutive tiles, handed to threads one
-chunk at a time (tile costs differ wildly); every variant (which optional bundles are None) compiles to its own
+chunk at a time from a shared counter (tile costs differ wildly; ``rasterizer.scheduling``);
+every variant (which optional bundles are None) compiles to its own
 cached code.
 """
 import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
+from rasterizer.scheduling import fetch_add
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
@@ -22,7 +24,7 @@ __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
 @parallel_kernel
 def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                 scratch, offsets, tiles_x, chunks, passes=3):
+                 scratch, offsets, tiles_x, chunks, workers, passes=3):
     """Rasterize, shade and write out every tile.
 
     Parameters
@@ -37,16 +39,22 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     offsets : (R, 2) int64
         What the raster pass tests per pixel (``rasterizer.conventions.raster_offsets``):
         the centre alone, or S samples and then the centre.
-    tiles_x, chunks : int
-        Tiles per row; work items (consecutive runs of tiles, in row-major order).
+    tiles_x, chunks, workers : int
+        Tiles per row; work items (consecutive runs of tiles, in row-major order); threads
+        taking them (``numba.get_num_threads()``: called here, it would make the kernel
+        uncacheable), each the next chunk not yet taken (``rasterizer.scheduling``).
     passes : int
         3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
         unwritten: only for timing the passes separately.
     """
-    for index in numba.prange(chunks):
-        _render_chunk(np.int64(index), chunks, bins, pieces, masks, surface, shading, prelit,
-                      colors, targets, wants, scratch, offsets, tiles_x, numba.get_thread_id(),
-                      passes)
+    counter = np.zeros(1, np.int64)
+    for _ in numba.prange(workers):                      # one worker per thread
+        tid = numba.get_thread_id()
+        chunk = fetch_add(counter, 0, 1)
+        while chunk < chunks:
+            _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit,
+                          colors, targets, wants, scratch, offsets, tiles_x, tid, passes)
+            chunk = fetch_add(counter, 0, 1)
 
 
 @kernel
@@ -74,7 +82,7 @@ def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, 
 
 
 @parallel_kernel
-def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
+def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
@@ -84,31 +92,41 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, out_z):
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
         Only ``zbuf`` and ``vis`` are used, S samples per pixel.
-    tiles_x : int
+    tiles_x, workers : int
+        Tiles per row; threads, each taking the next tile not yet taken.
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
+    counter = np.zeros(1, np.int64)
+    for _ in numba.prange(workers):                      # one worker per thread
+        tid = numba.get_thread_id()
+        tile = fetch_add(counter, 0, 1)
+        while tile < bins.tile_start.shape[0] - 1:
+            _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+            tile = fetch_add(counter, 0, 1)
+
+
+@kernel
+def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
+    """One tile of ``depth_tiles``."""
     height, width = out_z.shape[0], out_z.shape[1]
     samples = np.uint64(offsets.shape[0])
-    for index in numba.prange(bins.tile_start.shape[0] - 1):
-        tile = np.int64(index)
-        tid = numba.get_thread_id()
-        zbuf = scratch.zbuf[tid]
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, width,
-                                         height, offsets, zbuf, scratch.vis[tid],
-                                         scratch.edge_table[tid], scratch.depth_table[tid])
-        x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
-        for i in range(y0, y1 + 1):
-            for j in range(x0, x1 + 1):
-                inside = ux0 <= j <= ux1 and uy0 <= i <= uy1
-                k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
-                for s in range(samples):
-                    out_z[i, j, s] = zbuf[k + s] if inside else np.inf
+    zbuf = scratch.zbuf[tid]
+    ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, width,
+                                     height, offsets, zbuf, scratch.vis[tid],
+                                     scratch.edge_table[tid], scratch.depth_table[tid])
+    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
+    for i in range(y0, y1 + 1):
+        for j in range(x0, x1 + 1):
+            inside = ux0 <= j <= ux1 and uy0 <= i <= uy1
+            k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
+            for s in range(samples):
+                out_z[i, j, s] = zbuf[k + s] if inside else np.inf
 
 
 @parallel_kernel
 def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near, far,
-                     out_depth):
+                     workers, out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
     / 2``, perspective ``2 near far / (far + near - z (far - near))`` of z/w; inf where
@@ -125,12 +143,19 @@ def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near,
         Tiles per row; the map's edge in texels.
     ortho : bool
     near, far : float
+    workers : int
+        Threads, each taking the next tile not yet taken (``rasterizer.scheduling``).
     out_depth : (size * size,) float32
         Out: row-major linear depth.
     """
-    for index in numba.prange(bins.tile_start.shape[0] - 1):
-        _shadow_tile(np.int64(index), bins, pieces, offsets, scratch,
-                     numba.get_thread_id(), tiles_x, size, ortho, near, far, out_depth)
+    counter = np.zeros(1, np.int64)
+    for _ in numba.prange(workers):                      # one worker per thread
+        tid = numba.get_thread_id()
+        tile = fetch_add(counter, 0, 1)
+        while tile < bins.tile_start.shape[0] - 1:
+            _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho,
+                         near, far, out_depth)
+            tile = fetch_add(counter, 0, 1)
 
 
 @kernel

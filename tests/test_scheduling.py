@@ -1,0 +1,44 @@
+"""rasterizer.scheduling: the counter threads take tiles from."""
+import numba
+import numpy as np
+import pytest
+
+from rasterizer.scheduling import fetch_add
+
+
+@numba.njit(parallel=True)
+def _take_all(n, out_taken, out_counter):
+    """Workers (rows of out_taken) take 0 .. n-1 from the counter, marking what they took."""
+    for worker in numba.prange(out_taken.shape[0]):
+        i = fetch_add(out_counter, 0, 1)
+        while i < n:
+            out_taken[worker, i] += 1
+            i = fetch_add(out_counter, 0, 1)
+
+
+@numba.njit
+def _add(counter, index, value):
+    return fetch_add(counter, index, value)
+
+
+def test_fetch_add_returns_the_old_value_and_adds():
+    counter = np.array([5, 7], np.int64)
+    assert _add(counter, 1, 3) == 7
+    assert _add(counter, np.int32(1), -10) == 10
+    assert counter.tolist() == [5, 0]
+
+
+def test_every_item_is_taken_exactly_once_by_racing_threads():
+    # a plain read-add-write hands items to two threads (checked: with
+    # ``c = counter[0]; counter[0] = c + 1`` instead, every one of the 200k was taken
+    # twice, the compiler kept each thread's counter in a register)
+    n, workers = 200_000, max(2, numba.get_num_threads())
+    taken, counter = np.zeros((workers, n), np.int64), np.zeros(1, np.int64)
+    _take_all(n, taken, counter)
+    assert counter[0] == n + workers            # each worker's last take is past the end
+    assert (taken.sum(axis=0) == 1).all()
+
+
+def test_fetch_add_refuses_other_types():
+    with pytest.raises(numba.TypingError):
+        _add(np.zeros(2, np.float64), 0, 1)
