@@ -46,6 +46,7 @@ from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size
                                render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
+from rasterizer.scheduling import CHUNKS_PER_THREAD
 from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
@@ -222,7 +223,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     workers = numba.get_num_threads()
-    chunks = min(len(bins.tile_start) - 1, 16 * workers)
+    chunks = min(len(bins.tile_start) - 1, CHUNKS_PER_THREAD * workers)
     with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
         if timings is not None:         # the passes are fused per tile: time them by parts
             upto = []                   # seconds to stop after the raster, the shade pass

@@ -14,7 +14,12 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["fetch_add"]
+__all__ = ["fetch_add", "CHUNKS_PER_THREAD"]
+
+#: Stage 5's work items per thread (runs of consecutive tiles; neighbours share pieces).
+#: Finer chunks balance a busy machine a little better (256 per thread: busy/quiet 1.42
+#: instead of 1.62 on the teapot) but make the quiet frame slower by about as much.
+CHUNKS_PER_THREAD = 16
 
 
 @intrinsic
