@@ -281,20 +281,19 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     return out
 
 
-def _shadow_map(packed, view_proj, size, ortho, near, far, workspace):
-    """A shadow map's linear depth ((size * size,) float32, inf where nothing): stages 1-4
-    and the raster pass, every triangle whatever its culling (``tiles.shadow_map_tiles``)."""
+def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out):
+    """A shadow map's linear depth into ``out`` ((size * size,) float32, inf where
+    nothing): stages 1-4 and the raster pass, every triangle whatever its culling
+    (``tiles.shadow_map_tiles``)."""
     ws = workspace
     _, clip, _ = _transform(packed, view_proj, ws, "depth_")
     modes = packed.modes.copy()
     modes[:, MODE_CULL] = 0
     pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
-    out = np.empty(size * size, np.float32)
     with numba.parallel_chunksize(1):
         shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
                          bool(ortho), float(near), float(far), numba.get_num_threads(), out)
-    return out
 
 
 def _transform(p, view_proj, ws, prefix=""):

@@ -76,9 +76,9 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     world : (V, 3) float32
         World positions from stage 1 (for the scene's bounding sphere).
     shadow_map : callable
-        ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace)``
-        -> (size * size,) float32 linear depth (passed in: this module does not know the
-        stages).
+        ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace, out)``
+        writes a map's linear depth into ``out`` ((size * size,) float32; passed in: this
+        module does not know the stages).
 
     Returns
     -------
@@ -86,7 +86,7 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     maps : (M, MAP_WIDTH) float64
     depth : (N,) float32 linear depth per texel, inf where no surface
     """
-    first, rows, depths, offset = {}, [], [], 0
+    first, rows, views, offset = {}, [], [], 0
     if len(world):
         lo, hi = world.min(axis=0).astype(np.float64), world.max(axis=0).astype(np.float64)
         centre = (lo + hi) / 2.0
@@ -99,7 +99,7 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
         first[index] = len(rows)
         res = light.shadow_resolution
         for view_proj, ortho, near, far, texel in light_views(light, centre, radius):
-            depths.append(shadow_map(packed, view_proj, res, ortho, near, far, workspace))
+            views.append((view_proj, res, ortho, near, far, offset))
             row = np.zeros(MAP_WIDTH)
             row[0:16] = view_proj.reshape(-1)
             row[16], row[17], row[18] = res, offset, float(ortho)
@@ -107,7 +107,15 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
             rows.append(row)
             offset += res * res
     maps = np.array(rows, np.float64).reshape(-1, MAP_WIDTH)
-    depth = np.concatenate(depths) if depths else np.zeros(1, np.float32)
+    if not views:
+        return first, maps, np.zeros(1, np.float32)
+    # every map written in place into one array (no concatenation: a 2048^2 map is 16 MB),
+    # kept in the workspace: the maps it held are the ones being replaced
+    depth = (np.empty(offset, np.float32) if workspace is None
+             else workspace.get("shadow_depth", (offset,), np.float32))
+    for view_proj, res, ortho, near, far, start in views:
+        shadow_map(packed, view_proj, res, ortho, near, far, workspace,
+                   depth[start:start + res * res])
     return first, maps, depth
 
 

@@ -202,3 +202,21 @@ def test_packed_renders_equal_one_off_renders_with_shadows():
     assert render_packed(packed, scene.camera, W, H, workspace=ws) == rz.render(scene, W, H)
     many = rz.render(scene, W, H, samples=4)                  # multisampled, shadowed
     assert (many.color != rz.render(scene, W, H).color).any()
+
+
+def test_maps_rebuilt_in_the_workspace_equal_fresh_ones():
+    """All maps of a frame live in one workspace array, rebuilt in place when a light
+    moves: two shadowed lights (a point light's six faces after a 256^2 directional map),
+    moved and resized, render as a fresh Workspace renders them."""
+    def lights(x, res):
+        return [rz.DirectionalLight((x, -1, 0.2), 0.5, shadows=True, shadow_resolution=res),
+                rz.PointLight((-x, 3, 1), 0.6, shadows=True, shadow_resolution=64)]
+    scene = on_plane(sphere(), lights(0.3, 256)[0])
+    ws, frames = Workspace(), []
+    for x, res in ((0.3, 256), (-0.4, 256), (0.5, 128), (0.2, 512)):
+        scene.lights = lights(x, res)
+        packed = pack_scene(scene)
+        frames.append(render_packed(packed, scene.camera, W, H, workspace=ws))
+        fresh = render_packed(pack_scene(scene), scene.camera, W, H, workspace=Workspace())
+        assert frames[-1] == fresh
+    assert len({f.color.tobytes() for f in frames}) == 4       # the shadows did move
