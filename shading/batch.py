@@ -51,7 +51,7 @@ SCRATCH_ROWS = 37
  POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB) = (
     np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 #: Where ``shading.textures.sample_rows`` reads a fragment's UV and derivatives, and
-#: writes the texel (RGBA).
+#: writes the texel (RGB).
 _UV_ROWS = (U, V, DUDX, DVDX, DUDY, DVDY)
 _TEXEL_ROWS = (XR, XG, XB)
 

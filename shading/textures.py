@@ -346,12 +346,12 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
         # the coarser level's texels are twice as long: half the taps (rounded up)
         n_t = taps if m == 0 else (taps + 1) // 2
         off, w, h = _level(levels, o, slot, k0 + m)
-        # tap i (1..n_t) at u + (i / (n_t + 1) - 1/2) du, stepped in texel space (a
-        # division per tap cost a quarter of the loop)
-        step = 1.0 / (n_t + 1.0) if n_t > 1 else 0.0
+        # tap i (1..n_t) at u + (i / (n_t + 1) - 1/2) du (one tap: the centre), stepped
+        # in texel space (a division per tap cost a quarter of the loop)
+        step = 1.0 / (n_t + 1.0)
         sx, sy = du * w * step, -dv * h * step
-        x = (u - 0.5 * du) * w - 0.5 + sx if n_t > 1 else u * w - 0.5
-        y = (1.0 - (v - 0.5 * dv)) * h - 0.5 + sy if n_t > 1 else (1.0 - v) * h - 0.5
+        x = (u - 0.5 * du) * w - 0.5 + sx
+        y = (1.0 - (v - 0.5 * dv)) * h - 0.5 + sy
         sr = sg = sb = sa = np.float32(0.0)
         for i in range(n_t):
             tr, tg, tb, ta = _bilinear_xy(texels, off, w, h, x + i * sx, y + i * sy, wrap_s,
