@@ -5,7 +5,8 @@ shared machine's swings (2x within minutes) cannot distort.
     python -m bench.compare_trees /tmp/old . teddy:flat:1920x1080:color,bunny:phong:512x512:all
 
 Each case is mesh:shading:WxH:color|all[:samples] (mesh from ../shared/meshes, or
-``head`` for the textured head). Both trees are imported (the first, then its modules are set aside in
+``head`` for the textured head), or shadow:mesh:directional|point for building one light's
+shadow maps over the mesh's 1920x1080 Phong scene (as ``test_renderers.test_shadow_pass``). Both trees are imported (the first, then its modules are set aside in
 ``sys.modules`` and the second imported), each compiles into NUMBA_CACHE_DIR as usual, and
 the frames alternate (old, new, then new, old); prints the medians and new/old.
 
@@ -43,7 +44,11 @@ def main(argv):
     trees = [load(old_tree), load(new_tree)]
     ratios = []
     for case in spec.split(","):
-        mesh, shading, size, outs, *more = case.split(":")
+        mesh, shading, size, *more = case.split(":")
+        if mesh == "shadow":
+            ratios.append(_shadow_case(trees, case, shading, size, frames))
+            continue
+        outs, *more = more
         width, height = map(int, size.split("x"))
         outputs = ALL if outs == "all" else ("color",)
         # an optional fifth field: samples per pixel (both trees must support it)
@@ -68,6 +73,33 @@ def main(argv):
         ratios.append(b / a)
         print(f"{case:40s} old {a:7.2f} ms  new {b:7.2f} ms  new/old {b / a:5.2f}", flush=True)
     print(f"geometric mean new/old {math.exp(sum(map(math.log, ratios)) / len(ratios)):.2f}")
+
+
+def _shadow_case(trees, case, mesh, width_or_kind, frames):
+    """Both trees build the maps of one light with shadows over ``mesh``; returns new/old."""
+    runs = []
+    for mods in trees:
+        sc, pl = mods["bench.scenes"], mods["rasterizer.pipeline"]
+        sp, lights = mods["rasterizer.shadow_pass"], mods["shading.lights"]
+        scene = sc.mesh_scene(sc.load_mesh(mesh), "phong", 1920, 1080)
+        packed, ws = pl.pack_scene(scene), pl.Workspace()
+        world = pl._transform(packed, scene.camera.view_projection(1920, 1080), ws)[0].copy()
+        light = (lights.DirectionalLight((0.3, -1, 0.2), shadows=True)
+                 if width_or_kind == "directional"
+                 else lights.PointLight(scene.camera.eye + (0.0, 1.0, 0.0), shadows=True))
+        build = (lambda sp=sp, packed=packed, light=light, world=world, pl=pl, ws=ws:
+                 sp.build_shadow_maps(packed, [light], world, pl._shadow_map, ws))
+        build()
+        runs.append(build)
+    times = [[], []]
+    for frame in range(frames):
+        for k in ((0, 1) if frame % 2 == 0 else (1, 0)):
+            start = time.perf_counter()
+            runs[k]()
+            times[k].append(time.perf_counter() - start)
+    a, b = np.median(times[0]) * 1e3, np.median(times[1]) * 1e3
+    print(f"{case:40s} old {a:7.2f} ms  new {b:7.2f} ms  new/old {b / a:5.2f}", flush=True)
+    return b / a
 
 
 if __name__ == "__main__":

@@ -134,23 +134,23 @@ def test_mipmap_construction(timed, note):
 # Shadow passes against the frame they shadow: the bunny at 1920x1080, Phong, default
 # outputs, no shadows; one directional light's 2048x2048 map; a point light's six
 # 1024x1024 cube faces (the maps alone, as a moving light or moving geometry costs).
-@pytest.mark.parametrize("peer", ["frame", "directional 2048", "point 6x1024"])
-def test_shadow_pass(timed, peer):
+# (interleaved round by round: timed one after the other they drift apart by 1.3x here).
+def test_shadow_pass(interleaved):
     from rasterizer import shadow_pass
     from rasterizer.pipeline import _shadow_map, _transform
     from shading.lights import DirectionalLight, PointLight
     scene = mesh_scene(_mesh_or_skip("bunny"), "phong", 1920, 1080)
-    group = "shadows bunny phong 1920x1080"
-    if peer == "frame":
-        timed(group, peer, _ours(scene, 1920, 1080, ALL), rounds=15)
-        return
-    light = (DirectionalLight((0.3, -1, 0.2), shadows=True) if peer.startswith("directional")
-             else PointLight(scene.camera.eye + (0.0, 1.0, 0.0), shadows=True))
     packed, ws = pack_scene(scene), Workspace()
     world, _, _ = _transform(packed, scene.camera.view_projection(1920, 1080), ws)
     world = world.copy()
-    timed(group, peer, lambda: shadow_pass.build_shadow_maps(packed, [light], world,
-                                                             _shadow_map, ws), rounds=15)
+
+    def maps(light):
+        return lambda: shadow_pass.build_shadow_maps(packed, [light], world, _shadow_map, ws)
+    interleaved("shadows bunny phong 1920x1080", {
+        "frame": _ours(scene, 1920, 1080, ALL),
+        "directional 2048": maps(DirectionalLight((0.3, -1, 0.2), shadows=True)),
+        "point 6x1024": maps(PointLight(scene.camera.eye + (0.0, 1.0, 0.0), shadows=True)),
+    }, rounds=15)
 
 
 @pytest.mark.parametrize("peer", ["ours", "llvmpipe"])

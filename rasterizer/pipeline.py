@@ -223,7 +223,7 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     workers = numba.get_num_threads()
-    chunks = min(len(bins.tile_start) - 1, CHUNKS_PER_THREAD * workers)
+    chunks = _chunks(bins, workers)
     with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
         if timings is not None:         # the passes are fused per tile: time them by parts
             upto = []                   # seconds to stop after the raster, the shade pass
@@ -275,9 +275,10 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         pieces = _setup(packed, clip, width, height, margin, ws, _Clock(None))
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
+        workers = numba.get_num_threads()
         with numba.parallel_chunksize(1):
             depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                        numba.get_num_threads(), out)
+                        _chunks(bins, workers), workers, out)
     return out
 
 
@@ -291,9 +292,10 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out):
     modes[:, MODE_CULL] = 0
     pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
+    workers = numba.get_num_threads()
     with numba.parallel_chunksize(1):
-        shadow_map_tiles(bins, pieces, sample_offsets(1), _scratch(ws, 1), tiles_x, size,
-                         bool(ortho), float(near), float(far), numba.get_num_threads(), out)
+        shadow_map_tiles(bins, pieces, _scratch(ws, 1), tiles_x, size, bool(ortho),
+                         float(near), float(far), _chunks(bins, workers), workers, out)
 
 
 def _transform(p, view_proj, ws, prefix=""):
@@ -355,8 +357,13 @@ def _bin(pieces, width, height, ws):
     """Stage 4: (tiles per row, ``Bins``)."""
     tiles_x = -(-width // TILE_SIZE)
     tiles_y = -(-height // TILE_SIZE)
-    tile_start, bins = bin_pieces(pieces.area, pieces.bbox, tiles_x, tiles_y, TILE_SIZE, ws)
+    tile_start, bins = bin_pieces(pieces.area, pieces.bbox, tiles_x, tiles_y, ws)
     return tiles_x, Bins(tile_start, bins)
+
+
+def _chunks(bins, workers):
+    """Stage 5's work items: runs of consecutive tiles (``rasterizer.scheduling``)."""
+    return min(len(bins.tile_start) - 1, CHUNKS_PER_THREAD * workers)
 
 
 def _scratch(ws, entries):

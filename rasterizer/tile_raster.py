@@ -33,7 +33,7 @@ from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
                               sample_texture, uv_at)
 
-__all__ = ["raster_tile", "tile_bounds"]
+__all__ = ["raster_tile", "raster_depth_tile", "tile_bounds"]
 
 
 @inline_kernel
@@ -268,3 +268,84 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
         _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis,
                       edge_table, depth_table)
     return ux0, uy0, ux1, uy1
+
+
+@kernel
+def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
+    """The raster pass at the pixel centre for depth alone (shadow maps): the same
+    coverage and z/w as ``raster_tile`` with one sample, so ``zbuf`` ends equal to
+    its, but no visibility buffer and no masks. Without the owner to record, a pixel's
+    update is a select (``min`` by strict "<"), so LLVM vectorises the pixel loop.
+
+    Parameters
+    ----------
+    tile, bins, pieces, tiles_x, width, height
+        As ``raster_tile``.
+    zbuf : (TILE_PIXELS,) float64
+        Out: nearest z/w per pixel (inf where nothing), inside the used rectangle.
+
+    Returns
+    -------
+    ux0, uy0, ux1, uy1 : int
+        The used rectangle, as ``raster_tile``'s.
+    """
+    x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
+    start = bins.tile_start[tile]
+    n = bins.tile_start[tile + 1] - start
+    bbox = pieces.bbox
+    ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
+    for slot in range(n):
+        t = np.uint64(bins.bins[np.uint64(start + slot)])
+        ux0 = min(ux0, max(bbox[t, 0], x0))
+        ux1 = max(ux1, min(bbox[t, 1], x1))
+        uy0 = min(uy0, max(bbox[t, 2], y0))
+        uy1 = max(uy1, min(bbox[t, 3], y1))
+    for i in range(uy0, uy1 + 1):
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
+        for k in range(np.uint64(ux1 - ux0 + 1)):
+            zbuf[row + k] = np.inf
+    for slot in range(n):
+        _raster_depth_piece(np.uint64(bins.bins[np.uint64(start + slot)]), pieces,
+                            x0, y0, x1, y1, zbuf)
+    return ux0, uy0, ux1, uy1
+
+
+@inline_kernel
+def _raster_depth_piece(t, pieces, x0, y0, x1, y1, zbuf):
+    """``_raster_piece`` at the pixel centre, depth only."""
+    bbox = pieces.bbox
+    cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
+    ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
+    if cj0 > cj1 or ci0 > ci1:
+        return
+    px, py, pz = pieces.x, pieces.y, pieces.z
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+    inv_area = 1.0 / np.float64(pieces.area[t])
+    a0, b0 = Y1 - Y2, X2 - X1
+    a1, b1 = Y2 - Y0, X0 - X2
+    a2, b2 = Y0 - Y1, X1 - X0
+    bias0, bias1, bias2 = _top_left_bias(b0, -a0), _top_left_bias(b1, -a1), _top_left_bias(b2, -a2)
+    sx = np.int64(cj0) * SUBPIXEL + HALF_SUBPIXEL
+    sy = np.int64(ci0) * SUBPIXEL + HALF_SUBPIXEL
+    # the bias folded in: inside where all three are >= 0; a select, not a branch, and
+    # the edges stepped by addition, so LLVM vectorises the row (4 pixels per step)
+    r0 = a0 * (sx - X1) + b0 * (sy - Y1) + bias0
+    r1 = a1 * (sx - X2) + b1 * (sy - Y2) + bias1
+    r2 = a2 * (sx - X0) + b2 * (sy - Y0) + bias2
+    step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
+    for i in range(ci0, ci1 + 1):
+        row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
+        e0, e1, e2 = r0, r1, r2
+        for j in range(np.uint64(cj1 - cj0 + 1)):
+            z = (np.float64(e0 - bias0) * z0 + np.float64(e1 - bias1) * z1
+                 + np.float64(e2 - bias2) * z2) * inv_area
+            old = zbuf[row + j]
+            zbuf[row + j] = z if ((e0 | e1 | e2) >= 0 and z < old) else old
+            e0 += step_x0
+            e1 += step_x1
+            e2 += step_x2
+        r0 += b0 * SUBPIXEL
+        r1 += b1 * SUBPIXEL
+        r2 += b2 * SUBPIXEL

@@ -16,9 +16,9 @@ import numpy as np
 from rasterizer.limits import TILE_SIZE
 from rasterizer.scheduling import fetch_add
 from rasterizer.tile_output import clear_tile, write_background, write_tile
-from rasterizer.tile_raster import raster_tile, tile_bounds
+from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
-from shading._jit import kernel, parallel_kernel
+from shading._jit import inline_kernel, kernel, parallel_kernel
 
 __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
@@ -65,8 +65,7 @@ def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, 
     pass is its own compiled function (a call costs ~5 ns: bundles are passed by
     reference, no reference counts change), so no function is large to compile."""
     width, height = targets.width, targets.height
-    n_tiles = bins.tile_start.shape[0] - 1
-    for tile in range(chunk * n_tiles // chunks, (chunk + 1) * n_tiles // chunks):
+    for tile in _chunk_tiles(chunk, chunks, bins):
         if bins.tile_start[tile + 1] == bins.tile_start[tile]:
             write_background(tile, tiles_x, targets, wants)
             continue
@@ -81,8 +80,19 @@ def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, 
             write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
+@inline_kernel
+def _chunk_tiles(chunk, chunks, bins):
+    """The tiles of work item ``chunk`` of ``chunks``: a run of consecutive tiles.
+    Consecutive, not interleaved: neighbouring tiles share pieces, which stay in cache,
+    and two threads writing neighbouring tiles of a row fight over the cache lines the
+    hardware prefetcher pulls in across the boundary (one tile per item, interleaved,
+    made writing a 2048^2 shadow map's background 2x slower)."""
+    n_tiles = bins.tile_start.shape[0] - 1
+    return range(chunk * n_tiles // chunks, (chunk + 1) * n_tiles // chunks)
+
+
 @parallel_kernel
-def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
+def depth_tiles(bins, pieces, offsets, scratch, tiles_x, chunks, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
@@ -92,18 +102,19 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
         Only ``zbuf`` and ``vis`` are used, S samples per pixel.
-    tiles_x, workers : int
-        Tiles per row; threads, each taking the next tile not yet taken.
+    tiles_x, chunks, workers : int
+        As ``render_tiles``.
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
     counter = np.zeros(1, np.int64)
     for _ in numba.prange(workers):                      # one worker per thread
         tid = numba.get_thread_id()
-        tile = fetch_add(counter, 0, 1)
-        while tile < bins.tile_start.shape[0] - 1:
-            _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
-            tile = fetch_add(counter, 0, 1)
+        chunk = fetch_add(counter, 0, 1)
+        while chunk < chunks:
+            for tile in _chunk_tiles(chunk, chunks, bins):
+                _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+            chunk = fetch_add(counter, 0, 1)
 
 
 @kernel
@@ -125,8 +136,8 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
 
 
 @parallel_kernel
-def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near, far,
-                     workers, out_depth):
+def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, chunks, workers,
+                     out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
     / 2``, perspective ``2 near far / (far + near - z (far - near))`` of z/w; inf where
@@ -136,40 +147,37 @@ def shadow_map_tiles(bins, pieces, offsets, scratch, tiles_x, size, ortho, near,
     ----------
     bins, pieces : rasterizer.bundles
         (Shadow maps ignore alpha masks.)
-    offsets : (1, 2) int64
-        The pixel centre (``rasterizer.conventions.sample_offsets(1)``).
     scratch : rasterizer.bundles.Scratch
+        Only ``zbuf`` is used, one entry per texel.
     tiles_x, size : int
         Tiles per row; the map's edge in texels.
     ortho : bool
     near, far : float
-    workers : int
-        Threads, each taking the next tile not yet taken (``rasterizer.scheduling``).
+    chunks, workers : int
+        As ``render_tiles``.
     out_depth : (size * size,) float32
         Out: row-major linear depth.
     """
     counter = np.zeros(1, np.int64)
     for _ in numba.prange(workers):                      # one worker per thread
         tid = numba.get_thread_id()
-        tile = fetch_add(counter, 0, 1)
-        while tile < bins.tile_start.shape[0] - 1:
-            _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho,
-                         near, far, out_depth)
-            tile = fetch_add(counter, 0, 1)
+        chunk = fetch_add(counter, 0, 1)
+        while chunk < chunks:
+            for tile in _chunk_tiles(chunk, chunks, bins):
+                _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
+                             far, out_depth)
+            chunk = fetch_add(counter, 0, 1)
 
 
 @kernel
-def _shadow_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, size, ortho, near, far,
-                 out_depth):
+def _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far, out_depth):
     """One tile of ``shadow_map_tiles``."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, size, size)
     empty = bins.tile_start[tile + 1] == bins.tile_start[tile]
     ux0, uy0, ux1, uy1 = x1 + 1, y1 + 1, x0 - 1, y0 - 1
     zbuf = scratch.zbuf[tid]
     if not empty:
-        ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, size, size,
-                                         offsets, zbuf, scratch.vis[tid],
-                                         scratch.edge_table[tid], scratch.depth_table[tid])
+        ux0, uy0, ux1, uy1 = raster_depth_tile(tile, bins, pieces, tiles_x, size, size, zbuf)
     a, b = (far - near) * 0.5, (far + near) * 0.5
     two_nf, fpn, fmn = 2.0 * near * far, far + near, far - near
     inf = np.float32(np.inf)

@@ -220,3 +220,38 @@ def test_maps_rebuilt_in_the_workspace_equal_fresh_ones():
         fresh = render_packed(pack_scene(scene), scene.camera, W, H, workspace=Workspace())
         assert frames[-1] == fresh
     assert len({f.color.tobytes() for f in frames}) == 4       # the shadows did move
+
+
+@pytest.mark.parametrize("ortho", [True, False])
+def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho):
+    """A shadow map's depth-only raster (``tile_raster.raster_depth_tile``) draws what
+    the full raster pass draws: at every texel the nearest z/w of the reference's depth
+    test, as linear depth (float32), inf where nothing; overlapping, clipped geometry
+    and a map whose edge (150) is not a whole number of tiles."""
+    from rasterizer.pipeline import _shadow_map
+    objs = [rz.Object(trimesh.creation.icosphere(3, 1.0)),
+            rz.Object(trimesh.creation.box((3, 0.2, 3)))]
+    near, far, size = 0.8, 3.0, 150
+    if ortho:
+        cam = rz.Camera.orthographic((0.5, 1.5, 2.2), (0, 0, 0), height=3.0, near=near,
+                                     far=far)
+    else:
+        cam = rz.Camera.look_at((0.5, 1.5, 2.2), (0, 0, 0), fov_y_deg=70, near=near, far=far)
+    scene = rz.Scene(cam, objects=objs)
+    view_proj = cam.view_projection(size, size)
+    buf = reference._Buffers(size, size)
+    for k, obj in enumerate(objs):
+        reference.rasterize_object(obj, k, view_proj, size, size, buf)
+    z = buf.z
+    with np.errstate(invalid="ignore"):
+        linear = (((far - near) * z + far + near) / 2 if ortho
+                  else 2 * near * far / (far + near - z * (far - near)))
+    want = np.where(np.isinf(z), np.inf, linear).astype(np.float32).ravel()
+    ws = Workspace()
+    out = np.full(size * size, -1.0, np.float32)
+    _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, out)
+    np.testing.assert_array_equal(out, want)
+    assert np.isfinite(out).mean() > 0.3 and np.isinf(out).any()
+    again = np.full(size * size, -1.0, np.float32)       # the workspace reused
+    _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, again)
+    np.testing.assert_array_equal(again, want)
