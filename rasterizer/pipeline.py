@@ -46,7 +46,6 @@ from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size
                                render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
-from rasterizer.scheduling import CHUNKS_PER_THREAD
 from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
@@ -223,18 +222,17 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     workers = numba.get_num_threads()
-    chunks = _chunks(bins, workers)
     with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
         if timings is not None:         # the passes are fused per tile: time them by parts
             upto = []                   # seconds to stop after the raster, the shade pass
             for passes in (1, 2):
                 start = time.perf_counter()
                 render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
-                             wants, scratch, offsets, tiles_x, chunks, workers, passes)
+                             wants, scratch, offsets, tiles_x, workers, passes)
                 upto.append(time.perf_counter() - start)
             clock.lap(None)
         render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                     scratch, offsets, tiles_x, chunks, workers)
+                     scratch, offsets, tiles_x, workers)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
@@ -278,7 +276,7 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         workers = numba.get_num_threads()
         with numba.parallel_chunksize(1):
             depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                        _chunks(bins, workers), workers, out)
+                        workers, out)
     return out
 
 
@@ -295,7 +293,7 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out):
     workers = numba.get_num_threads()
     with numba.parallel_chunksize(1):
         shadow_map_tiles(bins, pieces, _scratch(ws, 1), tiles_x, size, bool(ortho),
-                         float(near), float(far), _chunks(bins, workers), workers, out)
+                         float(near), float(far), workers, out)
 
 
 def _transform(p, view_proj, ws, prefix=""):
@@ -359,11 +357,6 @@ def _bin(pieces, width, height, ws):
     tiles_y = -(-height // TILE_SIZE)
     tile_start, bins = bin_pieces(pieces.area, pieces.bbox, tiles_x, tiles_y, ws)
     return tiles_x, Bins(tile_start, bins)
-
-
-def _chunks(bins, workers):
-    """Stage 5's work items: runs of consecutive tiles (``rasterizer.scheduling``)."""
-    return min(len(bins.tile_start) - 1, CHUNKS_PER_THREAD * workers)
 
 
 def _scratch(ws, entries):

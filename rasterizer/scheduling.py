@@ -1,25 +1,38 @@
-"""Handing tiles to threads: a shared counter each thread takes the next chunk from.
+"""Handing tiles to threads: each thread walks its own run of tiles, then helps the
+others from the far end of theirs.
 
 Numba's OpenMP layer runs a ``prange`` as a static ``#pragma omp parallel for``: with two
 threads, the first gets the first half of the iterations and the second the rest, whatever
 ``numba.parallel_chunksize`` says. Tiles differ in cost (a textured plane receding to the
 horizon costs 10x more per pixel near it than at the bottom of the image), so a static
 split left one thread idle for most of a frame. Instead, ``prange`` runs one worker per
-thread and each worker takes chunks from an atomic counter until none are left
-(``fetch_add``: LLVM's ``atomicrmw add``), so a thread that is slowed down (by costly
-tiles, or by another process on its core) simply takes fewer chunks. Which thread renders
-a tile does not change its pixels: every pixel has one owner.
+thread, and the tiles are split into one segment per worker. A worker takes the tiles of
+its own segment front to back, one at a time; when they are gone it takes tiles of the
+other segments from their back ends, so the two ends meet wherever the work balances. A
+tile is claimed by an atomic count per segment (``fetch_add``: LLVM's ``atomicrmw add``):
+the owner's and the helpers' claims together never exceed the segment's length, so no
+tile is taken twice. A thread that is slowed down (by costly tiles, or by another process
+on its core) simply takes fewer tiles, and at most one tile is in flight when it is
+descheduled. Each thread's tiles stay consecutive: neighbouring tiles share pieces, which
+stay in cache, and threads writing neighbouring tiles of the same rows fight over the
+cache lines the hardware prefetcher pulls in across the boundary (handing out single
+tiles from one shared counter made writing an empty 2048^2 shadow map 2x slower;
+chunks of 1/16 of a thread's share were coarse enough for that, but left a busy machine
+waiting for the chunk a descheduled thread held). Which thread renders a tile does not
+change its pixels: every pixel has one owner.
 """
+import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["fetch_add", "CHUNKS_PER_THREAD"]
+from shading._jit import kernel
 
-#: Stage 5's work items per thread (runs of consecutive tiles; neighbours share pieces).
-#: Finer chunks balance a busy machine a little better (256 per thread: busy/quiet 1.42
-#: instead of 1.62 on the teapot) but make the quiet frame slower by about as much.
-CHUNKS_PER_THREAD = 16
+__all__ = ["fetch_add", "next_item", "STATE_STRIDE"]
+
+#: int64 entries per segment in the scheduling state (``next_item``): its claim count,
+#: its helpers' count and its owner's position, a cache line apart from the next segment's.
+STATE_STRIDE = 8
 
 
 @intrinsic
@@ -43,3 +56,40 @@ def fetch_add(typingctx, counter, index, value):
         return builder.atomic_rmw("add", ptr, v, "seq_cst")
 
     return sig, codegen
+
+
+@kernel
+def next_item(state, worker, seg, n_items, workers):
+    """The next item (tile) for ``worker``, now taking from segment ``seg`` (start with
+    ``seg = worker``).
+
+    Parameters
+    ----------
+    state : (workers * STATE_STRIDE,) int64
+        Zeroed before the workers start; shared by them.
+    worker, seg, n_items, workers : int
+        Items 0 .. n_items - 1 are split into ``workers`` segments of consecutive items.
+
+    Returns
+    -------
+    item, seg : int
+        The item (-1 when every item is taken) and the segment to ask next time.
+
+    (Out of line: inlined into a ``prange`` body, ``seg = worker`` reads to Numba as an
+    overwrite of the loop index.)
+    """
+    worker, seg = np.int64(worker), np.int64(seg)        # one type: a prange index is
+    n_items, workers = np.int64(n_items), np.int64(workers)   # unsigned
+    while True:
+        lo = seg * n_items // workers
+        hi = (seg + 1) * n_items // workers
+        base = seg * STATE_STRIDE
+        if fetch_add(state, base, 1) < hi - lo:
+            if seg == worker:               # the owner walks forward (only it uses base + 2)
+                f = state[base + 2]
+                state[base + 2] = f + 1
+                return lo + f, seg
+            return hi - 1 - fetch_add(state, base + 1, 1), seg     # helpers walk back
+        seg = seg + 1 if seg + 1 < workers else 0
+        if seg == worker:
+            return np.int64(-1), seg

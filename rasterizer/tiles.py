@@ -4,17 +4,17 @@
     shade      rasterizer.tile_shade    visible pixels by object -> float colour, normal, ids
     write-out  rasterizer.tile_output   bytes and buffers, only those asked for
 
-``render_tiles`` runs all three; ``depth_tiles`` only the raster pass (a depth-only render,
-for shadow maps). Tiles are cut into chunks of consecutive tiles, handed to threads one
-chunk at a time from a shared counter (tile costs differ wildly; ``rasterizer.scheduling``);
-every variant (which optional bundles are None) compiles to its own
-cached code.
+``render_tiles`` runs all three; ``depth_tiles`` and ``shadow_map_tiles`` only the raster
+pass (depth-only renders). Each thread takes tiles one at a time, its own run of
+consecutive tiles first, then helping the others (tile costs differ wildly;
+``rasterizer.scheduling``); every variant (which optional bundles are None) compiles to
+its own cached code.
 """
 import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from rasterizer.scheduling import fetch_add
+from rasterizer.scheduling import STATE_STRIDE, next_item
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
@@ -24,7 +24,7 @@ __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
 @parallel_kernel
 def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                 scratch, offsets, tiles_x, chunks, workers, passes=3):
+                 scratch, offsets, tiles_x, workers, passes=3):
     """Rasterize, shade and write out every tile.
 
     Parameters
@@ -39,60 +39,55 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     offsets : (R, 2) int64
         What the raster pass tests per pixel (``rasterizer.conventions.raster_offsets``):
         the centre alone, or S samples and then the centre.
-    tiles_x, chunks, workers : int
-        Tiles per row; work items (consecutive runs of tiles, in row-major order); threads
-        taking them (``numba.get_num_threads()``: called here, it would make the kernel
-        uncacheable), each the next chunk not yet taken (``rasterizer.scheduling``).
+    tiles_x, workers : int
+        Tiles per row; threads taking tiles (``numba.get_num_threads()``: called here, it
+        would make the kernel uncacheable; ``rasterizer.scheduling``).
     passes : int
         3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
         unwritten: only for timing the passes separately.
     """
-    counter = np.zeros(1, np.int64)
-    for _ in numba.prange(workers):                      # one worker per thread
-        tid = numba.get_thread_id()
-        chunk = fetch_add(counter, 0, 1)
-        while chunk < chunks:
-            _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit,
-                          colors, targets, wants, scratch, offsets, tiles_x, tid, passes)
-            chunk = fetch_add(counter, 0, 1)
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):                 # one worker per thread
+        _render_worker(state, worker, workers, bins, pieces, masks, surface, shading,
+                       prelit, colors, targets, wants, scratch, offsets, tiles_x,
+                       numba.get_thread_id(), passes)
 
 
 @kernel
-def _render_chunk(chunk, chunks, bins, pieces, masks, surface, shading, prelit, colors,
-                  targets, wants, scratch, offsets, tiles_x, tid, passes):
-    """The tiles of one chunk: a run of consecutive tiles (neighbours share pieces, which
-    stay in cache). Chunks are handed to threads one at a time, so threads stay busy. Each
-    pass is its own compiled function (a call costs ~5 ns: bundles are passed by
-    reference, no reference counts change), so no function is large to compile."""
+def _render_worker(state, worker, workers, bins, pieces, masks, surface, shading, prelit,
+                   colors, targets, wants, scratch, offsets, tiles_x, tid, passes):
+    """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
+    is its own compiled function (a call costs ~5 ns: bundles are passed by reference, no
+    reference counts change), so no function is large to compile."""
     width, height = targets.width, targets.height
-    for tile in _chunk_tiles(chunk, chunks, bins):
-        if bins.tile_start[tile + 1] == bins.tile_start[tile]:
-            write_background(tile, tiles_x, targets, wants)
-            continue
-        used = raster_tile(tile, bins, pieces, masks, tiles_x, width, height,
-                           offsets, scratch.zbuf[tid], scratch.vis[tid],
-                           scratch.edge_table[tid], scratch.depth_table[tid])
-        if passes >= 2:
-            clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
-            shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
-                       wants, scratch, tid, offsets)
-        if passes >= 3:
-            write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
+    n_tiles = bins.tile_start.shape[0] - 1
+    tile, seg = next_item(state, worker, worker, n_tiles, workers)
+    while tile >= 0:
+        _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, targets,
+                     wants, scratch, offsets, tiles_x, tid, passes, width, height)
+        tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @inline_kernel
-def _chunk_tiles(chunk, chunks, bins):
-    """The tiles of work item ``chunk`` of ``chunks``: a run of consecutive tiles.
-    Consecutive, not interleaved: neighbouring tiles share pieces, which stay in cache,
-    and two threads writing neighbouring tiles of a row fight over the cache lines the
-    hardware prefetcher pulls in across the boundary (one tile per item, interleaved,
-    made writing a 2048^2 shadow map's background 2x slower)."""
-    n_tiles = bins.tile_start.shape[0] - 1
-    return range(chunk * n_tiles // chunks, (chunk + 1) * n_tiles // chunks)
+def _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, targets,
+                 wants, scratch, offsets, tiles_x, tid, passes, width, height):
+    """Stage 5's passes on one tile."""
+    if bins.tile_start[tile + 1] == bins.tile_start[tile]:
+        write_background(tile, tiles_x, targets, wants)
+        return
+    used = raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets,
+                       scratch.zbuf[tid], scratch.vis[tid], scratch.edge_table[tid],
+                       scratch.depth_table[tid])
+    if passes >= 2:
+        clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
+        shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
+                   wants, scratch, tid, offsets)
+    if passes >= 3:
+        write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
 @parallel_kernel
-def depth_tiles(bins, pieces, offsets, scratch, tiles_x, chunks, workers, out_z):
+def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
@@ -102,19 +97,19 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, chunks, workers, out_z)
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
         Only ``zbuf`` and ``vis`` are used, S samples per pixel.
-    tiles_x, chunks, workers : int
+    tiles_x, workers : int
         As ``render_tiles``.
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
-    counter = np.zeros(1, np.int64)
-    for _ in numba.prange(workers):                      # one worker per thread
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    n_tiles = bins.tile_start.shape[0] - 1
+    for worker in numba.prange(workers):                 # one worker per thread
         tid = numba.get_thread_id()
-        chunk = fetch_add(counter, 0, 1)
-        while chunk < chunks:
-            for tile in _chunk_tiles(chunk, chunks, bins):
-                _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
-            chunk = fetch_add(counter, 0, 1)
+        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        while tile >= 0:
+            _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+            tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel
@@ -136,7 +131,7 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
 
 
 @parallel_kernel
-def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, chunks, workers,
+def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, workers,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
@@ -153,20 +148,20 @@ def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, chu
         Tiles per row; the map's edge in texels.
     ortho : bool
     near, far : float
-    chunks, workers : int
+    workers : int
         As ``render_tiles``.
     out_depth : (size * size,) float32
         Out: row-major linear depth.
     """
-    counter = np.zeros(1, np.int64)
-    for _ in numba.prange(workers):                      # one worker per thread
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    n_tiles = bins.tile_start.shape[0] - 1
+    for worker in numba.prange(workers):                 # one worker per thread
         tid = numba.get_thread_id()
-        chunk = fetch_add(counter, 0, 1)
-        while chunk < chunks:
-            for tile in _chunk_tiles(chunk, chunks, bins):
-                _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
-                             far, out_depth)
-            chunk = fetch_add(counter, 0, 1)
+        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        while tile >= 0:
+            _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far,
+                         out_depth)
+            tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel

@@ -1,9 +1,9 @@
-"""rasterizer.scheduling: the counter threads take tiles from."""
+"""rasterizer.scheduling: the counters threads take tiles from."""
 import numba
 import numpy as np
 import pytest
 
-from rasterizer.scheduling import fetch_add
+from rasterizer.scheduling import STATE_STRIDE, fetch_add, next_item
 
 
 @numba.njit(parallel=True)
@@ -42,3 +42,36 @@ def test_every_item_is_taken_exactly_once_by_racing_threads():
 def test_fetch_add_refuses_other_types():
     with pytest.raises(numba.TypingError):
         _add(np.zeros(2, np.float64), 0, 1)
+
+
+@numba.njit(parallel=True)
+def _take_segments(n, workers, out_order, out_taken):
+    """``workers`` workers take items 0 .. n-1 through ``next_item``; out_taken[w, i]
+    counts worker w's takes of item i, out_order[w, i] is when (its k-th take)."""
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):
+        k = 0
+        item, seg = next_item(state, worker, worker, n, workers)
+        while item >= 0:
+            out_taken[worker, item] += 1
+            out_order[worker, item] = k
+            k += 1
+            item, seg = next_item(state, worker, seg, n, workers)
+
+
+@pytest.mark.parametrize("n, workers", [(200_000, 2), (100_003, 5), (3, 4), (1, 1)])
+def test_segments_are_taken_exactly_once_and_owners_walk_forward(n, workers):
+    # also with more workers than threads (several prange iterations on one thread)
+    # and more workers than items
+    order = np.full((workers, n), -1, np.int64)
+    taken = np.zeros((workers, n), np.int64)
+    _take_segments(n, workers, order, taken)
+    assert (taken.sum(axis=0) == 1).all()
+    for w in range(workers):
+        lo, hi = w * n // workers, (w + 1) * n // workers
+        own = np.flatnonzero(taken[w, lo:hi]) + lo
+        # the owner took a prefix of its segment, in order; helpers took the rest
+        assert (own == np.arange(lo, lo + len(own))).all()
+        assert (np.diff(order[w, own]) > 0).all()
+        helped = np.flatnonzero(taken[:, lo:hi].sum(axis=0) - taken[w, lo:hi]) + lo
+        assert (helped == np.arange(lo + len(own), hi)).all()
