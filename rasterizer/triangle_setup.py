@@ -124,12 +124,13 @@ def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
                 out_clipped[f] = out_count[f]
 
 
-@inline_kernel
+@kernel
 def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_row,
           cull_back, width, height, margin, out_x, out_y, out_z, out_invw, out_bary_index,
           out_clip_bary, out_area, out_bbox):
     """Set up piece t from three snapped vertices; an invisible piece gets area 0.
-    (Inlined: an out-of-line call passing eight arrays cost ~15% of ``setup_pieces``.)
+    (Out of line: inlined at its two call sites, ``setup_pieces`` ran 13% faster, ~0.2 ms
+    on a 70k-triangle mesh, but took ~1.5 s longer to compile.)
 
     For a clipped face (``clip_row >= 0``) the vertices' barycentrics are rows 0, k1, k2
     of poly (columns 4..6) and go to ``out_clip_bary[clip_row]``.
