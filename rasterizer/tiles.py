@@ -73,7 +73,8 @@ def _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, ta
                  wants, scratch, offsets, tiles_x, tid, passes, width, height):
     """Stage 5's passes on one tile."""
     if bins.tile_start[tile + 1] == bins.tile_start[tile]:
-        write_background(tile, tiles_x, targets, wants)
+        if passes >= 3:                 # writing an empty tile is write-out, in timings too
+            write_background(tile, tiles_x, targets, wants)
         return
     used = raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets,
                        scratch.zbuf[tid], scratch.vis[tid], scratch.edge_table[tid],
