@@ -5,9 +5,22 @@ several Python threads render at once; ``error_model="numpy"`` makes float divis
 zero give inf/nan instead of raising (kernels assume validated input, so no checks are
 paid for). ``fastmath`` stays off: the fast renderer must reproduce the reference
 renderer's coverage and depth tests bit for bit, which needs IEEE evaluation order.
+
+Where the compiled kernels go: ``CACHE_DIR``, a folder named for a digest of every source
+file of ``rasterizer`` and ``shading``, under ``NUMBA_CACHE_DIR`` when it is set, else
+under the user's cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``, then
+``rasterizer/``). Numba checks only the kernel's own file for changes, while a kernel's
+cached code contains every kernel it calls: after an edit (a ``git pull`` into an editable
+install) a kernel in an unchanged file kept the old code of its callees, which read the
+new data layouts wrongly (a heap corruption, seen while developing the tile scheduler).
+A new digest is a fresh cache; folders of other digests unused for 30 days are removed.
 """
 
+import hashlib
 import os
+import shutil
+import time
+from pathlib import Path
 
 # GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning for
 # a while after each parallel region. A frame launches about ten regions, and on a machine
@@ -21,17 +34,68 @@ if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
 
 import numba  # noqa: E402
 
-__all__ = ["kernel", "parallel_kernel", "inline_kernel"]
+__all__ = ["kernel", "parallel_kernel", "inline_kernel", "CACHE_DIR", "source_digest"]
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
+_PACKAGES = ("rasterizer", "shading")
+_PREFIX = "kernels-"
+_UNUSED_DAYS = 30
+
+
+def source_digest(root=Path(__file__).resolve().parents[1]):
+    """Hex digest (16 characters) of the contents of every ``.py`` file of the packages
+    ``rasterizer`` and ``shading`` under ``root``."""
+    h = hashlib.blake2b(digest_size=8)
+    for package in _PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
+def _cache_dir():
+    base = (Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR
+            else Path(os.environ.get("XDG_CACHE_HOME")
+                      or os.path.join(os.path.expanduser("~"), ".cache")) / "rasterizer")
+    here = base / (_PREFIX + source_digest())
+    try:
+        here.mkdir(parents=True, exist_ok=True)
+        os.utime(here)                                  # in use: not pruned by others
+        old = time.time() - _UNUSED_DAYS * 86400
+        for other in base.glob(_PREFIX + "*"):
+            if other != here and other.is_dir() and other.stat().st_mtime < old:
+                shutil.rmtree(other, ignore_errors=True)
+    except OSError:         # read-only: Numba then falls back to its other locations
+        pass
+    return str(here)
+
+
+#: Where this version of the sources keeps its compiled kernels.
+CACHE_DIR = _cache_dir()
+
+
+def _jit(**options):
+    """``numba.njit(**options)``, with the cache located in ``CACHE_DIR`` (Numba chooses
+    a function's cache folder when it is decorated, from ``numba.config.CACHE_DIR``; the
+    setting is restored at once, so other libraries' kernels keep theirs)."""
+    decorate = numba.njit(**options)
+
+    def decorator(fn):
+        saved = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = CACHE_DIR
+        try:
+            return decorate(fn)
+        finally:
+            numba.config.CACHE_DIR = saved
+    return decorator
+
 
 #: Decorator for serial kernels and for helpers called from other kernels.
-kernel = numba.njit(**_OPTIONS)
+kernel = _jit(**_OPTIONS)
 
 #: Decorator for per-pixel helpers with many array arguments (the same options, inlined
 #: into the caller at Numba IR level): an out-of-line call would pay a reference-count
 #: increment and decrement per array per call, which costs more than the shading itself.
-inline_kernel = numba.njit(inline="always", **_OPTIONS)
+inline_kernel = _jit(inline="always", **_OPTIONS)
 
 #: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads).
-parallel_kernel = numba.njit(parallel=True, **_OPTIONS)
+parallel_kernel = _jit(parallel=True, **_OPTIONS)
