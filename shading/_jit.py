@@ -22,15 +22,19 @@ import shutil
 import time
 from pathlib import Path
 
-# GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning for
-# a while after each parallel region. A frame launches about ten regions, and on a machine
-# with one other busy process the spinning threads took the core from the thread with
-# the work: a 1080p teapot frame went from 14 to 88 ms. Sleeping at once costs tens of
-# microseconds per region on an idle machine (bench/test_scaling.py, "busy machine").
-# Read when OpenMP starts, i.e. at the first parallel kernel, so setting it here is in
-# time unless another library loaded OpenMP first; a user's own setting wins.
+# GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning
+# after each parallel region, 300,000 spins by default. A frame launches about ten
+# regions, and on a machine with one other busy process the spinning threads took the core
+# from the thread with the work: a 1080p teapot frame went from 14 to 88 ms. Sleeping at
+# once (OMP_WAIT_POLICY=PASSIVE) costs a futex wake-up per region instead, 60-90 us for
+# an empty 2-thread region, which made 100 views at 256x256 take 234-248 ms. 10,000
+# spins (well under a millisecond) still catch the next region of the same frame and
+# sleep between frames: 166-198 ms for the 100 views, and the busy frame unchanged
+# (bench/test_workloads.py, bench/test_scaling.py "busy machine"). Read when OpenMP
+# starts, i.e. at the first parallel kernel, so setting it here is in time unless another
+# library loaded OpenMP first; a user's own setting wins.
 if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
-    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    os.environ["GOMP_SPINCOUNT"] = "10000"
 
 import numba  # noqa: E402
 
