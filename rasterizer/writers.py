@@ -27,8 +27,10 @@ import os
 import signal
 import stat
 import struct
+import sys
 import tempfile
 import threading
+import traceback
 
 import numpy as np
 
@@ -212,9 +214,32 @@ def _write_payload(fh, payload):
     if isinstance(payload, bytes):
         fh.write(payload)
     elif isinstance(payload, dict):
-        np.savez_compressed(fh, **payload)
+        try:
+            np.savez_compressed(fh, **payload)
+        except BaseException as exc:
+            _drop_frames(exc)
+            raise
     else:
         np.save(fh, payload)
+
+
+def _drop_frames(exc):
+    """Free what the frames of an interrupted write hold, now, while the file is open.
+
+    A signal can land inside ``np.savez_compressed`` where no ``finally`` closes its
+    ZipFile (while it is being opened, say). The exception's frames keep it alive until the
+    interrupt is handled; by then the temporary file is closed, and the ZipFile's
+    ``__del__`` printed a traceback ("seek of closed file") under the clean exit 130.
+    Freed here it closes into the still-open temporary file, which is deleted anyway;
+    anything its ``__del__`` raises is about that discarded file."""
+    import gc
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: None
+    try:
+        traceback.clear_frames(exc.__traceback__)
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
 
 
 def encode_frame(frame, path, outputs=("color",), alpha=False):

@@ -190,3 +190,26 @@ def test_a_full_disk_names_the_file(tmp_path, frame):
     with pytest.raises(OSError, match=r"/dev/full: cannot write: No space left"):
         write_frame(frame, tmp_path / "link.png", ("color", "depth"))
     assert [p.name for p in tmp_path.iterdir()] == ["link.png"]
+
+
+def test_an_interrupt_inside_the_archive_leaves_no_file_and_no_late_error(tmp_path, frame,
+                                                                          monkeypatch):
+    """A signal landing where numpy has opened its ZipFile but not yet entered its
+    try/finally: the interrupt propagates, no file is left, and the abandoned ZipFile does
+    not raise later (its __del__ used to seek the closed temporary file)."""
+    import gc
+    import sys
+    import zipfile
+    opened = zipfile.ZipFile.__init__
+
+    def interrupted(self, *args, **kwargs):
+        opened(self, *args, **kwargs)
+        raise KeyboardInterrupt
+    monkeypatch.setattr(zipfile.ZipFile, "__init__", interrupted)
+    late = []
+    monkeypatch.setattr(sys, "unraisablehook", late.append)
+    with pytest.raises(KeyboardInterrupt):
+        write_frame(frame, tmp_path / "big.npz", ("color", "depth"))
+    gc.collect()
+    assert late == []
+    assert list(tmp_path.iterdir()) == []
