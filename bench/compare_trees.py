@@ -15,6 +15,7 @@ read 1.15-1.30 on 2-4 ms frames, so differences below ~20% are not resolved; run
 orders (``OLD NEW`` and ``NEW OLD``) and look for agreement.
 """
 
+import functools
 import math
 import sys
 import time
@@ -58,20 +59,11 @@ def main(argv):
             sc, pl = mods["bench.scenes"], mods["rasterizer.pipeline"]
             scene = (sc.textured_scene(width, height) if mesh == "head"
                      else sc.mesh_scene(sc.load_mesh(mesh), shading, width, height))
-            packed, ws = pl.pack_scene(scene), pl.Workspace()
-            pl.render_packed(packed, scene.camera, width, height, outputs, workspace=ws, **kw)
-            runs.append((pl, packed, ws, scene.camera))
-        times = [[], []]
-        for frame in range(frames):
-            # alternate who goes first, so neither tree always follows the other
-            for k in ((0, 1) if frame % 2 == 0 else (1, 0)):
-                pl, packed, ws, camera = runs[k]
-                start = time.perf_counter()
-                pl.render_packed(packed, camera, width, height, outputs, workspace=ws, **kw)
-                times[k].append(time.perf_counter() - start)
-        a, b = np.median(times[0]) * 1e3, np.median(times[1]) * 1e3
-        ratios.append(b / a)
-        print(f"{case:40s} old {a:7.2f} ms  new {b:7.2f} ms  new/old {b / a:5.2f}", flush=True)
+            frame = functools.partial(pl.render_packed, pl.pack_scene(scene), scene.camera,
+                                      width, height, outputs, workspace=pl.Workspace(), **kw)
+            frame()
+            runs.append(frame)
+        ratios.append(_interleave(case, runs, frames))
     print(f"geometric mean new/old {math.exp(sum(map(math.log, ratios)) / len(ratios)):.2f}")
 
 
@@ -91,8 +83,14 @@ def _shadow_case(trees, case, mesh, width_or_kind, frames):
                  sp.build_shadow_maps(packed, [light], world, pl._shadow_map, ws))
         build()
         runs.append(build)
+    return _interleave(case, runs, frames)
+
+
+def _interleave(case, runs, frames):
+    """Time the old and the new tree's ``runs`` frame by frame; print and return new/old."""
     times = [[], []]
     for frame in range(frames):
+        # alternate who goes first, so neither tree always follows the other
         for k in ((0, 1) if frame % 2 == 0 else (1, 0)):
             start = time.perf_counter()
             runs[k]()

@@ -205,6 +205,21 @@ def _raster_masked(t, slot, o, pieces, masks, x0, y0, x1, y1, offsets, zbuf, vis
                     vis[base + s] = slot
 
 
+@inline_kernel
+def _used_rect(start, n, bins, pieces, x0, y0, x1, y1):
+    """The union (ux0, uy0, ux1, uy1) of the bounding boxes of bin entries start ..
+    start + n - 1 within the tile [x0, x1] x [y0, y1] (empty, ux0 > ux1, when n = 0)."""
+    bbox = pieces.bbox
+    ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
+    for slot in range(n):
+        t = np.uint64(bins.bins[np.uint64(start + slot)])
+        ux0 = min(ux0, max(bbox[t, 0], x0))
+        ux1 = max(ux1, min(bbox[t, 1], x1))
+        uy0 = min(uy0, max(bbox[t, 2], y0))
+        uy1 = max(uy1, min(bbox[t, 3], y1))
+    return ux0, uy0, ux1, uy1
+
+
 @kernel
 def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf, vis,
                 edge_table, depth_table):
@@ -243,14 +258,7 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
     start = bins.tile_start[tile]
     n = bins.tile_start[tile + 1] - start
-    bbox = pieces.bbox
-    ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
-    for slot in range(n):
-        t = np.uint64(bins.bins[np.uint64(start + slot)])
-        ux0 = min(ux0, max(bbox[t, 0], x0))
-        ux1 = max(ux1, min(bbox[t, 1], x1))
-        uy0 = min(uy0, max(bbox[t, 2], y0))
-        uy1 = max(uy1, min(bbox[t, 3], y1))
+    ux0, uy0, ux1, uy1 = _used_rect(start, n, bins, pieces, x0, y0, x1, y1)
     samples = np.uint64(offsets.shape[0])
     for i in range(uy0, uy1 + 1):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0)) * samples
@@ -292,14 +300,7 @@ def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)
     start = bins.tile_start[tile]
     n = bins.tile_start[tile + 1] - start
-    bbox = pieces.bbox
-    ux0, ux1, uy0, uy1 = x1 + 1, x0 - 1, y1 + 1, y0 - 1
-    for slot in range(n):
-        t = np.uint64(bins.bins[np.uint64(start + slot)])
-        ux0 = min(ux0, max(bbox[t, 0], x0))
-        ux1 = max(ux1, min(bbox[t, 1], x1))
-        uy0 = min(uy0, max(bbox[t, 2], y0))
-        uy1 = max(uy1, min(bbox[t, 3], y1))
+    ux0, uy0, ux1, uy1 = _used_rect(start, n, bins, pieces, x0, y0, x1, y1)
     for i in range(uy0, uy1 + 1):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
         for k in range(np.uint64(ux1 - ux0 + 1)):
