@@ -29,7 +29,7 @@ import numpy as np
 from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
 __all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
-           "SAMPLE_COUNTS", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
+           "SAMPLE_COUNTS", "ROW_PAD", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
            "guard_factors", "check_encoding", "OUTPUT_ENCODINGS", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
            "available_memory", "check_memory", "render_bytes", "BUILD_BYTES_PER_TRIANGLE"]
 
@@ -38,6 +38,10 @@ GUARD_BAND = 1 << 20
 #: llvmpipe's choice too: a tile's depth and visibility buffers stay in L2 cache.
 TILE_SIZE = 64
 TILE_PIXELS = TILE_SIZE * TILE_SIZE
+#: The depth-only raster pass runs its rows in whole steps of this many pixels (LLVM's
+#: vector width, so no scalar remainder loop), the extra ones masked off; tile depth
+#: buffers have this many spare entries at their end for the last row's overhang.
+ROW_PAD = 4
 SAMPLE_COUNTS = tuple(sorted(SAMPLE_PATTERNS))
 MAX_SAMPLES = max(SAMPLE_COUNTS)
 BBOX_DTYPE = np.int16

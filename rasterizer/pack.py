@@ -52,6 +52,8 @@ class PackedScene:
     lights : (L, LIGHT_WIDTH) float64       rows of shading.lights.pack_lights
     light_objects : list                    the lights themselves (their shadow settings)
     ambient, background : (3,) float64
+    closed : list of int or None            per object, the mesh's closed_orientation
+                                            (set by shadow_pass.shadow_modes on first use)
     sources : tuple                         what was packed, held (not by id(), which
                                             Python reuses): per object the Mesh, its
                                             arrays, the texture and its image
@@ -233,7 +235,7 @@ def pack_scene(scene):
         color_spaces=[obj.material.texture_color_space for obj in objs],
         lights=pack_lights(scene.lights), light_objects=list(scene.lights),
         ambient=scene.ambient.copy(), background=scene.background.copy(),
-        sources=_sources(objs),
+        sources=_sources(objs), closed=None,
     )
 
 

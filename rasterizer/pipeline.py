@@ -3,7 +3,8 @@
     pack (Python, once per scene)      rasterizer.pack
     1 vertices   transform, normals, Gouraud lighting       rasterizer.vertex_stage
       shadows    lights with shadows: depth-only maps (stages 1-4 + raster from the
-                 light, cached while nothing moves)         rasterizer.shadow_pass
+                 light; closed meshes' front faces alone; cached while nothing
+                 moves)                                     rasterizer.shadow_pass
     2 clipping   near/far/guard band, inside setup          rasterizer.clipping
     3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
@@ -41,7 +42,7 @@ from rasterizer.bundles import (Bins, Colors, Masks, Pieces, Prelit, Scratch, Sh
 from rasterizer.camera import Camera
 from rasterizer.conventions import HALF_SUBPIXEL, raster_offsets, sample_offsets
 from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame, check_outputs
-from rasterizer.limits import (MAX_PIECES, TILE_PIXELS, TILE_SIZE, as_image_size,
+from rasterizer.limits import (MAX_PIECES, ROW_PAD, TILE_PIXELS, TILE_SIZE, as_image_size,
                                check_encoding, check_memory, check_samples, guard_factors,
                                render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
@@ -49,8 +50,9 @@ from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
-                                       project_vertices, setup_pieces)
-from rasterizer.vertex_stage import light_vertices, transform_tangents, transform_vertices
+                                       piece_offsets, project_vertices, setup_pieces)
+from rasterizer.vertex_stage import (light_vertices, transform_clip, transform_tangents,
+                                     transform_vertices)
 from shading.batch import BATCH, SCRATCH_ROWS
 from shading.lights import PointLight
 from shading.materials import MODE_CULL
@@ -267,7 +269,7 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     view_proj = np.ascontiguousarray(view_proj, np.float64)
     ws = Workspace() if workspace is None else workspace
     with _parallel_section():
-        _, clip, _ = _transform(packed, view_proj, ws, "depth_")
+        clip = _transform_clip(packed, view_proj, ws)
         # With several samples a pixel is touched by a triangle that misses its centre.
         margin = 0 if samples == 1 else HALF_SUBPIXEL
         pieces = _setup(packed, clip, width, height, margin, ws, _Clock(None))
@@ -280,14 +282,16 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     return out
 
 
-def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out):
+def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes=None):
     """A shadow map's linear depth into ``out`` ((size * size,) float32, inf where
-    nothing): stages 1-4 and the raster pass, every triangle whatever its culling
-    (``tiles.shadow_map_tiles``)."""
+    nothing): stages 1-4 and the raster pass (``tiles.shadow_map_tiles``), with the
+    per-object culling of ``modes`` (``shadow_pass.shadow_modes``; default: both sides
+    of every face)."""
     ws = workspace
-    _, clip, _ = _transform(packed, view_proj, ws, "depth_")
-    modes = packed.modes.copy()
-    modes[:, MODE_CULL] = 0
+    clip = _transform_clip(packed, view_proj, ws)
+    if modes is None:
+        modes = packed.modes.copy()
+        modes[:, MODE_CULL] = 0
     pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
     workers = numba.get_num_threads()
@@ -296,23 +300,32 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out):
                          float(near), float(far), workers, out)
 
 
-def _transform(p, view_proj, ws, prefix=""):
-    """Stage 1's transforms: world positions, clip coordinates, world normals (in
-    workspace buffers named with ``prefix``: a depth render inside a frame keeps its own)."""
+def _transform(p, view_proj, ws):
+    """Stage 1's transforms: world positions, clip coordinates, world normals."""
     n_vert = len(p.vertices)
-    world = ws.get(prefix + "world", (n_vert, 3), np.float32)
-    clip = ws.get(prefix + "clip", (n_vert, 4), np.float64)
-    normal = ws.get(prefix + "normal", (n_vert, 3), np.float32)
+    world = ws.get("world", (n_vert, 3), np.float32)
+    clip = ws.get("clip", (n_vert, 4), np.float64)
+    normal = ws.get("normal", (n_vert, 3), np.float32)
     if n_vert:
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
     return world, clip, normal
 
 
+def _transform_clip(p, view_proj, ws):
+    """Stage 1 for a depth-only render: clip coordinates alone (in a buffer of their own:
+    a shadow map rendered inside a frame keeps the frame's)."""
+    n_vert = len(p.vertices)
+    clip = ws.get("depth_clip", (n_vert, 4), np.float64)
+    if n_vert:
+        transform_clip(p.vertices, p.vertex_object, p.models, view_proj, clip)
+    return clip
+
+
 def _setup(p, clip, width, height, margin, ws, clock, modes=None):
     """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle.
     ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples);
-    ``modes`` replaces the packed per-object codes (culling off for shadow maps)."""
+    ``modes`` replaces the packed per-object codes (a shadow map's culling)."""
     modes = p.modes if modes is None else modes
     n_vert, n_face = len(p.vertices), len(p.faces)
     gx, gy = guard_factors(width, height)
@@ -323,12 +336,11 @@ def _setup(p, clip, width, height, margin, ws, clock, modes=None):
     clipped = ws.get("clipped", (n_face,), np.int64)
     if n_face:
         project_vertices(clip, gx, gy, width, height, outcodes, snapped, zw)
-        count_pieces(p.faces, clip, outcodes, gx, gy, counts, clipped)
+        count_pieces(p.faces, clip, outcodes, snapped, p.face_object, modes, gx, gy, counts,
+                     clipped)
     offsets = ws.get("offsets", (n_face + 1,), np.int64)
     clip_offsets = ws.get("clip_offsets", (n_face + 1,), np.int64)
-    offsets[0] = clip_offsets[0] = 0
-    np.cumsum(counts, out=offsets[1:])
-    np.cumsum(clipped, out=clip_offsets[1:])
+    piece_offsets(counts, clipped, offsets, clip_offsets)
     n_pieces, n_clipped = int(offsets[-1]), int(clip_offsets[-1])
     if n_pieces > MAX_PIECES:
         raise ValueError(f"scene: {n_pieces} screen triangles after clipping, more than the "
@@ -364,7 +376,7 @@ def _scratch(ws, entries):
     raster entries per pixel (``raster_offsets``); as many fragments per pixel at most."""
     threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
-    return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries), np.float64),
+    return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries + ROW_PAD), np.float64),
                    ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
                    ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),

@@ -5,7 +5,9 @@ Every constructor validates its input and raises ``TypeError``/``ValueError`` na
 field and the bad value, so the renderers can assume clean arrays.
 """
 
+import hashlib
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -15,8 +17,8 @@ from rasterizer.camera import Camera
 from shading.lights import DirectionalLight, PointLight, SpotLight
 from shading.materials import CULL_MODES, ILLUMINATION_MODELS, SHADING_MODES, Material
 
-__all__ = ["Mesh", "Object", "Scene", "default_scene", "bounding_sphere", "world_vertices",
-           "MAX_UV"]
+__all__ = ["Mesh", "Object", "Scene", "default_scene", "default_meshes", "bounding_sphere",
+           "world_vertices", "MAX_UV", "DEFAULT_PRIMITIVES", "DEFAULT_MESHES_FILE"]
 
 #: Largest |u| or |v| accepted: u * texture width must stay exact in float32 and far from
 #: the int64 limit of the texel index.
@@ -55,7 +57,8 @@ class Mesh:
         uint8 0..255 or float 0..1; alpha is ignored. They multiply ``kd`` and ``ka``.
     """
 
-    __slots__ = ("vertices", "faces", "normals", "uv", "vertex_colors", "face_colors")
+    __slots__ = ("vertices", "faces", "normals", "uv", "vertex_colors", "face_colors",
+                 "_closed")
 
     def __init__(self, vertices, faces, normals=None, uv=None, vertex_colors=None,
                  face_colors=None):
@@ -98,6 +101,33 @@ class Mesh:
                               else _colors(vertex_colors, "Mesh.vertex_colors", len(v)))
         self.face_colors = (None if face_colors is None
                             else _colors(face_colors, "Mesh.face_colors", len(f)))
+
+    def closed_orientation(self):
+        """Whether the faces bound a solid: +1 when they form a closed surface (every edge
+        shared by exactly two faces, in opposite directions: trimesh's watertight and
+        winding tests on the faces as indexed, vertices not merged) enclosing a positive
+        volume (counter-clockwise seen from outside), -1 when wound inward, 0 when open
+        or flat. Computed once per content of ``vertices`` and ``faces``."""
+        h = hashlib.blake2b(digest_size=16)
+        h.update(memoryview(np.ascontiguousarray(self.faces)).cast("B"))
+        h.update(memoryview(np.ascontiguousarray(self.vertices)).cast("B"))
+        key = h.digest()
+        cached = getattr(self, "_closed", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        result = 0
+        f = self.faces
+        if len(f) >= 4:
+            import trimesh
+            watertight, consistent = trimesh.graph.is_watertight(
+                f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
+            if watertight and consistent:
+                v = self.vertices.astype(np.float64)
+                a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+                volume = np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0
+                result = 1 if volume > 0 else -1 if volume < 0 else 0
+        self._closed = (key, result)
+        return result
 
     def _trimesh_normals(self):
         if len(self.faces) == 0:
@@ -290,13 +320,50 @@ def bounding_sphere(objects):
     return centre, max(float(np.linalg.norm(pts - centre, axis=1).max()), 1e-6)
 
 
+#: The built-in scene's meshes: trimesh.creation calls (function, keywords) by name.
+DEFAULT_PRIMITIVES = {
+    "floor": ("box", {"extents": (8.0, 0.1, 8.0)}),
+    "sphere": ("icosphere", {"subdivisions": 4, "radius": 0.8}),
+    "torus": ("torus", {"major_radius": 0.6, "minor_radius": 0.22, "major_sections": 48,
+                        "minor_sections": 24}),
+    "cube": ("box", {"extents": (0.8, 0.8, 0.8)}),
+}
+#: What trimesh builds for them, stored with the package (74 kB), so the built-in scene
+#: needs no trimesh import (0.5 s of a 1.3 s warm start to the first frame). Written by
+#: ``default_meshes(rebuild=True)``; tests/test_scene.py checks it still matches trimesh.
+DEFAULT_MESHES_FILE = Path(__file__).with_name("data") / "default_scene.npz"
+
+
+def default_meshes(rebuild=False):
+    """The built-in scene's meshes, name -> (vertices (V, 3) float64, faces (F, 3) int32,
+    vertex normals (V, 3) float64) as ``trimesh.creation`` makes them (``rebuild=True``:
+    made now, and written to ``DEFAULT_MESHES_FILE``; else read from it, or made when the
+    file is missing)."""
+    if not rebuild and DEFAULT_MESHES_FILE.is_file():
+        with np.load(DEFAULT_MESHES_FILE) as data:
+            return {name: (data[f"{name}_vertices"], data[f"{name}_faces"],
+                           data[f"{name}_normals"]) for name in DEFAULT_PRIMITIVES}
+    import trimesh.creation as tc
+    meshes = {}
+    for name, (function, keywords) in DEFAULT_PRIMITIVES.items():
+        tm = getattr(tc, function)(**keywords)
+        meshes[name] = (np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int32),
+                        np.asarray(tm.vertex_normals, np.float64))
+    if rebuild:
+        DEFAULT_MESHES_FILE.parent.mkdir(exist_ok=True)
+        np.savez_compressed(DEFAULT_MESHES_FILE, **{
+            f"{name}_{field}": array for name, arrays in meshes.items()
+            for field, array in zip(("vertices", "faces", "normals"), arrays)})
+    return meshes
+
+
 def default_scene():
     """The built-in scene: primitives only, so it renders on a fresh machine.
 
     A glossy red sphere (Phong), a gold torus (Blinn-Phong), a flat-shaded blue box and a
     grey floor, under one point light and one directional light.
     """
-    import trimesh.creation as tc
+    mesh = {name: Mesh(v, f, normals=n) for name, (v, f, n) in default_meshes().items()}
 
     def place(x, y, z, rot_x_deg=0.0):
         m = np.eye(4)
@@ -306,17 +373,12 @@ def default_scene():
         return m
 
     objects = [
-        Object(Mesh.from_trimesh(tc.box(extents=(8.0, 0.1, 8.0))),
-               Material(diffuse=0.7), place(0, -0.05, 0), shading="flat"),
-        Object(Mesh.from_trimesh(tc.icosphere(subdivisions=4, radius=0.8)),
-               Material(diffuse=(0.8, 0.15, 0.1), specular=0.6, shininess=60),
+        Object(mesh["floor"], Material(diffuse=0.7), place(0, -0.05, 0), shading="flat"),
+        Object(mesh["sphere"], Material(diffuse=(0.8, 0.15, 0.1), specular=0.6, shininess=60),
                place(-1.2, 0.8, 0.0), shading="phong"),
-        Object(Mesh.from_trimesh(tc.torus(major_radius=0.6, minor_radius=0.22,
-                                          major_sections=48, minor_sections=24)),
-               Material(diffuse=(0.85, 0.65, 0.2), specular=0.5, shininess=40),
+        Object(mesh["torus"], Material(diffuse=(0.85, 0.65, 0.2), specular=0.5, shininess=40),
                place(0.9, 0.6, 0.6, rot_x_deg=60), shading="phong", illumination="blinn-phong"),
-        Object(Mesh.from_trimesh(tc.box(extents=(0.8, 0.8, 0.8))),
-               Material(diffuse=(0.2, 0.35, 0.85), specular=0.2, shininess=16),
+        Object(mesh["cube"], Material(diffuse=(0.2, 0.35, 0.85), specular=0.2, shininess=16),
                place(0.6, 0.4, -1.2), shading="flat"),
     ]
     lights = [PointLight((3.0, 5.0, 4.0), 0.7), DirectionalLight((-0.3, -1.0, -0.5), 0.35)]

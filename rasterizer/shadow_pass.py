@@ -1,7 +1,7 @@
 """Shadow maps: for every light with ``shadows=True``, depth-only renders from the light
-through the same setup, binning and raster stages (``pipeline._shadow_map``, no culling:
-every triangle casts a shadow), as linear depth along the light's view axis for the
-lookups of ``shading.shadowing``.
+through the same setup, binning and raster stages (``pipeline._shadow_map``; open meshes
+with both sides, closed ones with their front faces alone: ``shadow_modes``), as linear
+depth along the light's view axis for the lookups of ``shading.shadowing``.
 
     directional  one orthographic map along the light, fitted to the scene's bounding sphere
     spot         one perspective map along the axis, covering the outer cone
@@ -18,9 +18,10 @@ import numpy as np
 
 from rasterizer.camera import Camera
 from shading.lights import DirectionalLight, SpotLight
+from shading.materials import CULL_FRONT, CULL_MODES, MODE_CULL
 from shading.shadowing import MAP_WIDTH
 
-__all__ = ["light_views", "build_shadow_maps", "ShadowCache"]
+__all__ = ["light_views", "shadow_modes", "build_shadow_maps", "ShadowCache"]
 
 #: The six cube faces of a point light: view direction and an up vector not parallel to it.
 _CUBE = (((1, 0, 0), (0, -1, 0)), ((-1, 0, 0), (0, -1, 0)), ((0, 1, 0), (0, 0, 1)),
@@ -66,6 +67,54 @@ def light_views(light, centre, radius):
     return views
 
 
+def shadow_modes(packed, world, light, reach):
+    """The per-object modes one light's maps are rendered with: ``packed.modes`` with
+    the culling replaced. A closed mesh (``Mesh.closed_orientation``) draws its front
+    faces alone: along any ray from outside a closed surface the first face it meets is
+    one it enters by, a front face, so the nearest depth is the same with half the
+    triangles. Not when the light is within ``reach`` (the map's near distance) of the
+    mesh's bounding box (it may see the inside), and not under a projective transform;
+    a mirroring one (negative determinant) or inward winding swaps the faces' screen
+    winding. Open meshes draw both sides, whatever their own culling: a sheet casts a
+    shadow from either side.
+
+    Parameters
+    ----------
+    packed : PackedScene
+    world : (V, 3) float32
+        World positions (stage 1).
+    light : a light of shading.lights
+    reach : float
+        The map's near distance (world units).
+
+    Returns
+    -------
+    modes : (O, MODE_WIDTH) int32
+    """
+    if packed.closed is None:           # once per PackedScene: its meshes stay
+        packed.closed = [source[0].closed_orientation() for source in packed.sources]
+    modes = packed.modes.copy()
+    modes[:, MODE_CULL] = 0
+    starts = np.searchsorted(packed.vertex_object, np.arange(len(packed.models) + 1))
+    for o, model in enumerate(packed.models):
+        sign = packed.closed[o]
+        if not sign or starts[o] == starts[o + 1]:
+            continue
+        if not np.array_equal(model[3], [0.0, 0.0, 0.0, 1.0]):
+            continue
+        if not isinstance(light, DirectionalLight):
+            part = world[starts[o]:starts[o + 1]]
+            lo = np.array([part[:, k].min() for k in range(3)]) - reach
+            hi = np.array([part[:, k].max() for k in range(3)]) + reach
+            if np.all(light.position >= lo) and np.all(light.position <= hi):
+                continue
+        sign *= int(np.sign(np.linalg.det(model[:3, :3])))
+        # outward and counter-clockwise seen from outside: the far side is clockwise on
+        # screen, culled as back faces
+        modes[o, MODE_CULL] = CULL_MODES["back"] if sign > 0 else CULL_FRONT if sign < 0 else 0
+    return modes
+
+
 def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     """Render the maps of every light with shadows.
 
@@ -76,9 +125,10 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     world : (V, 3) float32
         World positions from stage 1 (for the scene's bounding sphere).
     shadow_map : callable
-        ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace, out)``
-        writes a map's linear depth into ``out`` ((size * size,) float32; passed in: this
-        module does not know the stages).
+        ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace, out,
+        modes)`` writes a map's linear depth into ``out`` ((size * size,) float32; passed
+        in: this module does not know the stages), with the per-object ``modes`` of
+        ``shadow_modes``.
 
     Returns
     -------
@@ -88,7 +138,9 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     """
     first, rows, views, offset = {}, [], [], 0
     if len(world):
-        lo, hi = world.min(axis=0).astype(np.float64), world.max(axis=0).astype(np.float64)
+        # column by column: NumPy's axis-0 reduction of a (V, 3) array is 10x slower
+        lo = np.array([world[:, k].min() for k in range(3)], np.float64)
+        hi = np.array([world[:, k].max() for k in range(3)], np.float64)
         centre = (lo + hi) / 2.0
         radius = float(np.linalg.norm(hi - lo)) / 2.0
     else:
@@ -99,7 +151,7 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
         first[index] = len(rows)
         res = light.shadow_resolution
         for view_proj, ortho, near, far, texel in light_views(light, centre, radius):
-            views.append((view_proj, res, ortho, near, far, offset))
+            views.append((light, view_proj, res, ortho, near, far, offset))
             row = np.zeros(MAP_WIDTH)
             row[0:16] = view_proj.reshape(-1)
             row[16], row[17], row[18] = res, offset, float(ortho)
@@ -113,9 +165,9 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     # kept in the workspace: the maps it held are the ones being replaced
     depth = (np.empty(offset, np.float32) if workspace is None
              else workspace.get("shadow_depth", (offset,), np.float32))
-    for view_proj, res, ortho, near, far, start in views:
+    for light, view_proj, res, ortho, near, far, start in views:
         shadow_map(packed, view_proj, res, ortho, near, far, workspace,
-                   depth[start:start + res * res])
+                   depth[start:start + res * res], shadow_modes(packed, world, light, near))
     return first, maps, depth
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.interpolation import in_source, source_map, uv_gradients
-from rasterizer.limits import TILE_SIZE
+from rasterizer.limits import ROW_PAD, TILE_SIZE
 from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
                               sample_texture, uv_at)
@@ -289,7 +289,7 @@ def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
     ----------
     tile, bins, pieces, tiles_x, width, height
         As ``raster_tile``.
-    zbuf : (TILE_PIXELS,) float64
+    zbuf : (TILE_PIXELS + ROW_PAD,) float64
         Out: nearest z/w per pixel (inf where nothing), inside the used rectangle.
 
     Returns
@@ -331,19 +331,24 @@ def _raster_depth_piece(t, pieces, x0, y0, x1, y1, zbuf):
     sx = np.int64(cj0) * SUBPIXEL + HALF_SUBPIXEL
     sy = np.int64(ci0) * SUBPIXEL + HALF_SUBPIXEL
     # the bias folded in: inside where all three are >= 0; a select, not a branch, and
-    # the edges stepped by addition, so LLVM vectorises the row (4 pixels per step)
+    # the edges stepped by addition, so LLVM vectorises the row (4 pixels per step).
+    # Rows run in whole steps of ROW_PAD (most are under 16 pixels wide, and the scalar
+    # remainder loop cost 15% of the pass): the overhang (j >= w) writes back what it
+    # read, within the tile row or the next one (or zbuf's spare entries).
     r0 = a0 * (sx - X1) + b0 * (sy - Y1) + bias0
     r1 = a1 * (sx - X2) + b1 * (sy - Y2) + bias1
     r2 = a2 * (sx - X0) + b2 * (sy - Y0) + bias2
     step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
+    w = np.uint64(cj1 - cj0 + 1)
+    steps = (w + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
     for i in range(ci0, ci1 + 1):
         row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
         e0, e1, e2 = r0, r1, r2
-        for j in range(np.uint64(cj1 - cj0 + 1)):
+        for j in range(steps):
             z = (np.float64(e0 - bias0) * z0 + np.float64(e1 - bias1) * z1
                  + np.float64(e2 - bias2) * z2) * inv_area
             old = zbuf[row + j]
-            zbuf[row + j] = z if ((e0 | e1 | e2) >= 0 and z < old) else old
+            zbuf[row + j] = z if ((e0 | e1 | e2) >= 0 and j < w and z < old) else old
             e0 += step_x0
             e1 += step_x1
             e2 += step_x2

@@ -29,7 +29,7 @@ from shading.illumination import face_toward
 from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                SHADING_MODES)
 
-__all__ = ["project_vertices", "count_pieces", "setup_pieces", "light_faces", "snap_vertex",
+__all__ = ["project_vertices", "count_pieces", "piece_offsets", "setup_pieces", "light_faces", "snap_vertex",
            "CHUNK", "CORNERS", "CORNERS_SWAPPED", "RASTER_RECORD"]
 
 FLAT = SHADING_MODES["flat"]
@@ -90,17 +90,23 @@ def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_
 
 
 @parallel_kernel
-def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
-    """Number of screen triangles each face becomes after clipping.
+def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out_count,
+                 out_clipped):
+    """Number of screen triangles each face becomes after clipping and culling.
 
     Parameters
     ----------
     faces : (F, 3) int32
     clip : (V, 4) float64
-    outcodes : (V,) uint8
+    outcodes, snapped : from :func:`project_vertices`
+    face_object : (F,) int32
+    modes : (O, 5) int32
+        Column ``MODE_CULL`` as :func:`setup_pieces`.
     gx, gy : float
     out_count : (F,) int64
-        Pieces of each face.
+        Pieces of each face: 0 for a face wholly outside one plane and for an unclipped
+        face of an object with culling that is culled or has no area (the sign test of
+        ``_emit``, on the same snapped vertices), so setup and binning never see it.
     out_clipped : (F,) int64
         The same for faces that needed clipping, else 0 (their pieces store barycentrics).
     """
@@ -112,12 +118,18 @@ def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
             oa, ob, oc = outcodes[a], outcodes[b], outcodes[c]
+            out_clipped[f] = 0
             if oa & ob & oc:
                 out_count[f] = 0          # wholly outside one plane
-                out_clipped[f] = 0
             elif (oa | ob | oc) == 0:
                 out_count[f] = 1
-                out_clipped[f] = 0
+                cull = modes[face_object[f], MODE_CULL]
+                if cull != 0:             # (else no need to read the snapped vertices)
+                    X0, Y0 = snapped[a, 0], snapped[a, 1]
+                    area = ((snapped[b, 0] - X0) * (snapped[c, 1] - Y0)
+                            - (snapped[b, 1] - Y0) * (snapped[c, 0] - X0))
+                    if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
+                        out_count[f] = 0
             else:
                 n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
                 out_count[f] = n - 2 if n >= 3 else 0
@@ -125,8 +137,22 @@ def count_pieces(faces, clip, outcodes, gx, gy, out_count, out_clipped):
 
 
 @kernel
+def piece_offsets(counts, clipped, out_offsets, out_clip_offsets):
+    """Exclusive prefix sums of :func:`count_pieces`' two outputs: each face's first
+    piece and first clipped-piece row, (F + 1,) int64 each (one serial pass; two NumPy
+    cumsums took 3x as long, 0.3 ms on a 70k-face mesh)."""
+    total, total_clipped = np.int64(0), np.int64(0)
+    out_offsets[0] = out_clip_offsets[0] = 0
+    for f in range(counts.shape[0]):
+        total += counts[f]
+        total_clipped += clipped[f]
+        out_offsets[f + 1] = total
+        out_clip_offsets[f + 1] = total_clipped
+
+
+@kernel
 def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_row,
-          cull_back, width, height, margin, out_x, out_y, out_z, out_invw, out_bary_index,
+          cull, width, height, margin, out_x, out_y, out_z, out_invw, out_bary_index,
           out_clip_bary, out_area, out_bbox):
     """Set up piece t from three snapped vertices; an invisible piece gets area 0.
     (Out of line: inlined at its two call sites, ``setup_pieces`` ran 13% faster, ~0.2 ms
@@ -137,7 +163,8 @@ def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_
     """
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
     # y points down, so area < 0 is counter-clockwise on screen: front-facing.
-    if area == 0 or (cull_back and area > 0):
+    # cull: 0 none, 1 back faces, 2 front faces (CULL_MODES, CULL_FRONT).
+    if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
         out_area[t] = 0
         return
     swapped = area < 0
@@ -182,7 +209,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
     outcodes, snapped, zw : from :func:`project_vertices`
     face_object : (F,) int32
     modes : (O, 5) int32
-        Per-object codes; column ``MODE_CULL`` is 1 to cull back faces.
+        Per-object codes; column ``MODE_CULL`` is 1 to cull back faces, 2 front faces.
     offsets, clip_offsets : (F + 1,) int64
         Exclusive prefix sums of :func:`count_pieces`' two outputs: T = offsets[-1]
         pieces, C = clip_offsets[-1] of them from clipped faces.
@@ -224,13 +251,13 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
             if count == 0:
                 continue
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            cull_back = modes[face_object[f], MODE_CULL] == 1
+            cull = modes[face_object[f], MODE_CULL]
             if (outcodes[a] | outcodes[b] | outcodes[c]) == 0:
                 out_face[t] = f
                 _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
                       snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
                       snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
-                      poly, 1, 2, -1, cull_back, width, height, margin, out_x, out_y, out_z,
+                      poly, 1, 2, -1, cull, width, height, margin, out_x, out_y, out_z,
                       out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
                 continue
             clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
@@ -243,7 +270,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                                              poly[k + 2, 3], width, height)
                 out_face[t + k] = f
                 _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k + 1,
-                      k + 2, clip_offsets[f] + k, cull_back, width, height, margin, out_x, out_y,
+                      k + 2, clip_offsets[f] + k, cull, width, height, margin, out_x, out_y,
                       out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
 
 

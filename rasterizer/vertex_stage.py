@@ -14,7 +14,7 @@ from shading._jit import parallel_kernel
 from shading.illumination import face_toward, illuminate
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
-__all__ = ["transform_vertices", "light_vertices", "transform_tangents"]
+__all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents"]
 
 GOURAUD = SHADING_MODES["gouraud"]
 
@@ -69,6 +69,32 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
         out_normal[i, 0] = tx
         out_normal[i, 1] = ty
         out_normal[i, 2] = tz
+
+
+@parallel_kernel
+def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
+    """Clip coordinates alone, for depth-only renders (shadow maps, ``render_depth``):
+    the arithmetic of :func:`transform_vertices`, so bit for bit the same ``out_clip``.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float32
+    vertex_object : (V,) int32
+    models : (O, 4, 4) float64
+    view_proj : (4, 4) float64
+    out_clip : (V, 4) float64
+    """
+    for i in numba.prange(vertices.shape[0]):
+        m = models[vertex_object[i]]
+        x = np.float64(vertices[i, 0])
+        y = np.float64(vertices[i, 1])
+        z = np.float64(vertices[i, 2])
+        wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
+        wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
+        wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+        for r in range(4):
+            out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
+                              + view_proj[r, 2] * wz + view_proj[r, 3])
 
 
 @parallel_kernel

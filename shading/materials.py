@@ -10,7 +10,8 @@ import numpy as np
 from shading._validate import as_choice, as_rgb, as_scalar
 from shading.textures import COLOR_SPACES, FILTERS, WRAPS, Texture
 
-__all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES", "MODE_SHADING",
+__all__ = ["Material", "SHADING_MODES", "ILLUMINATION_MODELS", "CULL_MODES", "CULL_FRONT",
+           "MODE_SHADING",
            "MODE_ILLUMINATION", "MODE_TWO_SIDED", "MODE_CULL", "MODE_COLORS", "MODE_WIDTH",
            "VERTEX_COLORS", "FACE_COLORS", "MAX_SHININESS", "ALPHA_MODES", "MAX_ANISOTROPY"]
 
@@ -20,6 +21,9 @@ SHADING_MODES = {"unlit": 0, "flat": 1, "gouraud": 2, "phong": 3}
 ILLUMINATION_MODELS = {"phong": 0, "blinn-phong": 1}
 #: Face culling name -> integer code.
 CULL_MODES = {"none": 0, "back": 1}
+#: A further code, not a user's choice: cull the front faces (the shadow maps of closed
+#: meshes keep their far side, ``rasterizer.pack.shadow_modes``).
+CULL_FRONT = 2
 
 #: Largest Phong exponent accepted: beyond it the highlight is narrower than any pixel, and
 #: the kernels raise whole exponents to their power by repeated squaring on an integer.

@@ -177,3 +177,43 @@ def test_limits_that_keep_the_arithmetic_exact():
 
 def test_reference_is_exported():
     assert rz.reference.render is not None and "reference" in rz.__all__
+
+
+def test_closed_orientation_tells_solids_from_sheets_and_follows_the_arrays():
+    """+1 for a closed, outward-wound surface, -1 wound inward, 0 with a hole, with a
+    duplicated face, or with unmerged seam vertices (faces as indexed); recomputed when
+    the arrays change in place."""
+    box = trimesh.creation.box()
+    assert rz.Mesh(box.vertices, box.faces).closed_orientation() == 1
+    assert rz.Mesh(box.vertices, box.faces[:, ::-1]).closed_orientation() == -1
+    assert rz.Mesh(box.vertices, box.faces[1:]).closed_orientation() == 0
+    assert rz.Mesh(box.vertices, np.vstack([box.faces, box.faces[:1]])).closed_orientation() == 0
+    split = box.copy()
+    split.unmerge_vertices()                     # a face's own corners: no shared edges
+    assert rz.Mesh(split.vertices, split.faces).closed_orientation() == 0
+    mesh = rz.Mesh(box.vertices, box.faces)
+    assert mesh.closed_orientation() == 1
+    mesh.faces[:] = mesh.faces[:, ::-1]          # in place
+    assert mesh.closed_orientation() == -1
+    mesh.vertices[:] *= -1.0                     # a point reflection turns it outward again
+    assert mesh.closed_orientation() == 1
+
+
+def test_the_stored_default_meshes_are_what_trimesh_builds():
+    """The built-in scene's meshes come from a file (no trimesh import); they must be
+    exactly what trimesh.creation makes of ``DEFAULT_PRIMITIVES``, and the scene's Mesh
+    objects exactly what ``Mesh.from_trimesh`` makes of them."""
+    import trimesh.creation as tc
+    from rasterizer.scene import DEFAULT_PRIMITIVES, default_meshes
+    stored = default_meshes()
+    assert list(stored) == ["floor", "sphere", "torus", "cube"]
+    scene = rz.default_scene()
+    for obj, (name, (function, keywords)) in zip(scene.objects, DEFAULT_PRIMITIVES.items()):
+        tm = getattr(tc, function)(**keywords)
+        vertices, faces, normals = stored[name]
+        np.testing.assert_array_equal(vertices, tm.vertices)
+        np.testing.assert_array_equal(faces, tm.faces)
+        np.testing.assert_array_equal(normals, tm.vertex_normals)
+        want = rz.Mesh.from_trimesh(tm)
+        for field in ("vertices", "faces", "normals"):
+            np.testing.assert_array_equal(getattr(obj.mesh, field), getattr(want, field))

@@ -222,15 +222,23 @@ def test_maps_rebuilt_in_the_workspace_equal_fresh_ones():
     assert len({f.color.tobytes() for f in frames}) == 4       # the shadows did move
 
 
+@pytest.mark.parametrize("winding", ["open", "outward", "inward"])
 @pytest.mark.parametrize("ortho", [True, False])
-def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho):
+def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho, winding):
     """A shadow map's depth-only raster (``tile_raster.raster_depth_tile``) draws what
     the full raster pass draws: at every texel the nearest z/w of the reference's depth
-    test, as linear depth (float32), inf where nothing; overlapping, clipped geometry
-    and a map whose edge (150) is not a whole number of tiles."""
+    test of every face, as linear depth (float32), inf where nothing; overlapping,
+    clipped geometry and a map whose edge (150) is not a whole number of tiles. Closed
+    meshes, wound either way, draw their front faces alone (``shadow_modes``) and the
+    map is the same; open ones (a face removed) draw both sides."""
     from rasterizer.pipeline import _shadow_map
-    objs = [rz.Object(trimesh.creation.icosphere(3, 1.0)),
-            rz.Object(trimesh.creation.box((3, 0.2, 3)))]
+    from rasterizer.shadow_pass import shadow_modes
+    from shading.materials import MODE_CULL
+    meshes = [trimesh.creation.icosphere(3, 1.0), trimesh.creation.box((3, 0.2, 3))]
+    meshes = [rz.Mesh(m.vertices, m.faces[1:] if winding == "open"
+                      else m.faces[:, ::-1] if winding == "inward" else m.faces)
+              for m in meshes]
+    objs = [rz.Object(m, cull="back") for m in meshes]      # culling is the map's choice
     near, far, size = 0.8, 3.0, 150
     if ortho:
         cam = rz.Camera.orthographic((0.5, 1.5, 2.2), (0, 0, 0), height=3.0, near=near,
@@ -240,18 +248,53 @@ def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho):
     scene = rz.Scene(cam, objects=objs)
     view_proj = cam.view_projection(size, size)
     buf = reference._Buffers(size, size)
-    for k, obj in enumerate(objs):
-        reference.rasterize_object(obj, k, view_proj, size, size, buf)
+    for k, mesh in enumerate(meshes):
+        reference.rasterize_object(rz.Object(mesh), k, view_proj, size, size, buf)
     z = buf.z
     with np.errstate(invalid="ignore"):
         linear = (((far - near) * z + far + near) / 2 if ortho
                   else 2 * near * far / (far + near - z * (far - near)))
     want = np.where(np.isinf(z), np.inf, linear).astype(np.float32).ravel()
-    ws = Workspace()
+    ws, packed = Workspace(), pack_scene(scene)
+    world = np.vstack([m.vertices for m in meshes])
+    modes = shadow_modes(packed, world, rz.DirectionalLight((0, -1, 0)), near)
+    assert list(modes[:, MODE_CULL]) == 2 * [{"open": 0, "outward": 1, "inward": 2}[winding]]
     out = np.full(size * size, -1.0, np.float32)
-    _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, out)
+    _shadow_map(packed, view_proj, size, ortho, near, far, ws, out, modes)
     np.testing.assert_array_equal(out, want)
     assert np.isfinite(out).mean() > 0.3 and np.isinf(out).any()
-    again = np.full(size * size, -1.0, np.float32)       # the workspace reused
+    again = np.full(size * size, -1.0, np.float32)       # the workspace reused, both sides
     _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, again)
     np.testing.assert_array_equal(again, want)
+
+
+def test_closed_meshes_draw_their_front_faces_unless_the_light_may_see_inside():
+    """``shadow_pass.shadow_modes``: a closed mesh culls the faces its transform and
+    winding make back faces on screen (outward: back; mirrored or inward: front), an
+    open mesh or a projective transform culls nothing, whatever the object's own
+    culling; a point or spot light within the map's near distance of a closed mesh's
+    bounding box culls nothing of it."""
+    from rasterizer.pipeline import _transform
+    from rasterizer.shadow_pass import shadow_modes
+    from shading.materials import CULL_FRONT, MODE_CULL
+    sphere = trimesh.creation.icosphere(2, 1.0)
+    mirror = np.diag([-1.0, 1.0, 1.0, 1.0])
+    projective = np.eye(4)
+    projective[3, 2] = 0.1
+    objs = [rz.Object(sphere), rz.Object(sphere, transform=mirror),
+            rz.Object(rz.Mesh(sphere.vertices, sphere.faces[:, ::-1])),
+            rz.Object(trimesh.Trimesh(sphere.vertices, sphere.faces[3:], process=False),
+                      cull="back"),
+            rz.Object(sphere, transform=projective, cull="back")]
+    scene = rz.Scene(rz.Camera.look_at((0, 0, 5), (0, 0, 0)), objects=objs)
+    packed = pack_scene(scene)
+    world, _, _ = _transform(packed, scene.camera.view_projection(8, 8), Workspace())
+
+    def codes(light, reach=0.1):
+        return list(shadow_modes(packed, world, light, reach)[:, MODE_CULL])
+    assert codes(rz.DirectionalLight((0, -1, 0))) == [1, CULL_FRONT, CULL_FRONT, 0, 0]
+    assert codes(rz.PointLight((0, 3, 0))) == [1, CULL_FRONT, CULL_FRONT, 0, 0]
+    assert codes(rz.PointLight((0, 1.05, 0))) == [0, 0, 0, 0, 0]     # within reach
+    assert codes(rz.PointLight((0, 1.05, 0)), reach=0.01) == [1, CULL_FRONT, CULL_FRONT, 0, 0]
+    assert codes(rz.SpotLight((0.2, 0, 0), (0, -1, 0))) == [0, 0, 0, 0, 0]    # inside
+    assert list(packed.modes[:, MODE_CULL]) == [0, 0, 0, 1, 1]    # the frame's own culling
