@@ -284,9 +284,15 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
 
 def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes=None):
     """A shadow map's linear depth into ``out`` ((size * size,) float32, inf where
-    nothing): stages 1-4 and the raster pass (``tiles.shadow_map_tiles``), with the
-    per-object culling of ``modes`` (``shadow_pass.shadow_modes``; default: both sides
-    of every face)."""
+    nothing, written only within the returned rectangle): stages 1-4 and the raster pass
+    (``tiles.shadow_map_tiles``), with the per-object culling of ``modes``
+    (``shadow_pass.shadow_modes``; default: both sides of every face).
+
+    Returns
+    -------
+    (row0, col0, row1, col1) : the texels written, ends exclusive: the tiles spanned by
+        the tiles with pieces (all zero when nothing is drawn).
+    """
     ws = workspace
     clip = _transform_clip(packed, view_proj, ws)
     if modes is None:
@@ -294,10 +300,17 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
         modes[:, MODE_CULL] = 0
     pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
+    filled = np.flatnonzero(np.diff(bins.tile_start))
+    if not len(filled):
+        return 0, 0, 0, 0
+    rows, cols = filled // tiles_x, filled % tiles_x
+    rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
     workers = numba.get_num_threads()
     with numba.parallel_chunksize(1):
-        shadow_map_tiles(bins, pieces, _scratch(ws, 1), tiles_x, size, bool(ortho),
+        shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
                          float(near), float(far), workers, out)
+    return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
+            min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 
 
 def _transform(p, view_proj, ws):

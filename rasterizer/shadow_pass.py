@@ -128,13 +128,14 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
         ``pipeline._shadow_map(packed, view_proj, size, ortho, near, far, workspace, out,
         modes)`` writes a map's linear depth into ``out`` ((size * size,) float32; passed
         in: this module does not know the stages), with the per-object ``modes`` of
-        ``shadow_modes``.
+        ``shadow_modes``, and returns the rectangle of texels it wrote (map columns 23-26).
 
     Returns
     -------
     first : dict light index -> first map row
     maps : (M, MAP_WIDTH) float64
-    depth : (N,) float32 linear depth per texel, inf where no surface
+    depth : (N,) float32 linear depth per texel, inf where no surface (only within each
+        map's drawn rectangle)
     """
     first, rows, views, offset = {}, [], [], 0
     if len(world):
@@ -165,9 +166,10 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     # kept in the workspace: the maps it held are the ones being replaced
     depth = (np.empty(offset, np.float32) if workspace is None
              else workspace.get("shadow_depth", (offset,), np.float32))
-    for light, view_proj, res, ortho, near, far, start in views:
-        shadow_map(packed, view_proj, res, ortho, near, far, workspace,
-                   depth[start:start + res * res], shadow_modes(packed, world, light, near))
+    for row, (light, view_proj, res, ortho, near, far, start) in zip(maps, views):
+        row[23:27] = shadow_map(packed, view_proj, res, ortho, near, far, workspace,
+                                depth[start:start + res * res],
+                                shadow_modes(packed, world, light, near))
     return first, maps, depth
 
 

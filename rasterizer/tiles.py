@@ -132,7 +132,7 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
 
 
 @parallel_kernel
-def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, workers,
+def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, workers,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
@@ -145,6 +145,9 @@ def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, wor
         (Shadow maps ignore alpha masks.)
     scratch : rasterizer.bundles.Scratch
         Only ``zbuf`` is used, one entry per texel.
+    rect : (4,) int64
+        Inclusive tile columns and rows (tx0, ty0, tx1, ty1) of the tiles with pieces:
+        tiles outside it are not written (lookups treat them as empty).
     tiles_x, size : int
         Tiles per row; the map's edge in texels.
     ortho : bool
@@ -152,7 +155,7 @@ def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, wor
     workers : int
         As ``render_tiles``.
     out_depth : (size * size,) float32
-        Out: row-major linear depth.
+        Out: row-major linear depth, within ``rect``.
     """
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     n_tiles = bins.tile_start.shape[0] - 1
@@ -160,8 +163,10 @@ def shadow_map_tiles(bins, pieces, scratch, tiles_x, size, ortho, near, far, wor
         tid = numba.get_thread_id()
         tile, seg = next_item(state, worker, worker, n_tiles, workers)
         while tile >= 0:
-            _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far,
-                         out_depth)
+            tx, ty = tile % tiles_x, tile // tiles_x
+            if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
+                _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
+                             far, out_depth)
             tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 

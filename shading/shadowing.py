@@ -6,13 +6,16 @@ point along its normal by one texel's world size (normal offset), projects it in
 light's map (a point light: the cube face of the major axis of its direction from the
 light), and compares its own linear depth, less a slope-scaled bias, with the (2R+1)^2
 texels around it (percentage-closer filtering): V = the fraction not nearer than it.
-Texels outside the map are lit. References: shadow mapping,
+Texels outside the map's drawn rectangle are lit. References: shadow mapping,
 https://developer.nvidia.com/gpugems/gpugems/part-ii-lighting-and-shadows/chapter-11-shadow-map-antialiasing
 and normal-offset bias, https://web.archive.org/web/20220414083024/http://www.dissidentlogic.com/old/images/NormalOffsetShadows/GDC_Poster_NormalOffset.png
 
 Map rows (``MAP_WIDTH`` float64 columns): 0-15 world-to-clip matrix (row-major), 16 size
 in texels, 17 first texel in the depth array, 18 1 if orthographic, 19 near, 20 far,
-21 world size of a texel (orthographic) or per unit of depth (perspective), 22 PCF radius.
+21 world size of a texel (orthographic) or per unit of depth (perspective), 22 PCF radius,
+23-26 the drawn rectangle (first row, first column, end row, end column, in texels): the
+only texels written; every one outside it is lit (nothing was drawn there, and a map's
+empty tiles are not written at all).
 """
 
 import math
@@ -24,7 +27,7 @@ from shading.lights import POINT
 
 __all__ = ["MAP_WIDTH", "visibility", "MAX_SLOPE"]
 
-MAP_WIDTH = 23
+MAP_WIDTH = 27
 #: The slope-scaled bias uses tan(angle to the light), capped here (grazing light).
 MAX_SLOPE = 10.0
 
@@ -78,9 +81,11 @@ def visibility(maps, depth, first, kind, lx, ly, lz, px, py, pz, nx, ny, nz, sx,
     cu, cv = np.int64(math.floor(u)), np.int64(math.floor(v))
     start = np.int64(M[m, 17])
     lit = 0
+    r0, c0 = np.int64(M[m, 23]), np.int64(M[m, 24])
+    r1, c1 = np.int64(M[m, 25]), np.int64(M[m, 26])
     for i in range(cv - radius, cv + radius + 1):
         for j in range(cu - radius, cu + radius + 1):
-            if i < 0 or j < 0 or i >= size or j >= size:
+            if i < r0 or j < c0 or i >= r1 or j >= c1:      # nothing drawn there
                 lit += 1
             elif receiver <= depth[np.uint64(start + i * size + j)]:
                 lit += 1

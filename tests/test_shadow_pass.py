@@ -260,13 +260,57 @@ def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho, winding):
     modes = shadow_modes(packed, world, rz.DirectionalLight((0, -1, 0)), near)
     assert list(modes[:, MODE_CULL]) == 2 * [{"open": 0, "outward": 1, "inward": 2}[winding]]
     out = np.full(size * size, -1.0, np.float32)
-    _shadow_map(packed, view_proj, size, ortho, near, far, ws, out, modes)
-    np.testing.assert_array_equal(out, want)
+    r0, c0, r1, c1 = _shadow_map(packed, view_proj, size, ortho, near, far, ws, out, modes)
+    # written: the tiles spanned by those with pieces; nothing drawn outside
+    drawn = np.argwhere(np.isfinite(want.reshape(size, size)))
+    assert (r0, c0) == tuple(drawn.min(axis=0) // 64 * 64)
+    assert (r1, c1) == tuple(np.minimum(size, (drawn.max(axis=0) // 64 + 1) * 64))
+    inside = np.zeros((size, size), bool)
+    inside[r0:r1, c0:c1] = True
+    inside = inside.ravel()
+    np.testing.assert_array_equal(out[inside], want[inside])
+    assert np.all(out[~inside] == -1.0) and np.all(np.isinf(want[~inside]))
     assert np.isfinite(out).mean() > 0.3 and np.isinf(out).any()
     again = np.full(size * size, -1.0, np.float32)       # the workspace reused, both sides
     _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, again)
-    np.testing.assert_array_equal(again, want)
+    np.testing.assert_array_equal(again[inside], want[inside])
 
+
+def test_a_map_writes_only_the_tiles_around_what_it_draws():
+    """A small sphere in a corner of a 512^2 map: only the tiles spanned by the tiles it
+    touches are written (the rest keep what was there), and within them the map is the
+    reference's depth test; lookups outside that rectangle are lit (``visibility``)."""
+    from rasterizer.pipeline import _shadow_map
+    from shading.lights import DIRECTIONAL
+    from shading.shadowing import MAP_WIDTH, visibility
+    sphere = rz.Mesh(trimesh.creation.icosphere(2, 0.25).vertices + (-1.5, 0.0, -1.5),
+                     trimesh.creation.icosphere(2, 0.25).faces)
+    near, far, size = 1.0, 9.0, 512
+    cam = rz.Camera.orthographic((0, 5, 0), (0, 0, 0), up=(0, 0, -1), height=4.0, near=near,
+                                 far=far)
+    scene = rz.Scene(cam, objects=[rz.Object(sphere)])
+    view_proj = cam.view_projection(size, size)
+    buf = reference._Buffers(size, size)
+    reference.rasterize_object(rz.Object(sphere), 0, view_proj, size, size, buf)
+    want = np.where(np.isinf(buf.z), np.inf, ((far - near) * buf.z + far + near) / 2)
+    out = np.full((size, size), -1.0, np.float32)
+    r0, c0, r1, c1 = _shadow_map(pack_scene(scene), view_proj, size, True, near, far,
+                                 Workspace(), out.reshape(-1))
+    assert (r0, c0, r1, c1) == (0, 0, 128, 128)
+    np.testing.assert_array_equal(out[:128, :128], want[:128, :128].astype(np.float32))
+    assert np.all(np.isinf(want[128:])) and np.all(np.isinf(want[:, 128:]))
+    assert np.all(out[128:] == -1.0) and np.all(out[:, 128:] == -1.0)     # not written
+    row = np.zeros((1, MAP_WIDTH))
+    row[0, :16] = view_proj.reshape(-1)
+    row[0, 16], row[0, 18], row[0, 19], row[0, 20] = size, 1.0, near, far
+    row[0, 21], row[0, 22] = 4.0 / size, 1
+    row[0, 23:27] = r0, c0, r1, c1
+    depth = out.reshape(-1)
+    # a point under the sphere is shadowed; one far from it (outside the rectangle, over
+    # texels holding -1, "nearer" than anything) is lit
+    for (x, z), v in (((-1.5, -1.5), 0.0), ((1.0, 1.0), 1.0)):
+        assert visibility(row, depth, 0, DIRECTIONAL, 0.0, 0.0, 0.0, x, -0.5, z,
+                          0.0, 1.0, 0.0, 0.0, 1.0, 0.0) == v
 
 def test_closed_meshes_draw_their_front_faces_unless_the_light_may_see_inside():
     """``shadow_pass.shadow_modes``: a closed mesh culls the faces its transform and
