@@ -62,6 +62,19 @@ def opengl_to_opencv_pose(pose):
     return R, t
 
 
+
+def _cross(a, b):
+    """np.cross of two 3-vectors, term by term as NumPy computes it (the same values),
+    without its axis handling: 50 us -> 2 us, and a shadow-mapped light builds a camera
+    per map."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _allclose(a, b, atol=1e-8, rtol=1e-5):
+    """np.allclose for finite arrays (its formula), without np.isclose's overhead."""
+    return bool(np.all(np.abs(a - b) <= atol + rtol * np.abs(b)))
+
 class Camera:
     """A perspective camera (:meth:`look_at`, :meth:`from_intrinsics`) or an orthographic
     one (:meth:`orthographic`).
@@ -83,10 +96,10 @@ class Camera:
     def __init__(self, pose, near=0.01, far=1000.0, fov_y_deg=45.0, intrinsics=None,
                  height=None):
         self.pose = as_matrix4(pose, "Camera.pose")
-        if not np.allclose(self.pose[3], [0, 0, 0, 1]):
+        if not _allclose(self.pose[3], np.array([0.0, 0.0, 0.0, 1.0])):
             raise ValueError(f"Camera.pose: last row must be [0, 0, 0, 1], got {self.pose[3].tolist()}")
         rot = self.pose[:3, :3]
-        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
+        if not _allclose(rot.T @ rot, np.eye(3), atol=1e-6):
             raise ValueError("Camera.pose: the rotation part must be orthonormal (no scale or shear)")
         if np.abs(self.pose[:3, 3]).max() > MAX_COORDINATE:
             raise ValueError(f"Camera.eye: coordinates must be within +-{MAX_COORDINATE:g}, "
@@ -159,12 +172,12 @@ class Camera:
         if dist == 0.0:
             raise ValueError(f"Camera.target: must differ from eye, both are {eye.tolist()}")
         forward = forward / dist
-        side = np.cross(forward, up)
+        side = _cross(forward, up)
         if np.linalg.norm(side) < 1e-9 * max(1.0, np.linalg.norm(up)):
             raise ValueError(f"Camera.up: must not be parallel to the view direction, "
                              f"got up={up.tolist()}")
         side /= np.linalg.norm(side)
-        true_up = np.cross(side, forward)
+        true_up = _cross(side, forward)
         pose = np.eye(4)
         pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = side, true_up, -forward, eye
         return cls(pose, near=near, far=far, fov_y_deg=fov_y_deg)
@@ -201,12 +214,12 @@ class Camera:
             raise ValueError("Camera.direction: must be non-zero")
         d = d / np.linalg.norm(d)
         up = as_vec3(up, "Camera.up")
-        if np.linalg.norm(np.cross(d, up)) < 1e-6 * max(np.linalg.norm(up), 1e-300):
+        if np.linalg.norm(_cross(d, up)) < 1e-6 * max(np.linalg.norm(up), 1e-300):
             up = np.array([0.0, 0.0, -1.0]) if abs(d[1]) > 0.5 else np.array([0.0, 1.0, 0.0])
         centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
-        side = np.cross(-d, up)
+        side = _cross(-d, up)
         side /= np.linalg.norm(side)
-        true_up = np.cross(side, -d)
+        true_up = _cross(side, -d)
         rel = pts - centre
         x, y, z = rel @ side, rel @ true_up, rel @ d          # z > 0: toward the camera
         ty = math.tan(math.radians(fov_y_deg) / 2)
