@@ -10,13 +10,29 @@ import math
 import numba
 import numpy as np
 
-from shading._jit import parallel_kernel
+from shading._jit import inline_kernel, parallel_kernel
 from shading.illumination import face_toward, illuminate
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
 __all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents"]
 
 GOURAUD = SHADING_MODES["gouraud"]
+
+
+@inline_kernel
+def _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip):
+    """Vertex i to world space (returned, float64) and clip space (into ``out_clip``)."""
+    m = models[vertex_object[i]]
+    x = np.float64(vertices[i, 0])
+    y = np.float64(vertices[i, 1])
+    z = np.float64(vertices[i, 2])
+    wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
+    wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
+    wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+    for r in range(4):
+        out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
+                          + view_proj[r, 2] * wz + view_proj[r, 3])
+    return wx, wy, wz
 
 
 @parallel_kernel
@@ -41,19 +57,10 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
         Unit world normals (0 if the input normal was 0).
     """
     for i in numba.prange(vertices.shape[0]):
-        m = models[vertex_object[i]]
-        x = np.float64(vertices[i, 0])
-        y = np.float64(vertices[i, 1])
-        z = np.float64(vertices[i, 2])
-        wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
-        wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
-        wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+        wx, wy, wz = _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
         out_world[i, 0] = wx
         out_world[i, 1] = wy
         out_world[i, 2] = wz
-        for r in range(4):
-            out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
-                              + view_proj[r, 2] * wz + view_proj[r, 3])
         nm = normal_matrices[vertex_object[i]]
         nx = np.float64(normals[i, 0])
         ny = np.float64(normals[i, 1])
@@ -85,16 +92,7 @@ def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
     out_clip : (V, 4) float64
     """
     for i in numba.prange(vertices.shape[0]):
-        m = models[vertex_object[i]]
-        x = np.float64(vertices[i, 0])
-        y = np.float64(vertices[i, 1])
-        z = np.float64(vertices[i, 2])
-        wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
-        wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
-        wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
-        for r in range(4):
-            out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
-                              + view_proj[r, 2] * wz + view_proj[r, 3])
+        _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
 
 
 @parallel_kernel
