@@ -72,8 +72,9 @@ def shadow_modes(packed, world, light, reach):
     the culling replaced. A closed mesh (``Mesh.closed_orientation``) draws its front
     faces alone: along any ray from outside a closed surface the first face it meets is
     one it enters by, a front face, so the nearest depth is the same with half the
-    triangles. Not when the light is within ``reach`` (the map's near distance) of the
-    mesh's bounding box (it may see the inside), and not under a projective transform;
+    triangles. Not when a point or spot light is within ``reach`` of the mesh's bounding
+    box (it may be inside, or the near plane may cut the mesh open), and not under a
+    projective transform;
     a mirroring one (negative determinant) or inward winding swaps the faces' screen
     winding. Open meshes draw both sides, whatever their own culling: a sheet casts a
     shadow from either side.
@@ -85,7 +86,9 @@ def shadow_modes(packed, world, light, reach):
         World positions (stage 1).
     light : a light of shading.lights
     reach : float
-        The map's near distance (world units).
+        World distance from the light within which the map's near plane may cut
+        (``_near_reach``; unused for a directional light, whose map starts before the
+        scene's bounding sphere).
 
     Returns
     -------
@@ -104,15 +107,26 @@ def shadow_modes(packed, world, light, reach):
             continue
         if not isinstance(light, DirectionalLight):
             part = world[starts[o]:starts[o + 1]]
-            lo = np.array([part[:, k].min() for k in range(3)]) - reach
-            hi = np.array([part[:, k].max() for k in range(3)]) + reach
-            if np.all(light.position >= lo) and np.all(light.position <= hi):
+            lo = np.array([part[:, k].min() for k in range(3)], np.float64)
+            hi = np.array([part[:, k].max() for k in range(3)], np.float64)
+            gap = np.maximum(np.maximum(lo - light.position, light.position - hi), 0.0)
+            if np.linalg.norm(gap) <= reach:
                 continue
         sign *= int(np.sign(np.linalg.det(model[:3, :3])))
         # outward and counter-clockwise seen from outside: the far side is clockwise on
         # screen, culled as back faces
         modes[o, MODE_CULL] = CULL_MODES["back"] if sign > 0 else CULL_FRONT if sign < 0 else 0
     return modes
+
+
+def _near_reach(ortho, near, texel, res):
+    """How far from a perspective light its near plane reaches: a point of the frustum
+    at depth ``near`` lies at most near / cos(corner angle) away, tan(corner) = sqrt(2)
+    tan(fov / 2), with tan(fov / 2) = texel * res / 2 (``light_views``)."""
+    if ortho:
+        return 0.0
+    t = texel * res / 2.0
+    return near * math.sqrt(1.0 + 2.0 * t * t)
 
 
 def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
@@ -152,7 +166,8 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
         first[index] = len(rows)
         res = light.shadow_resolution
         for view_proj, ortho, near, far, texel in light_views(light, centre, radius):
-            views.append((light, view_proj, res, ortho, near, far, offset))
+            views.append((light, view_proj, res, ortho, near, far, offset,
+                          _near_reach(ortho, near, texel, res)))
             row = np.zeros(MAP_WIDTH)
             row[0:16] = view_proj.reshape(-1)
             row[16], row[17], row[18] = res, offset, float(ortho)
@@ -166,10 +181,10 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     # kept in the workspace: the maps it held are the ones being replaced
     depth = (np.empty(offset, np.float32) if workspace is None
              else workspace.get("shadow_depth", (offset,), np.float32))
-    for row, (light, view_proj, res, ortho, near, far, start) in zip(maps, views):
+    for row, (light, view_proj, res, ortho, near, far, start, reach) in zip(maps, views):
         row[23:27] = shadow_map(packed, view_proj, res, ortho, near, far, workspace,
                                 depth[start:start + res * res],
-                                shadow_modes(packed, world, light, near))
+                                shadow_modes(packed, world, light, reach))
     return first, maps, depth
 
 

@@ -341,4 +341,12 @@ def test_closed_meshes_draw_their_front_faces_unless_the_light_may_see_inside():
     assert codes(rz.PointLight((0, 1.05, 0))) == [0, 0, 0, 0, 0]     # within reach
     assert codes(rz.PointLight((0, 1.05, 0)), reach=0.01) == [1, CULL_FRONT, CULL_FRONT, 0, 0]
     assert codes(rz.SpotLight((0.2, 0, 0), (0, -1, 0))) == [0, 0, 0, 0, 0]    # inside
+    # the near plane of a cube face reaches sqrt(3) near away (its corners): a light
+    # 1.5 near from the box might see a cut-open mesh, one 2 near away cannot
+    from rasterizer.shadow_pass import _near_reach
+    reach = _near_reach(False, 0.1, 2.0 / 1024, 1024)
+    assert reach == pytest.approx(0.1 * 3 ** 0.5)
+    assert codes(rz.PointLight((0, 1.15, 0)), reach) == [0, 0, 0, 0, 0]
+    assert codes(rz.PointLight((0, 1.2 + 1e-9, 0)), reach) == [1, CULL_FRONT, CULL_FRONT, 0, 0]
+    assert _near_reach(True, 0.1, 0.01, 1024) == 0.0
     assert list(packed.modes[:, MODE_CULL]) == [0, 0, 0, 1, 1]    # the frame's own culling
