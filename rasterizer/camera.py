@@ -62,7 +62,6 @@ def opengl_to_opencv_pose(pose):
     return R, t
 
 
-
 def _cross(a, b):
     """np.cross of two 3-vectors, term by term as NumPy computes it (the same values),
     without its axis handling: 50 us -> 2 us, and a shadow-mapped light builds a camera
@@ -74,6 +73,7 @@ def _cross(a, b):
 def _allclose(a, b, atol=1e-8, rtol=1e-5):
     """np.allclose for finite arrays (its formula), without np.isclose's overhead."""
     return bool(np.all(np.abs(a - b) <= atol + rtol * np.abs(b)))
+
 
 class Camera:
     """A perspective camera (:meth:`look_at`, :meth:`from_intrinsics`) or an orthographic

@@ -106,9 +106,7 @@ def shadow_modes(packed, world, light, reach):
         if not np.array_equal(model[3], [0.0, 0.0, 0.0, 1.0]):
             continue
         if not isinstance(light, DirectionalLight):
-            part = world[starts[o]:starts[o + 1]]
-            lo = np.array([part[:, k].min() for k in range(3)], np.float64)
-            hi = np.array([part[:, k].max() for k in range(3)], np.float64)
+            lo, hi = _bounds(world[starts[o]:starts[o + 1]])
             gap = np.maximum(np.maximum(lo - light.position, light.position - hi), 0.0)
             if np.linalg.norm(gap) <= reach:
                 continue
@@ -117,6 +115,13 @@ def shadow_modes(packed, world, light, reach):
         # screen, culled as back faces
         modes[o, MODE_CULL] = CULL_MODES["back"] if sign > 0 else CULL_FRONT if sign < 0 else 0
     return modes
+
+
+def _bounds(points):
+    """(lo, hi) float64 corners of the bounding box of (N, 3) points, N > 0 (column by
+    column: NumPy's axis-0 min/max of a (N, 3) array is 10x slower)."""
+    return (np.array([points[:, k].min() for k in range(3)], np.float64),
+            np.array([points[:, k].max() for k in range(3)], np.float64))
 
 
 def _near_reach(ortho, near, texel, res):
@@ -153,9 +158,7 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     """
     first, rows, views, offset = {}, [], [], 0
     if len(world):
-        # column by column: NumPy's axis-0 reduction of a (V, 3) array is 10x slower
-        lo = np.array([world[:, k].min() for k in range(3)], np.float64)
-        hi = np.array([world[:, k].max() for k in range(3)], np.float64)
+        lo, hi = _bounds(world)
         centre = (lo + hi) / 2.0
         radius = float(np.linalg.norm(hi - lo)) / 2.0
     else:
@@ -165,9 +168,12 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
             continue
         first[index] = len(rows)
         res = light.shadow_resolution
-        for view_proj, ortho, near, far, texel in light_views(light, centre, radius):
-            views.append((light, view_proj, res, ortho, near, far, offset,
-                          _near_reach(ortho, near, texel, res)))
+        light_maps = light_views(light, centre, radius)
+        # one culling for all of a light's maps (a point light's six share near and fov)
+        modes = shadow_modes(packed, world, light,
+                             max(_near_reach(o, n, t, res) for _, o, n, _, t in light_maps))
+        for view_proj, ortho, near, far, texel in light_maps:
+            views.append((view_proj, res, ortho, near, far, offset, modes))
             row = np.zeros(MAP_WIDTH)
             row[0:16] = view_proj.reshape(-1)
             row[16], row[17], row[18] = res, offset, float(ortho)
@@ -181,10 +187,9 @@ def build_shadow_maps(packed, lights, world, shadow_map, workspace=None):
     # kept in the workspace: the maps it held are the ones being replaced
     depth = (np.empty(offset, np.float32) if workspace is None
              else workspace.get("shadow_depth", (offset,), np.float32))
-    for row, (light, view_proj, res, ortho, near, far, start, reach) in zip(maps, views):
+    for row, (view_proj, res, ortho, near, far, start, modes) in zip(maps, views):
         row[23:27] = shadow_map(packed, view_proj, res, ortho, near, far, workspace,
-                                depth[start:start + res * res],
-                                shadow_modes(packed, world, light, reach))
+                                depth[start:start + res * res], modes)
     return first, maps, depth
 
 
