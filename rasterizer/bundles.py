@@ -130,8 +130,8 @@ class Wants(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Stage 5's tile-local buffers, one row per worker (``scheduling.run_workers``),
-    kept between frames by ``rasterizer.pipeline.Workspace``. R raster entries per pixel
+    """Stage 5's tile-local buffers, one row per thread (``numba.get_thread_id()``), kept
+    between frames by ``rasterizer.pipeline.Workspace``. R raster entries per pixel
     (``rasterizer.conventions.raster_offsets``: 1, or S samples and the centre), FC
     fragment capacity (TP at one sample, TP * R with several), TP =
     ``rasterizer.limits.TILE_PIXELS``."""

@@ -224,16 +224,17 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     workers = numba.get_num_threads()
-    if timings is not None:             # the passes are fused per tile: time them by parts
-        upto = []                       # seconds to stop after the raster, the shade pass
-        for passes in (1, 2):
-            start = time.perf_counter()
-            render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
-                         wants, scratch, offsets, tiles_x, workers, passes)
-            upto.append(time.perf_counter() - start)
-        clock.lap(None)
-    render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                 scratch, offsets, tiles_x, workers)
+    with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
+        if timings is not None:         # the passes are fused per tile: time them by parts
+            upto = []                   # seconds to stop after the raster, the shade pass
+            for passes in (1, 2):
+                start = time.perf_counter()
+                render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
+                             wants, scratch, offsets, tiles_x, workers, passes)
+                upto.append(time.perf_counter() - start)
+            clock.lap(None)
+        render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
+                     scratch, offsets, tiles_x, workers)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
@@ -274,8 +275,10 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         pieces = _setup(packed, clip, width, height, margin, ws, _Clock(None))
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
-        depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                    numba.get_num_threads(), out)
+        workers = numba.get_num_threads()
+        with numba.parallel_chunksize(1):
+            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
+                        workers, out)
     return out
 
 
@@ -302,8 +305,10 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
         return 0, 0, 0, 0
     rows, cols = filled // tiles_x, filled % tiles_x
     rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
-    shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
-                     float(near), float(far), numba.get_num_threads(), out)
+    workers = numba.get_num_threads()
+    with numba.parallel_chunksize(1):
+        shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
+                         float(near), float(far), workers, out)
     return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 
@@ -382,10 +387,9 @@ def _bin(pieces, width, height, ws):
 def _scratch(ws, entries):
     """Stage 5's per-thread tile buffers (``rasterizer.bundles.Scratch``) for ``entries``
     raster entries per pixel (``raster_offsets``); as many fragments per pixel at most."""
-    threads = numba.config.NUMBA_NUM_THREADS        # get_num_threads() <= this, always
+    threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
-    row = -(-(tp * entries + ROW_PAD) // 8) * 8    # whole cache lines: rows start on one
-    return Scratch(ws.get(f"zbuf{entries}", (threads, row), np.float64, align=64),
+    return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries + ROW_PAD), np.float64),
                    ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
                    ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),

@@ -5,22 +5,24 @@
     write-out  rasterizer.tile_output   bytes and buffers, only those asked for
 
 ``render_tiles`` runs all three; ``depth_tiles`` and ``shadow_map_tiles`` only the raster
-pass (depth-only renders). Each runs a serial worker kernel on ``workers`` threads at once
-(``rasterizer.scheduling.run_workers``); each thread takes tiles one at a time, its own
-run of consecutive tiles first, then helping the others (tile costs differ wildly); every
-variant (which optional bundles are None) compiles to its own cached code.
+pass (depth-only renders). Each thread takes tiles one at a time, its own run of
+consecutive tiles first, then helping the others (tile costs differ wildly;
+``rasterizer.scheduling``); every variant (which optional bundles are None) compiles to
+its own cached code.
 """
+import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from rasterizer.scheduling import borrowed, next_item, run_workers
+from rasterizer.scheduling import STATE_STRIDE, next_item
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
-from shading._jit import inline_kernel, kernel
+from shading._jit import inline_kernel, kernel, parallel_kernel
 
 __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
+@parallel_kernel
 def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
                  scratch, offsets, tiles_x, workers, passes=3):
     """Rasterize, shade and write out every tile.
@@ -33,38 +35,36 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
         Out: every buffer ``wants`` names, and colour.
     wants : rasterizer.bundles.Wants
     scratch : rasterizer.bundles.Scratch
-        At least ``workers`` rows, sized for ``offsets``.
+        One row per thread, sized for ``offsets``.
     offsets : (R, 2) int64
         What the raster pass tests per pixel (``rasterizer.conventions.raster_offsets``):
         the centre alone, or S samples and then the centre.
     tiles_x, workers : int
-        Tiles per row; threads taking tiles.
+        Tiles per row; threads taking tiles (``numba.get_num_threads()``: called here, it
+        would make the kernel uncacheable; ``rasterizer.scheduling``).
     passes : int
         3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
         unwritten: only for timing the passes separately.
     """
-    run_workers(_render_worker, workers, bins, pieces, masks, surface, shading, prelit,
-                colors, targets, wants, scratch, offsets, tiles_x, passes)
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):                 # one worker per thread
+        _render_worker(state, worker, workers, bins, pieces, masks, surface, shading,
+                       prelit, colors, targets, wants, scratch, offsets, tiles_x,
+                       numba.get_thread_id(), passes)
 
 
 @kernel
 def _render_worker(state, worker, workers, bins, pieces, masks, surface, shading, prelit,
-                   colors, targets, wants, scratch, offsets, tiles_x, passes):
-    """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``), with
-    scratch row ``worker``. Each pass is its own compiled function (a call costs ~5 ns:
-    bundles are passed by reference and borrowed, no reference counts change), so no
-    function is large to compile."""
-    bins, pieces, masks, surface = borrowed(bins), borrowed(pieces), borrowed(masks), \
-        borrowed(surface)
-    shading, prelit, colors = borrowed(shading), borrowed(prelit), borrowed(colors)
-    targets, scratch, offsets = borrowed(targets), borrowed(scratch), borrowed(offsets)
-    state = borrowed(state)
+                   colors, targets, wants, scratch, offsets, tiles_x, tid, passes):
+    """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
+    is its own compiled function (a call costs ~5 ns: bundles are passed by reference, no
+    reference counts change), so no function is large to compile."""
     width, height = targets.width, targets.height
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
         _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, targets,
-                     wants, scratch, offsets, tiles_x, worker, passes, width, height)
+                     wants, scratch, offsets, tiles_x, tid, passes, width, height)
         tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
@@ -87,6 +87,7 @@ def _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, ta
         write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
+@parallel_kernel
 def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
@@ -102,20 +103,14 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
-    run_workers(_depth_worker, workers, bins, pieces, offsets, scratch, tiles_x, out_z)
-
-
-@kernel
-def _depth_worker(state, worker, workers, bins, pieces, offsets, scratch, tiles_x, out_z):
-    """One thread's tiles of ``depth_tiles``."""
-    bins, pieces, offsets, scratch = borrowed(bins), borrowed(pieces), borrowed(offsets), \
-        borrowed(scratch)
-    state, out_z = borrowed(state), borrowed(out_z)
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
     n_tiles = bins.tile_start.shape[0] - 1
-    tile, seg = next_item(state, worker, worker, n_tiles, workers)
-    while tile >= 0:
-        _depth_tile(tile, bins, pieces, offsets, scratch, worker, tiles_x, out_z)
-        tile, seg = next_item(state, worker, seg, n_tiles, workers)
+    for worker in numba.prange(workers):                 # one worker per thread
+        tid = numba.get_thread_id()
+        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        while tile >= 0:
+            _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+            tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel
@@ -136,6 +131,7 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
                 out_z[i, j, s] = zbuf[k + s] if inside else np.inf
 
 
+@parallel_kernel
 def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, workers,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
@@ -161,25 +157,17 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     out_depth : (size * size,) float32
         Out: row-major linear depth, within ``rect``.
     """
-    run_workers(_shadow_worker, workers, bins, pieces, scratch, rect, tiles_x, size, ortho,
-                near, far, out_depth)
-
-
-@kernel
-def _shadow_worker(state, worker, workers, bins, pieces, scratch, rect, tiles_x, size, ortho,
-                   near, far, out_depth):
-    """One thread's tiles of ``shadow_map_tiles``."""
-    bins, pieces, scratch, rect = borrowed(bins), borrowed(pieces), borrowed(scratch), \
-        borrowed(rect)
-    state, out_depth = borrowed(state), borrowed(out_depth)
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
     n_tiles = bins.tile_start.shape[0] - 1
-    tile, seg = next_item(state, worker, worker, n_tiles, workers)
-    while tile >= 0:
-        tx, ty = tile % tiles_x, tile // tiles_x
-        if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
-            _shadow_tile(tile, bins, pieces, scratch, worker, tiles_x, size, ortho, near, far,
-                         out_depth)
-        tile, seg = next_item(state, worker, seg, n_tiles, workers)
+    for worker in numba.prange(workers):                 # one worker per thread
+        tid = numba.get_thread_id()
+        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        while tile >= 0:
+            tx, ty = tile % tiles_x, tile // tiles_x
+            if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
+                _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
+                             far, out_depth)
+            tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel

@@ -3,7 +3,7 @@ import numba
 import numpy as np
 import pytest
 
-from rasterizer.scheduling import STATE_STRIDE, borrowed, fetch_add, next_item, run_workers
+from rasterizer.scheduling import STATE_STRIDE, fetch_add, next_item
 
 
 @numba.njit(parallel=True)
@@ -75,75 +75,3 @@ def test_segments_are_taken_exactly_once_and_owners_walk_forward(n, workers):
         assert (np.diff(order[w, own]) > 0).all()
         helped = np.flatnonzero(taken[:, lo:hi].sum(axis=0) - taken[w, lo:hi]) + lo
         assert (helped == np.arange(lo + len(own), hi)).all()
-
-
-@numba.njit(nogil=True)
-def _mark(item, bundle, worker):
-    """Out of line: what a stage-5 pass does with a borrowed bundle."""
-    marks, weights, none, scale = bundle
-    marks[worker, item] += weights[item] * scale
-    return none is None
-
-
-@numba.njit(nogil=True)
-def _worker(state, worker, workers, bundle, n):
-    bundle = borrowed(bundle)
-    item, seg = next_item(state, worker, worker, n, workers)
-    while item >= 0:
-        if not _mark(item, bundle, worker):     # (no assert: pytest rewrites those)
-            bundle[0][worker, item] = np.nan
-        item, seg = next_item(state, worker, seg, n, workers)
-
-
-@pytest.mark.parametrize("workers", [1, 2, 3])
-def test_run_workers_takes_every_item_once_with_borrowed_bundles(workers):
-    n = 100_000
-    marks, weights = np.zeros((workers, n)), np.arange(n, dtype=np.float64)
-    for _ in range(20):                 # arrays a worker borrowed are still the caller's
-        marks[:] = 0.0
-        run_workers(_worker, workers, (marks, weights, None, 2.0), n)
-        assert (marks.sum(axis=0) == 2.0 * weights).all()
-        assert (np.count_nonzero(marks, axis=0)[1:] == 1).all()
-    assert weights[-1] == n - 1
-
-
-def test_borrowed_keeps_values_and_refuses_other_types():
-    @numba.njit
-    def first(a):
-        b = borrowed(a)
-        return b[0, 1]
-
-    assert first(np.arange(6.0).reshape(2, 3)) == 1.0
-    with pytest.raises(numba.TypingError):
-        numba.njit(lambda x: borrowed(x))(1.0)
-
-
-def test_run_workers_from_several_threads_at_once():
-    # each caller gets its items done even while the helper threads serve another caller
-    import concurrent.futures
-    n, workers = 200_000, 2
-    weights = np.ones(n)
-
-    def one(_):
-        marks = np.zeros((workers, n))
-        run_workers(_worker, workers, (marks, weights, None, 1.0), n)
-        return marks.sum(axis=0)
-
-    with concurrent.futures.ThreadPoolExecutor(4) as pool:
-        for total in pool.map(one, range(16)):
-            assert (total == 1.0).all()
-
-
-def test_run_workers_raises_a_workers_exception():
-    import threading
-    started = threading.Event()
-
-    def worker(state, w, workers):
-        if w == 0:                      # a helper not started yet would not be waited for
-            assert started.wait(10)
-        else:
-            started.set()
-            raise RuntimeError(f"worker {w} failed")
-
-    with pytest.raises(RuntimeError, match="worker 1 failed"):
-        run_workers(worker, 2)
