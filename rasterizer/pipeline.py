@@ -389,7 +389,8 @@ def _scratch(ws, entries):
     raster entries per pixel (``raster_offsets``); as many fragments per pixel at most."""
     threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
-    return Scratch(ws.get(f"zbuf{entries}", (threads, tp * entries + ROW_PAD), np.float64),
+    row = -(-(tp * entries + ROW_PAD) // 8) * 8    # whole cache lines: rows start on one
+    return Scratch(ws.get(f"zbuf{entries}", (threads, row), np.float64, align=64),
                    ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
                    ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),

@@ -48,8 +48,10 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     """
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     for worker in numba.prange(workers):                 # one worker per thread
-        _render_worker(state, worker, workers, bins, pieces, masks, surface, shading,
-                       prelit, colors, targets, wants, scratch, offsets, tiles_x,
+        # np.int64: typing sees a signed loop index, the gufunc an unsigned one, and
+        # each would compile the worker (and all of stage 5 under it) once more
+        _render_worker(state, np.int64(worker), workers, bins, pieces, masks, surface,
+                       shading, prelit, colors, targets, wants, scratch, offsets, tiles_x,
                        numba.get_thread_id(), passes)
 
 
@@ -106,11 +108,11 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     n_tiles = bins.tile_start.shape[0] - 1
     for worker in numba.prange(workers):                 # one worker per thread
-        tid = numba.get_thread_id()
-        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        tid, w = numba.get_thread_id(), np.int64(worker)     # one signature (render_tiles)
+        tile, seg = next_item(state, w, w, n_tiles, workers)
         while tile >= 0:
             _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
-            tile, seg = next_item(state, worker, seg, n_tiles, workers)
+            tile, seg = next_item(state, w, seg, n_tiles, workers)
 
 
 @kernel
@@ -160,14 +162,14 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     n_tiles = bins.tile_start.shape[0] - 1
     for worker in numba.prange(workers):                 # one worker per thread
-        tid = numba.get_thread_id()
-        tile, seg = next_item(state, worker, worker, n_tiles, workers)
+        tid, w = numba.get_thread_id(), np.int64(worker)     # one signature (render_tiles)
+        tile, seg = next_item(state, w, w, n_tiles, workers)
         while tile >= 0:
             tx, ty = tile % tiles_x, tile // tiles_x
             if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
                 _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
                              far, out_depth)
-            tile, seg = next_item(state, worker, seg, n_tiles, workers)
+            tile, seg = next_item(state, w, seg, n_tiles, workers)
 
 
 @kernel
