@@ -5,16 +5,18 @@
     write-out  rasterizer.tile_output   bytes and buffers, only those asked for
 
 ``render_tiles`` runs all three; ``depth_tiles`` and ``shadow_map_tiles`` only the raster
-pass (depth-only renders). Each thread takes tiles one at a time, its own run of
-consecutive tiles first, then helping the others (tile costs differ wildly;
-``rasterizer.scheduling``); every variant (which optional bundles are None) compiles to
-its own cached code.
+pass (depth-only renders). Each is a small ``prange`` kernel (``_launch_*``) calling a
+serial worker kernel by address on every thread (``rasterizer.scheduling.call_address``:
+compiled once on its own, not again inside the prange's wrappers). Each thread takes tiles
+one at a time, its own run of consecutive tiles first, then helping the others (tile
+costs differ wildly; ``rasterizer.scheduling``); every variant (which optional bundles are
+None) compiles to its own cached code.
 """
 import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from rasterizer.scheduling import STATE_STRIDE, next_item
+from rasterizer.scheduling import STATE_STRIDE, call_address, next_item, worker_address
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import shade_tile
@@ -22,7 +24,6 @@ from shading._jit import inline_kernel, kernel, parallel_kernel
 
 __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
-@parallel_kernel
 def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
                  scratch, offsets, tiles_x, workers, passes=3):
     """Rasterize, shade and write out every tile.
@@ -40,27 +41,39 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
         What the raster pass tests per pixel (``rasterizer.conventions.raster_offsets``):
         the centre alone, or S samples and then the centre.
     tiles_x, workers : int
-        Tiles per row; threads taking tiles (``numba.get_num_threads()``: called here, it
-        would make the kernel uncacheable; ``rasterizer.scheduling``).
+        Tiles per row; threads taking tiles (``numba.get_num_threads()``: called in a
+        kernel, it would make the kernel uncacheable; ``rasterizer.scheduling``).
     passes : int
         3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
         unwritten: only for timing the passes separately.
     """
+    args = (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
+            offsets, tiles_x, passes)
+    _launch_render(worker_address(_render_worker, args), workers, *args)
+
+
+@parallel_kernel
+def _launch_render(address, workers, bins, pieces, masks, surface, shading, prelit, colors,
+                   targets, wants, scratch, offsets, tiles_x, passes):
+    """One call per thread of the worker at ``address`` (``_render_worker``, by
+    ``rasterizer.scheduling.worker_address``; the bundles are separate arguments because
+    a prange body cannot take a tuple of them)."""
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     for worker in numba.prange(workers):                 # one worker per thread
-        # np.int64: typing sees a signed loop index, the gufunc an unsigned one, and
-        # each would compile the worker (and all of stage 5 under it) once more
-        _render_worker(state, np.int64(worker), workers, bins, pieces, masks, surface,
-                       shading, prelit, colors, targets, wants, scratch, offsets, tiles_x,
-                       numba.get_thread_id(), passes)
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()),
+                               (bins, pieces, masks, surface, shading, prelit, colors, targets,
+                                wants, scratch, offsets, tiles_x, passes)))
 
 
 @kernel
-def _render_worker(state, worker, workers, bins, pieces, masks, surface, shading, prelit,
-                   colors, targets, wants, scratch, offsets, tiles_x, tid, passes):
+def _render_worker(state, worker, workers, tid, args):
     """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
     is its own compiled function (a call costs ~5 ns: bundles are passed by reference, no
-    reference counts change), so no function is large to compile."""
+    reference counts change: a prange body's arrays have none), so no function is large
+    to compile."""
+    (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch, offsets,
+     tiles_x, passes) = args
     width, height = targets.width, targets.height
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
@@ -89,7 +102,6 @@ def _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, ta
         write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
-@parallel_kernel
 def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
@@ -105,14 +117,29 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
+    args = (bins, pieces, offsets, scratch, tiles_x, out_z)
+    _launch_depth(worker_address(_depth_worker, args), workers, *args)
+
+
+@parallel_kernel
+def _launch_depth(address, workers, bins, pieces, offsets, scratch, tiles_x, out_z):
+    """As ``_launch_render``, for ``_depth_worker``."""
     state = np.zeros(workers * STATE_STRIDE, np.int64)
-    n_tiles = bins.tile_start.shape[0] - 1
     for worker in numba.prange(workers):                 # one worker per thread
-        tid, w = numba.get_thread_id(), np.int64(worker)     # one signature (render_tiles)
-        tile, seg = next_item(state, w, w, n_tiles, workers)
-        while tile >= 0:
-            _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
-            tile, seg = next_item(state, w, seg, n_tiles, workers)
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()),
+                               (bins, pieces, offsets, scratch, tiles_x, out_z)))
+
+
+@kernel
+def _depth_worker(state, worker, workers, tid, args):
+    """One thread's tiles of ``depth_tiles``."""
+    bins, pieces, offsets, scratch, tiles_x, out_z = args
+    n_tiles = bins.tile_start.shape[0] - 1
+    tile, seg = next_item(state, worker, worker, n_tiles, workers)
+    while tile >= 0:
+        _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+        tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel
@@ -133,7 +160,6 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
                 out_z[i, j, s] = zbuf[k + s] if inside else np.inf
 
 
-@parallel_kernel
 def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, workers,
                      out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
@@ -159,17 +185,34 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     out_depth : (size * size,) float32
         Out: row-major linear depth, within ``rect``.
     """
+    args = (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth)
+    _launch_shadow(worker_address(_shadow_worker, args), workers, *args)
+
+
+@parallel_kernel
+def _launch_shadow(address, workers, bins, pieces, scratch, rect, tiles_x, size, ortho, near,
+                   far, out_depth):
+    """As ``_launch_render``, for ``_shadow_worker``."""
     state = np.zeros(workers * STATE_STRIDE, np.int64)
-    n_tiles = bins.tile_start.shape[0] - 1
     for worker in numba.prange(workers):                 # one worker per thread
-        tid, w = numba.get_thread_id(), np.int64(worker)     # one signature (render_tiles)
-        tile, seg = next_item(state, w, w, n_tiles, workers)
-        while tile >= 0:
-            tx, ty = tile % tiles_x, tile // tiles_x
-            if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
-                _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near,
-                             far, out_depth)
-            tile, seg = next_item(state, w, seg, n_tiles, workers)
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()),
+                               (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
+                                out_depth)))
+
+
+@kernel
+def _shadow_worker(state, worker, workers, tid, args):
+    """One thread's tiles of ``shadow_map_tiles``: those within ``rect``."""
+    bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth = args
+    n_tiles = bins.tile_start.shape[0] - 1
+    tile, seg = next_item(state, worker, worker, n_tiles, workers)
+    while tile >= 0:
+        tx, ty = tile % tiles_x, tile // tiles_x
+        if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
+            _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far,
+                         out_depth)
+        tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel

@@ -3,7 +3,8 @@ import numba
 import numpy as np
 import pytest
 
-from rasterizer.scheduling import STATE_STRIDE, fetch_add, next_item
+from rasterizer.scheduling import (STATE_STRIDE, call_address, fetch_add, next_item,
+                                   worker_address)
 
 
 @numba.njit(parallel=True)
@@ -75,3 +76,50 @@ def test_segments_are_taken_exactly_once_and_owners_walk_forward(n, workers):
         assert (np.diff(order[w, own]) > 0).all()
         helped = np.flatnonzero(taken[:, lo:hi].sum(axis=0) - taken[w, lo:hi]) + lo
         assert (helped == np.arange(lo + len(own), hi)).all()
+
+
+@numba.njit(nogil=True)
+def _marking_worker(state, worker, workers, tid, args):
+    """A worker of the shape ``worker_address`` compiles: marks the items it takes."""
+    n, marks, bundle = args
+    weights, scale = bundle
+    item, seg = next_item(state, worker, worker, n, workers)
+    while item >= 0:
+        marks[worker, item] += weights[item] * scale
+        item, seg = next_item(state, worker, seg, n, workers)
+
+
+@numba.njit(parallel=True)
+def _launch_marking(address, workers, n, marks, bundle):
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()), (n, marks, bundle)))
+
+
+@pytest.mark.parametrize("workers", [1, 2, 5])
+def test_a_worker_called_by_address_takes_every_item_once(workers):
+    n = 100_000
+    marks, weights = np.zeros((workers, n)), np.arange(n, dtype=np.float64)
+    args = (n, marks, (weights, 2.0))
+    address = worker_address(_marking_worker, args)
+    assert worker_address(_marking_worker, (n + 1, marks, (weights, 3.0))) == address
+    for _ in range(3):
+        marks[:] = 0.0
+        _launch_marking(address, workers, *args)
+        assert (marks.sum(axis=0) == 2.0 * weights).all()
+        assert (np.count_nonzero(marks, axis=0)[1:] == 1).all()
+
+
+def test_other_argument_types_get_their_own_compiled_worker():
+    n, marks = 10, np.zeros((1, 10))
+    as_float = worker_address(_marking_worker, (n, marks, (np.ones(10), 1.0)))
+    as_int = worker_address(_marking_worker, (n, marks, (np.ones(10, np.int64), 1.0)))
+    assert as_float != as_int
+    _launch_marking(as_int, 1, n, marks, (np.arange(10, dtype=np.int64), 1.0))
+    assert marks[0].tolist() == list(range(10))
+
+
+def test_call_address_refuses_other_types():
+    with pytest.raises(numba.TypingError):
+        numba.njit(lambda a: call_address(a, 1.0))(0)
