@@ -23,6 +23,7 @@ from shading._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
+from rasterizer.scheduling import STATE_STRIDE, call_address, next_item, worker_address
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -274,7 +275,6 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                       out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
 
 
-@parallel_kernel
 def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye, maps,
                 depth, out_a, out_s, out_normal):
     """Flat shading: the geometric normal (world space, winding order) and A, S at the
@@ -294,10 +294,35 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     out_a, out_s, out_normal : (F, 3) float32
     """
     # Batches of up to BATCH consecutive faces of one flat object, lit by
-    # shading.batch.illuminate_batch (vectorised; identical to illuminate per face).
+    # shading.batch.illuminate_batch (vectorised; identical to illuminate per face), on
+    # every thread (a prange over a worker called by address: the lighting code is then
+    # compiled once, not again for the prange's wrappers; rasterizer.scheduling).
+    args = (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth,
+            out_a, out_s, out_normal)
+    _launch_light(worker_address(_light_worker, args), numba.get_num_threads(), *args)
+
+
+@parallel_kernel
+def _launch_light(address, workers, faces, world, face_object, modes, materials, lights,
+                  ambient, eye, maps, depth, out_a, out_s, out_normal):
+    """One call per thread of ``_light_worker`` at ``address``."""
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()),
+                               (faces, world, face_object, modes, materials, lights, ambient,
+                                eye, maps, depth, out_a, out_s, out_normal)))
+
+
+@kernel
+def _light_worker(state, worker, workers, tid, args):
+    """One thread's batches of ``light_faces`` (``rasterizer.scheduling.next_item``)."""
+    (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, out_a,
+     out_s, out_normal) = args
     n_faces = faces.shape[0]
-    for chunk in numba.prange((n_faces + BATCH - 1) // BATCH):
-        w = np.empty(SCRATCH_ROWS * BATCH)
+    w = np.empty(SCRATCH_ROWS * BATCH)
+    chunk, seg = next_item(state, worker, worker, (n_faces + BATCH - 1) // BATCH, workers)
+    while chunk >= 0:
         start = chunk * BATCH
         stop = min(n_faces, start + BATCH)
         while start < stop:
@@ -315,6 +340,7 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]
                     out_s[f, 0], out_s[f, 1], out_s[f, 2] = w[SR + k], w[SG + k], w[SB + k]
             start = end
+        chunk, seg = next_item(state, worker, seg, (n_faces + BATCH - 1) // BATCH, workers)
 
 
 @inline_kernel
