@@ -135,7 +135,8 @@ class Scratch(NamedTuple):
     (``rasterizer.conventions.raster_offsets``: 1, or S samples and the centre), FC
     fragment capacity (TP at one sample, TP * R with several), TP =
     ``rasterizer.limits.TILE_PIXELS``."""
-    zbuf: np.ndarray            # (threads, TP * R + ROW_PAD) float64 nearest z/w per entry
+    zbuf: np.ndarray            # (threads, TP * R + ROW_PAD, rounded up to whole 64-byte
+                                # lines) float64 nearest z/w per entry
     vis: np.ndarray             # (threads, TP * R) int32 bin slot per entry, -1 = none
     frag: np.ndarray            # (threads, 6 * FC) int32 fragments (pixels, slots, info),
                                 # as gathered, then sorted by slot

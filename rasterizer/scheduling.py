@@ -108,6 +108,9 @@ def next_item(state, worker, seg, n_items, workers):
 # and the prange kernel that launches it stays small. The address is an argument, so
 # both stay cacheable; only the Python side (``worker_address``) knows which compiled
 # version it names.
+# Each launcher (``tiles._launch_*``, ``triangle_setup._launch_light``) repeats the same
+# four-line prange because a prange body cannot take a tuple of bundles: the bundles must
+# be its own arguments, named.
 
 @intrinsic
 def call_address(typingctx, address, args):
@@ -146,6 +149,8 @@ class _Addresses:
         address = self._known.get(key)
         if address is None:
             with self._lock:
+                if key in self._known:                  # another thread was first
+                    return self._known[key]
                 sig = (types.int64[::1], types.int64, types.int64, types.int64,
                        numba.typeof(args))
                 worker.compile(sig)                     # or load it from the disk cache

@@ -320,8 +320,9 @@ def _light_worker(state, worker, workers, tid, args):
     (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, out_a,
      out_s, out_normal) = args
     n_faces = faces.shape[0]
+    n_chunks = (n_faces + BATCH - 1) // BATCH
     w = np.empty(SCRATCH_ROWS * BATCH)
-    chunk, seg = next_item(state, worker, worker, (n_faces + BATCH - 1) // BATCH, workers)
+    chunk, seg = next_item(state, worker, worker, n_chunks, workers)
     while chunk >= 0:
         start = chunk * BATCH
         stop = min(n_faces, start + BATCH)
@@ -340,7 +341,7 @@ def _light_worker(state, worker, workers, tid, args):
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]
                     out_s[f, 0], out_s[f, 1], out_s[f, 2] = w[SR + k], w[SG + k], w[SB + k]
             start = end
-        chunk, seg = next_item(state, worker, seg, (n_faces + BATCH - 1) // BATCH, workers)
+        chunk, seg = next_item(state, worker, seg, n_chunks, workers)
 
 
 @inline_kernel
