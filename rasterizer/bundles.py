@@ -18,7 +18,17 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Bins", "Pieces", "Masks", "Surface", "Shading", "Prelit", "Colors",
-           "Targets", "Wants", "Scratch", "TileViews"]
+           "Targets", "Wants", "Scratch", "TileViews", "N_CALLS", "RASTER", "CLEAR", "SHADE",
+           "WRITE", "BACKGROUND", "SHADOW_ROW", "SHADOWED_RUN", "GATHER_SAMPLES",
+           "BARYCENTRICS_MS", "ADD_BATCH"]
+
+# Slots of stage 5's ``calls`` table: (N_CALLS,) int64 addresses of the kernels the tile
+# worker and the shade pass call by address (``shading._calls``), 0 where a scene needs
+# none (no shadows, one sample): that code is then never compiled.
+RASTER, CLEAR, SHADE, WRITE, BACKGROUND = 0, 1, 2, 3, 4     # rasterizer.tiles
+SHADOW_ROW, SHADOWED_RUN = 5, 6                             # shadows: shading.batch
+GATHER_SAMPLES, BARYCENTRICS_MS, ADD_BATCH = 7, 8, 9        # samples > 1: tile_shade
+N_CALLS = 10
 
 
 class Bins(NamedTuple):

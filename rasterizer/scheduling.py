@@ -21,17 +21,13 @@ chunks of 1/16 of a thread's share were coarse enough for that, but left a busy 
 waiting for the chunk a descheduled thread held). Which thread renders a tile does not
 change its pixels: every pixel has one owner.
 """
-import threading
-
 import numba
 import numpy as np
-from llvmlite import ir
 from numba import types
-from numba._dispatcher import compute_fingerprint
 from numba.core import cgutils
-from numba.core.callconv import excinfo_t
 from numba.extending import intrinsic
 
+from shading._calls import by_argument_types, call_address, kernel_address
 from shading._jit import kernel
 
 __all__ = ["fetch_add", "next_item", "call_address", "worker_address", "STATE_STRIDE"]
@@ -101,72 +97,18 @@ def next_item(state, worker, seg, n_items, workers):
             return np.int64(-1), seg
 
 
-# Why workers are called by address: a kernel that calls another links in the callee's
-# whole call tree and compiles it again, and a prange body is compiled three times over
-# (its gufunc and two wrappers): for stage 5 that was ~9 of the ~45 s a cold
-# `render --default` took. Called by address, the worker is compiled once, on its own,
-# and the prange kernel that launches it stays small. The address is an argument, so
-# both stay cacheable; only the Python side (``worker_address``) knows which compiled
-# version it names.
+# Why workers are called by address (``shading._calls``): a prange body is compiled three
+# times over (its gufunc and two wrappers), with everything it calls linked in: for stage
+# 5 that was ~9 of the ~45 s a cold `render --default` took. Called by address, the
+# worker is compiled once, on its own, and the prange kernel that launches it stays small.
 # Each launcher (``tiles._launch_*``, ``triangle_setup._launch_light``) repeats the same
 # four-line prange because a prange body cannot take a tuple of bundles: the bundles must
 # be its own arguments, named.
-
-@intrinsic
-def call_address(typingctx, address, args):
-    """Call the Numba-compiled function at ``address`` (from ``worker_address``) with the
-    members of the tuple ``args``, whose types must be exactly those it was compiled for;
-    its return value and error status are dropped (kernels assume valid input)."""
-    if not (isinstance(address, types.Integer) and isinstance(args, types.BaseTuple)):
-        return None
-
-    def codegen(context, builder, signature, llargs):
-        arg_types = list(signature.args[1].types)
-        cc = context.call_conv
-        fn = builder.inttoptr(llargs[0], cc.get_function_type(types.none, arg_types).as_pointer())
-        ret_type = cc.get_return_type(types.none).pointee
-        ret = cgutils.alloca_once(builder, ret_type)
-        builder.store(cgutils.get_null_value(ret_type), ret)
-        excinfo = cgutils.alloca_once(builder, ir.PointerType(excinfo_t), name="excinfo")
-        values = [builder.extract_value(llargs[1], i) for i in range(len(arg_types))]
-        packed = cc._get_arg_packer(arg_types).as_arguments(builder, values)
-        builder.call(fn, [ret, excinfo] + list(packed))
-        return context.get_dummy_value()
-
-    return types.none(address, args), codegen
-
-
-class _Addresses:
-    """Compiled workers' addresses by the fingerprint of their arguments' types (Numba's
-    own dispatch key: ~7 us for stage 5's bundles, where ``numba.typeof`` takes 300)."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._known = {}
-
-    def get(self, worker, args):
-        key = (worker, compute_fingerprint(args))
-        address = self._known.get(key)
-        if address is None:
-            with self._lock:
-                if key in self._known:                  # another thread was first
-                    return self._known[key]
-                sig = (types.int64[::1], types.int64, types.int64, types.int64,
-                       numba.typeof(args))
-                worker.compile(sig)                     # or load it from the disk cache
-                compiled = worker.overloads[sig]
-                address = compiled.library.get_pointer_to_function(
-                    compiled.fndesc.llvm_func_name)
-                assert address, f"no compiled code for {worker.py_func.__name__}"
-                self._known[key] = address
-        return address
-
-
-_ADDRESSES = _Addresses()
-
 
 def worker_address(worker, args):
     """The address of ``worker(state, worker_index, workers, thread_id, args)`` compiled
     for ``args`` (a tuple), for ``call_address`` in a ``prange`` body: ``state`` is an
     int64 array, the three indices int64."""
-    return _ADDRESSES.get(worker, args)
+    return by_argument_types(worker, args, lambda: kernel_address(
+        worker, (types.int64[::1], types.int64, types.int64, types.int64,
+                 numba.typeof(args))))

@@ -23,22 +23,27 @@ were asked for: normals are extra work, never a different path for the colour.
 Perspective-correct interpolation:
 https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
 """
+import numba
 import numpy as np
+from numba import types
 
-from rasterizer.bundles import TileViews
+from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, N_CALLS,
+                                SHADOW_ROW, SHADOWED_RUN, TileViews)
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
-                           TG, TR, face_colors_run, flat_run, gouraud_run, illuminate_batch,
-                           interpolate_surface, normal_map_run, reset_t, shadowed_light_run,
-                           texture_run, unlit_batch, uv_run, vertex_colors_run)
+                           TG, TR, call_shadowed_light_run, face_colors_run, flat_run,
+                           gouraud_run, illuminate_batch, interpolate_surface, normal_map_run,
+                           reset_t, shadow_row, shadowed_light_run, texture_run, unlit_batch,
+                           uv_run, vertex_colors_run)
 from shading.textures import P_LEVELS, P_NORMAL_LEVELS
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
                                MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
 
-__all__ = ["shade_tile", "CENTRE"]
+__all__ = ["shade_tile", "call_table", "CENTRE"]
 
 #: Fragment info flag: the fragment's piece covers the pixel centre (multisampling).
 CENTRE = 1 << 8
@@ -225,10 +230,18 @@ def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
         at += np.uint64(1)
 
 
+#: Multisampling's kernels, called by address (``call_table``): compiled only for
+#: scenes rendered with several samples per pixel.
+call_gather_samples = address_caller(_gather_samples, returns=types.uint64)
+call_barycentrics_ms = address_caller(_barycentrics_ms)
+
+
 @inline_kernel
-def _bary(t, pieces, tv, r0, r1, first, want_depth):
+def _bary(t, pieces, tv, r0, r1, first, want_depth, calls):
     if tv.samples > 1:
-        _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth)
+        call_barycentrics_ms(calls[BARYCENTRICS_MS], (np.uint64(t), pieces, tv, np.int64(r0),
+                                                      np.int64(r1), np.int64(first),
+                                                      want_depth))
     else:
         _barycentrics(t, pieces, tv, r0, r1, first, want_depth)
 
@@ -247,7 +260,8 @@ def _next_run(r, i1, tv, bins, pieces):
 
 
 @kernel
-def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants):
+def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants,
+                calls):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
     flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
     modes = shading.modes
@@ -268,7 +282,7 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         first, m = r - i0, e - r
         if need_bary:
-            _bary(t, pieces, tv, r, e, first, wants.depth)
+            _bary(t, pieces, tv, r, e, first, wants.depth, calls)
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
@@ -298,12 +312,13 @@ def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, co
                 lights = shading.lights
                 for li in range(lights.shape[0]):
                     if lights[li, 16] >= 0.0:
-                        shadowed_light_run(f, first, m, li, mode == FLAT, surface.faces,
-                                           surface.world, surface.normal, prelit.face_n,
-                                           modes[o, MODE_TWO_SIDED], shading.eye, lights,
-                                           shading.zero3, shading.materials, o,
-                                           modes[o, MODE_ILLUMINATION], shading.shadow_maps,
-                                           shading.shadow_depth, w)
+                        call_shadowed_light_run(calls[SHADOWED_RUN], (
+                            np.uint64(f), np.int64(first), np.int64(m), np.int64(li),
+                            mode == FLAT, surface.faces, surface.world, surface.normal,
+                            prelit.face_n, np.int32(modes[o, MODE_TWO_SIDED]), shading.eye,
+                            lights, shading.zero3, shading.materials, np.int64(o),
+                            np.int32(modes[o, MODE_ILLUMINATION]), shading.shadow_maps,
+                            shading.shadow_depth, w))
         _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
 
@@ -332,7 +347,7 @@ def _store_ids(r0, r1, o, local, tv, wants):
 
 
 @kernel
-def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants):
+def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants, calls):
     """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
     per piece, computed once per run and stored straight into the tile scratch. The
     values are those of the general path (A + S of the face, or kd)."""
@@ -343,7 +358,7 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants)
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         if wants.depth:             # (non-literal arguments: one compiled version)
-            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth)
+            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
@@ -421,6 +436,9 @@ def _add_batch(i0, n, tv, has_t, want_normal):
             tv.normal[p + 2] = w[NZ + k]
 
 
+call_add_batch = address_caller(_add_batch)
+
+
 @inline_kernel
 def _store(i0, n, tv, has_t, want_normal):
     """Colour ``T*A + S`` (``A + S`` when no object has a T factor: the same value) and
@@ -471,7 +489,7 @@ def _object_of(i, tv, bins, pieces, surface):
 
 @kernel
 def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors, wants,
-               scratch, tid, offsets):
+               scratch, tid, offsets, calls):
     """Shade pass of one tile, after ``tile_raster.raster_tile`` filled ``scratch.vis``.
 
     Parameters
@@ -490,6 +508,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         This thread's row.
     offsets : (R, 2) int64
         The raster pass's offsets (``rasterizer.conventions.raster_offsets``).
+    calls : (N_CALLS,) int64
+        Addresses of the optional kernels (``call_table``).
     """
     start = bins.tile_start[tile]
     samples = offsets.shape[0] - 1 if offsets.shape[0] > 1 else 1
@@ -501,7 +521,7 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
                          scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
                          scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
     if samples > 1:
-        n_frag = _gather_samples(gathered, used, wants.coverage)
+        n_frag = call_gather_samples(calls[GATHER_SAMPLES], (gathered, used, wants.coverage))
     else:
         n_frag = _gather_fragments(gathered.vis, used, gathered.x0, gathered.y0,
                                    gathered.frag, gathered.coverage, wants.coverage)
@@ -535,21 +555,70 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
                                   or (mode == UNLIT and not wants.normal))
         if constant:
             _constant_runs(np.int64(i), np.int64(j), o, tv, bins, pieces, surface, shading,
-                           prelit, wants)
+                           prelit, wants, calls)
             i = j
             continue
         if has_t:
             reset_t(n, tv.batch)
         _shade_runs(np.int64(i), np.int64(j), o, has_t, tv, bins, pieces, surface, shading,
-                    prelit, colors, wants)
+                    prelit, colors, wants, calls)
         if mode == PHONG:
             illuminate_batch(n, o, shading.lights, shading.ambient, shading.materials,
                              shading.modes[o, MODE_ILLUMINATION], tv.batch,
-                             shading.shadow_maps, shading.shadow_depth)
+                             shading.shadow_maps, shading.shadow_depth, calls[SHADOW_ROW])
         elif mode == UNLIT:
             unlit_batch(n, o, shading.materials, tv.batch)
         if samples > 1:
-            _add_batch(np.int64(i), n, tv, has_t, wants.normal)
+            call_add_batch(calls[ADD_BATCH], (np.int64(i), n, tv, has_t, wants.normal))
         else:
             _store(np.int64(i), n, tv, has_t, wants.normal)
         i = j
+
+
+def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shadows,
+               multisampled):
+    """A ``calls`` table (``rasterizer.bundles``: (N_CALLS,) int64) with the addresses of
+    the shade pass's optional kernels this scene needs, zeros elsewhere.
+
+    Parameters
+    ----------
+    bins, pieces, surface, shading, prelit, wants : rasterizer.bundles
+        The frame's (``prelit`` may be None); only their types matter.
+    offsets : (R, 2) int64
+    row : dict
+        Numba type of one thread's row of each field of ``rasterizer.bundles.Scratch``.
+    shadows, multisampled : bool
+        Whether any light has a shadow map; whether there are several samples per pixel.
+    """
+    calls = np.zeros(N_CALLS, np.int64)
+    i64, i32, typeof = types.int64, types.int32, numba.typeof
+    if shadows:
+        lights, maps, depth = (typeof(shading.lights), typeof(shading.shadow_maps),
+                               typeof(shading.shadow_depth))
+        calls[SHADOW_ROW] = kernel_address(shadow_row, (i64, i64, i64, lights, maps, depth,
+                                                        row["batch"]))
+        if prelit is not None:
+            calls[SHADOWED_RUN] = kernel_address(shadowed_light_run, (
+                types.uint64, i64, i64, i64, types.boolean, typeof(surface.faces),
+                typeof(surface.world), typeof(surface.normal), typeof(prelit.face_n), i32,
+                typeof(shading.eye), lights, typeof(shading.zero3), typeof(shading.materials),
+                i64, i32, maps, depth, row["batch"]))
+    if multisampled:
+        tv = _tile_views_type(bins, shading, offsets, row)
+        boolean = types.boolean
+        calls[GATHER_SAMPLES] = kernel_address(_gather_samples,
+                                               (tv, types.UniTuple(i64, 4), boolean))
+        calls[BARYCENTRICS_MS] = kernel_address(_barycentrics_ms, (
+            types.uint64, typeof(pieces), tv, i64, i64, i64, boolean))
+        calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, tv, boolean, boolean))
+    return calls
+
+
+def _tile_views_type(bins, shading, offsets, row):
+    """The Numba type of the ``TileViews`` that ``shade_tile`` builds."""
+    index, flag = numba.typeof(bins.tile_start).dtype, types.boolean
+    scale = numba.typeof(shading.depth_map).dtype
+    fields = (types.int64, types.int64, index, types.int64, types.int64, flag, scale, scale,
+              numba.typeof(offsets), row["vis"], row["frag"], row["batch"], row["color"],
+              row["normal"], row["depth"], row["ids"], row["coverage"])
+    return types.BaseTuple.from_types(fields, TileViews)

@@ -10,17 +10,33 @@ serial worker kernel by address on every thread (``rasterizer.scheduling.call_ad
 compiled once on its own, not again inside the prange's wrappers). Each thread takes tiles
 one at a time, its own run of consecutive tiles first, then helping the others (tile
 costs differ wildly; ``rasterizer.scheduling``); every variant (which optional bundles are
-None) compiles to its own cached code.
+None) compiles to its own cached code. The render worker calls each pass by address too
+(the ``calls`` table of ``rasterizer.bundles``, built once per argument types by
+``_render_calls``): a pass is compiled once for all the variants that share it, and the
+shade pass's shadow and multisampling kernels only for scenes that use them.
 """
 import numba
 import numpy as np
+from numba import types
 
 from rasterizer.limits import TILE_SIZE
+from rasterizer.bundles import BACKGROUND, CLEAR, RASTER, SHADE, WRITE
 from rasterizer.scheduling import STATE_STRIDE, call_address, next_item, worker_address
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
-from rasterizer.tile_shade import shade_tile
-from shading._jit import inline_kernel, kernel, parallel_kernel
+from rasterizer.tile_shade import call_table, shade_tile
+from shading._calls import address_caller, by_argument_types, kernel_address, row_type
+from shading._jit import kernel, parallel_kernel
+
+#: What the raster pass returns: the used rectangle (ux0, uy0, ux1, uy1).
+_USED = types.UniTuple(types.int64, 4)
+
+# The passes, called by address from the worker (``calls``: see ``_render_worker``).
+_raster = address_caller(raster_tile, returns=_USED)
+_clear = address_caller(clear_tile)
+_shade = address_caller(shade_tile)
+_write = address_caller(write_tile)
+_background = address_caller(write_background)
 
 __all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
 
@@ -49,12 +65,41 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     """
     args = (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
             offsets, tiles_x, passes)
-    _launch_render(worker_address(_render_worker, args), workers, *args)
+    features = (shading.shadow_maps.shape[0] > 0, offsets.shape[0] > 1)
+    address, calls = by_argument_types(_render_worker, args, lambda: _render_calls(
+        args, *features), extra=features)
+    _launch_render(address, workers, *args, calls)
+
+
+def _render_calls(args, shadows, multisampled):
+    """The worker's address and the table of what it and the shade pass call by address
+    (``rasterizer.tile_shade.call_table``), for these argument types and features."""
+    (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
+     offsets) = args[:11]
+    i64 = types.int64
+    row = {name: row_type(numba.typeof(getattr(scratch, name))) for name in scratch._fields}
+    calls = call_table(bins, pieces, surface, shading, prelit, wants, offsets, row,
+                       shadows, multisampled)
+    calls[RASTER] = kernel_address(
+        raster_tile, (i64, numba.typeof(bins), numba.typeof(pieces), numba.typeof(masks), i64,
+                      i64, i64, numba.typeof(offsets), row["zbuf"], row["vis"],
+                      row["edge_table"], row["depth_table"]))
+    lanes = (numba.typeof(targets), numba.typeof(wants), numba.typeof(scratch), i64)
+    calls[CLEAR] = kernel_address(clear_tile, (i64, i64, _USED) + lanes)
+    calls[WRITE] = kernel_address(write_tile, (i64, i64, _USED) + lanes)
+    calls[BACKGROUND] = kernel_address(write_background, (i64, i64) + lanes[:2])
+    calls[SHADE] = kernel_address(shade_tile, (
+        i64, i64, _USED, numba.typeof(bins), numba.typeof(pieces), numba.typeof(surface),
+        numba.typeof(shading), numba.typeof(prelit), numba.typeof(colors), numba.typeof(wants),
+        numba.typeof(scratch), i64, numba.typeof(offsets), numba.typeof(calls)))
+    worker = kernel_address(_render_worker, (
+        types.int64[::1], i64, i64, i64, numba.typeof(args + (calls,))))
+    return worker, calls
 
 
 @parallel_kernel
 def _launch_render(address, workers, bins, pieces, masks, surface, shading, prelit, colors,
-                   targets, wants, scratch, offsets, tiles_x, passes):
+                   targets, wants, scratch, offsets, tiles_x, passes, calls):
     """One call per thread of the worker at ``address`` (``_render_worker``, by
     ``rasterizer.scheduling.worker_address``; the bundles are separate arguments because
     a prange body cannot take a tuple of them)."""
@@ -63,43 +108,37 @@ def _launch_render(address, workers, bins, pieces, masks, surface, shading, prel
         call_address(address, (state, np.int64(worker), np.int64(workers),
                                np.int64(numba.get_thread_id()),
                                (bins, pieces, masks, surface, shading, prelit, colors, targets,
-                                wants, scratch, offsets, tiles_x, passes)))
+                                wants, scratch, offsets, tiles_x, passes, calls)))
 
 
 @kernel
 def _render_worker(state, worker, workers, tid, args):
     """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
-    is its own compiled function (a call costs ~5 ns: bundles are passed by reference, no
-    reference counts change: a prange body's arrays have none), so no function is large
-    to compile."""
+    is its own compiled function, called by address from the table ``calls`` (a call
+    costs ~5 ns: bundles are passed by reference, no reference counts change: a prange
+    body's arrays have none): no function links in another pass, so each is compiled
+    once for all the variants that share it."""
     (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch, offsets,
-     tiles_x, passes) = args
-    width, height = targets.width, targets.height
+     tiles_x, passes, calls) = args
+    width, height = np.int64(targets.width), np.int64(targets.height)
+    tiles_x, tid = np.int64(tiles_x), np.int64(tid)
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
-        _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, targets,
-                     wants, scratch, offsets, tiles_x, tid, passes, width, height)
+        if bins.tile_start[tile + 1] == bins.tile_start[tile]:
+            if passes >= 3:             # writing an empty tile is write-out, in timings too
+                _background(calls[BACKGROUND], (tile, tiles_x, targets, wants))
+        else:
+            used = _raster(calls[RASTER], (
+                tile, bins, pieces, masks, tiles_x, width, height, offsets, scratch.zbuf[tid],
+                scratch.vis[tid], scratch.edge_table[tid], scratch.depth_table[tid]))
+            if passes >= 2:
+                _clear(calls[CLEAR], (tile, tiles_x, used, targets, wants, scratch, tid))
+                _shade(calls[SHADE], (tile, tiles_x, used, bins, pieces, surface, shading,
+                                      prelit, colors, wants, scratch, tid, offsets, calls))
+            if passes >= 3:
+                _write(calls[WRITE], (tile, tiles_x, used, targets, wants, scratch, tid))
         tile, seg = next_item(state, worker, seg, n_tiles, workers)
-
-
-@inline_kernel
-def _render_tile(tile, bins, pieces, masks, surface, shading, prelit, colors, targets,
-                 wants, scratch, offsets, tiles_x, tid, passes, width, height):
-    """Stage 5's passes on one tile."""
-    if bins.tile_start[tile + 1] == bins.tile_start[tile]:
-        if passes >= 3:                 # writing an empty tile is write-out, in timings too
-            write_background(tile, tiles_x, targets, wants)
-        return
-    used = raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets,
-                       scratch.zbuf[tid], scratch.vis[tid], scratch.edge_table[tid],
-                       scratch.depth_table[tid])
-    if passes >= 2:
-        clear_tile(tile, tiles_x, used, targets, wants, scratch, tid)
-        shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colors,
-                   wants, scratch, tid, offsets)
-    if passes >= 3:
-        write_tile(tile, tiles_x, used, targets, wants, scratch, tid)
 
 
 def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):

@@ -335,7 +335,7 @@ def _light_worker(state, worker, workers, tid, args):
                 _face_geometry(start, end, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
                                out_normal)
                 illuminate_batch(end - start, o, lights, ambient, materials,
-                                 modes[o, MODE_ILLUMINATION], w, maps, depth)
+                                 modes[o, MODE_ILLUMINATION], w, maps, depth, np.int64(0))
                 for k in range(np.uint64(end - start)):
                     f = np.uint64(start) + k
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]

@@ -21,7 +21,7 @@ VARIANTS = {
     "colors + alpha masks": (("phong", "mask"),),
     "prelit + colors + alpha masks": (("gouraud", "mask"),),
     "depth only": (("phong", ""),),
-    "shadow maps": (("phong", ""), ("flat", "")),
+    "shadow maps, multisampling": (("phong", ""), ("flat", "")),
 }
 
 
@@ -70,6 +70,7 @@ def warmup(progress=False):
                 from shading.lights import PointLight
                 scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
                 render(scene, 8, 8)
+                render(scene, 8, 8, samples=4)      # multisampling's kernels (any variant)
             else:
                 render(scene, 8, 8)
             seconds[name] = time.perf_counter() - start

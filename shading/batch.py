@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from shading._calls import address_caller
 from shading._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG, face_toward, illuminate, light_falloff
 from shading.lights import DIRECTIONAL
@@ -38,7 +39,7 @@ __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ",
            "DUDX", "DVDX", "DUDY", "DVDY", "uv_run", "normal_map_run",
            "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
            "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
-           "shadow_row", "shadowed_light_run"]
+           "shadow_row", "shadowed_light_run", "call_shadow_row", "call_shadowed_light_run"]
 
 #: Most fragments (or faces) in one batch.
 BATCH = 64
@@ -100,11 +101,12 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
 
 
 @kernel
-def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth):
+def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth, shadow_call):
     """A and S (rows AR..SB) of batch pixels 0 .. n-1 of object o, from the surface rows
     written by :func:`interpolate_surface`. See :func:`shading.illumination.illuminate`.
     A light with a shadow map (column 16 >= 0) is multiplied by its visibility
-    (``shading.shadowing``; ``maps``, ``depth``) at each pixel."""
+    (``shading.shadowing``; ``maps``, ``depth``) at each pixel, from :func:`shadow_row`
+    at address ``shadow_call`` (``call_shadow_row``; 0 when no light has a map)."""
     uo = np.uint64(o)
     un = np.uint64(n)
     ka_r, ka_g, ka_b = materials[uo, 3] * ambient[0], materials[uo, 4] * ambient[1], \
@@ -120,7 +122,8 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth):
         falloff = lights[li, 15] != 0.0
         shadowed = lights[li, 16] >= 0.0
         if shadowed:
-            shadow_row(np.int64(0), n, li, lights, maps, depth, w)   # (not a literal: one compile)
+            call_shadow_row(shadow_call, (np.int64(0), np.int64(n), np.int64(li), lights, maps,
+                                          depth, w))
         lx, ly, lz = lights[li, 1], lights[li, 2], lights[li, 3]
         dr = materials[uo, 0] * lights[li, 4]
         dg = materials[uo, 1] * lights[li, 5]
@@ -209,6 +212,11 @@ def shadow_row(first, n, li, lights, maps, depth, w):
                                 w[NY + k], w[NZ + k], sx, sy, sz)
 
 
+#: Calls :func:`shadow_row` by address (``shading._calls``): shadow code is compiled only
+#: for scenes with shadows. Arguments (first, n, li: int64, lights, maps, depth, w).
+call_shadow_row = address_caller(shadow_row)
+
+
 @kernel
 def _light_terms(px, py, pz, nx, ny, nz, two_sided, eye, lights, ambient, materials, o,
                  model):
@@ -264,6 +272,12 @@ def shadowed_light_run(f, first, n, li, flat, faces, world, normal, face_n, two_
         w[SR + k] += v * (b0 * a0[3] + b1 * a1[3] + b2 * a2[3])
         w[SG + k] += v * (b0 * a0[4] + b1 * a1[4] + b2 * a2[4])
         w[SB + k] += v * (b0 * a0[5] + b1 * a1[5] + b2 * a2[5])
+
+
+#: Calls :func:`shadowed_light_run` by address. Arguments (f: uint64, first, n, li: int64,
+#: flat: bool, faces, world, normal, face_n, two_sided: int32, eye, lights, ambient0,
+#: materials, o: int64, model: int32, maps, depth, w).
+call_shadowed_light_run = address_caller(shadowed_light_run)
 
 
 @inline_kernel

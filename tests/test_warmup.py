@@ -51,13 +51,24 @@ print(sorted(set(compiled)))
 """
 
 
+# The CLI's warmup, then (everything was compiled in this process) every address given
+# out checked against the types its call sites pass (shading._calls).
+WARM = """
+from rasterizer.cli import main
+from shading._calls import mismatched_calls
+assert main(["warmup"]) == 0
+print("mismatched:", mismatched_calls())
+"""
+
+
 def test_after_warmup_no_variant_compiles():
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        warm = subprocess.run([sys.executable, "-m", "rasterizer", "warmup"], cwd=ROOT,
+        warm = subprocess.run([sys.executable, "-c", WARM], cwd=ROOT,
                               env=env, capture_output=True, text=True, timeout=900)
         assert warm.returncode == 0, warm.stderr
         assert "compiled 8 variants in" in warm.stdout
+        assert "mismatched: []" in warm.stdout
         check = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, env=env,
                                capture_output=True, text=True, timeout=900)
         assert check.returncode == 0, check.stderr
