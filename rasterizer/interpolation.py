@@ -11,7 +11,7 @@ import numpy as np
 
 from rasterizer.conventions import SUBPIXEL
 from rasterizer.triangle_setup import CORNERS_SWAPPED
-from shading._jit import inline_kernel
+from shading._jit import inline_kernel, kernel
 
 __all__ = ["source_map", "in_source", "uv_gradients"]
 
@@ -33,7 +33,7 @@ def source_map(t, pieces):
     return swapped, clipped, (m00, m01, m02, m10, m11, m12, m20, m21, m22)
 
 
-@inline_kernel
+@kernel
 def in_source(q0, q1, q2, inv_s, swapped, clipped, m):
     """Barycentrics in the source face from a piece's perspective weights q_k (and
     1 / sum q): the corners, the corners with the last two swapped, or the clip matrix."""

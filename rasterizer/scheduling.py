@@ -28,9 +28,10 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from shading._calls import by_argument_types, call_address, kernel_address
-from shading._jit import kernel
+from shading._jit import kernel, parallel_kernel
 
-__all__ = ["fetch_add", "next_item", "call_address", "worker_address", "STATE_STRIDE"]
+__all__ = ["fetch_add", "next_item", "call_address", "worker_address", "run_workers",
+           "pack_args", "unpack", "STATE_STRIDE"]
 
 #: int64 entries per segment in the scheduling state (``next_item``): its claim count,
 #: its helpers' count and its owner's position, a cache line apart from the next segment's.
@@ -97,18 +98,121 @@ def next_item(state, worker, seg, n_items, workers):
             return np.int64(-1), seg
 
 
-# Why workers are called by address (``shading._calls``): a prange body is compiled three
-# times over (its gufunc and two wrappers), with everything it calls linked in: for stage
-# 5 that was ~9 of the ~45 s a cold `render --default` took. Called by address, the
-# worker is compiled once, on its own, and the prange kernel that launches it stays small.
-# Each launcher (``tiles._launch_*``, ``triangle_setup._launch_light``) repeats the same
-# four-line prange because a prange body cannot take a tuple of bundles: the bundles must
-# be its own arguments, named.
+# Why workers are called by address (``shading._calls``), from one launcher: a prange body
+# is compiled three times over (its gufunc and two wrappers), with everything it calls
+# linked in, and its arguments become the gufunc's: a launcher taking stage 5's bundles
+# cost ~2 s to compile, for each variant. So the arguments are packed into one block of
+# memory (``pack_args``, a small kernel per argument types), and a single prange kernel
+# (``_launch``: compiled once, for every worker and variant) calls the worker with a
+# pointer to it; the worker unpacks the tuple (``unpack``).
+
+def _without_owners(context, builder, ty, value):
+    """``value`` of Numba type ``ty`` with every array's meminfo and parent pointer
+    nulled (as in a prange body: reference counting of them is then a no-op)."""
+    if isinstance(ty, types.Array):
+        array = context.make_array(ty)(context, builder, value)
+        array.meminfo = cgutils.get_null_value(array.meminfo.type)
+        array.parent = cgutils.get_null_value(array.parent.type)
+        return array._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        for i, member in enumerate(ty.types):
+            part = _without_owners(context, builder, member, builder.extract_value(value, i))
+            value = builder.insert_value(value, part, i)
+    return value
+
+
+@intrinsic
+def _packed_words(typingctx, args):
+    """int64 words that hold the tuple ``args`` (its in-memory form)."""
+    if not isinstance(args, types.BaseTuple):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        data_type = context.data_model_manager[signature.args[0]].get_data_type()
+        return context.get_constant(types.int64, (context.get_abi_sizeof(data_type) + 7) // 8)
+
+    return types.int64(args), codegen
+
+
+@intrinsic
+def _store_args(typingctx, out, args):
+    """Store the tuple ``args`` (arrays without owners) at the start of ``out``."""
+    if not (isinstance(out, types.Array) and out.dtype == types.int64
+            and isinstance(args, types.BaseTuple)):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        out_type, args_type = signature.args
+        out_array = context.make_array(out_type)(context, builder, llargs[0])
+        model = context.data_model_manager[args_type]
+        data = model.as_data(builder, _without_owners(context, builder, args_type, llargs[1]))
+        builder.store(data, builder.bitcast(out_array.data, data.type.as_pointer()))
+        return context.get_dummy_value()
+
+    return types.none(out, args), codegen
+
+
+@intrinsic
+def unpack(typingctx, packed):
+    """The tuple at ``packed`` (a worker's last argument, ``types.CPointer(T)``)."""
+    if not isinstance(packed, types.CPointer):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        model = context.data_model_manager[signature.return_type]
+        pointer = builder.bitcast(llargs[0], model.get_data_type().as_pointer())
+        return model.from_data(builder, builder.load(pointer))
+
+    return packed.dtype(packed), codegen
+
+
+@intrinsic
+def _pointer_to(typingctx, block):
+    """The address of ``block``'s data, as a pointer (what a worker's last argument is)."""
+    if not isinstance(block, types.Array):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        array = context.make_array(signature.args[0])(context, builder, llargs[0])
+        return builder.bitcast(array.data, cgutils.voidptr_t)
+
+    return types.voidptr(block), codegen
+
+
+@kernel
+def pack_args(args):
+    """The tuple ``args`` in one int64 block, for ``run_workers``: its arrays' data stay
+    where they are (the caller keeps them alive while the workers run)."""
+    block = np.empty(_packed_words(args), np.int64)
+    _store_args(block, args)
+    return block
+
+
+@parallel_kernel
+def _launch(address, workers, block):
+    """``workers`` calls of the worker at ``address`` (one per thread under
+    ``numba.parallel_chunksize(1)``), each with a pointer to ``block``."""
+    state = np.zeros(workers * STATE_STRIDE, np.int64)
+    for worker in numba.prange(workers):
+        call_address(address, (state, np.int64(worker), np.int64(workers),
+                               np.int64(numba.get_thread_id()), _pointer_to(block)))
+
 
 def worker_address(worker, args):
-    """The address of ``worker(state, worker_index, workers, thread_id, args)`` compiled
-    for ``args`` (a tuple), for ``call_address`` in a ``prange`` body: ``state`` is an
-    int64 array, the three indices int64."""
+    """The address of ``worker(state, worker_index, workers, thread_id, packed)``
+    compiled for ``args`` (a tuple; the worker gets it with ``unpack(packed)``):
+    ``state`` is an int64 array, the three indices int64."""
     return by_argument_types(worker, args, lambda: kernel_address(
         worker, (types.int64[::1], types.int64, types.int64, types.int64,
-                 numba.typeof(args))))
+                 types.CPointer(numba.typeof(args)))))
+
+
+def run_workers(worker, args, workers, address=None):
+    """Run ``worker`` (see ``worker_address``; or the one at ``address``) on ``workers``
+    threads with the tuple ``args``, and wait for them. Every worker takes items with
+    ``next_item`` from the same zeroed ``state``."""
+    if address is None:
+        address = worker_address(worker, args)
+    block = pack_args(args)
+    with numba.parallel_chunksize(1):       # one worker per thread
+        _launch(address, workers, block)

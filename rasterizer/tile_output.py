@@ -25,14 +25,14 @@ __all__ = ["clear_tile", "write_tile", "write_background"]
 _TP = np.uint64(TILE_PIXELS)
 
 
-@inline_kernel
+@kernel
 def _to_byte(c):
     """round(255 * clamp(c, 0, 1)) as uint8 (halves round up)."""
     c = min(max(np.float64(c), 0.0), 1.0)
     return np.uint8(np.int32(c * 255.0 + 0.5))    # non-negative: truncation is floor
 
 
-@inline_kernel
+@kernel
 def _to_srgb_byte(c):
     """round(255 * srgb(clamp(c, 0, 1))) as uint8."""
     c = min(max(np.float64(c), 0.0), 1.0)
@@ -40,7 +40,7 @@ def _to_srgb_byte(c):
     return np.uint8(np.int32(e * 255.0 + 0.5))
 
 
-@inline_kernel
+@kernel
 def _background_value(byte, srgb):
     c = byte / 255.0
     if srgb:

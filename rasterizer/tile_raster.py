@@ -36,7 +36,7 @@ from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_
 __all__ = ["raster_tile", "raster_depth_tile", "tile_bounds"]
 
 
-@inline_kernel
+@kernel
 def tile_bounds(tile, tiles_x, width, height):
     """Inclusive pixel bounds (x0, y0, x1, y1) of a tile."""
     x0 = (tile % tiles_x) * TILE_SIZE
@@ -44,7 +44,7 @@ def tile_bounds(tile, tiles_x, width, height):
     return x0, y0, min(x0 + TILE_SIZE, width) - 1, min(y0 + TILE_SIZE, height) - 1
 
 
-@inline_kernel
+@kernel
 def _top_left_bias(dx, dy):
     """0 for a top or left edge (samples on it are inside), else -1."""
     return 0 if (dy < 0 or (dy == 0 and dx > 0)) else -1

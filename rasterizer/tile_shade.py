@@ -384,7 +384,7 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants,
         r = e
 
 
-@inline_kernel
+@kernel
 def _clamp(c):
     return min(max(c, 0.0), 1.0)
 

@@ -5,15 +5,15 @@
     write-out  rasterizer.tile_output   bytes and buffers, only those asked for
 
 ``render_tiles`` runs all three; ``depth_tiles`` and ``shadow_map_tiles`` only the raster
-pass (depth-only renders). Each is a small ``prange`` kernel (``_launch_*``) calling a
-serial worker kernel by address on every thread (``rasterizer.scheduling.call_address``:
-compiled once on its own, not again inside the prange's wrappers). Each thread takes tiles
-one at a time, its own run of consecutive tiles first, then helping the others (tile
-costs differ wildly; ``rasterizer.scheduling``); every variant (which optional bundles are
-None) compiles to its own cached code. The render worker calls each pass by address too
-(the ``calls`` table of ``rasterizer.bundles``, built once per argument types by
-``_render_calls``): a pass is compiled once for all the variants that share it, and the
-shade pass's shadow and multisampling kernels only for scenes that use them.
+pass (depth-only renders). Each runs a serial worker kernel on every thread
+(``rasterizer.scheduling.run_workers``: one small launcher for all of them, the worker
+called by address with its arguments packed). Each thread takes tiles one at a time, its
+own run of consecutive tiles first, then helping the others (tile costs differ wildly;
+``rasterizer.scheduling``); every variant (which optional bundles are None) compiles to
+its own cached code. The render worker calls each pass by address too (the ``calls``
+table of ``rasterizer.bundles``, built once per argument types by ``_render_calls``): a
+pass is compiled once for all the variants that share it, and the shade pass's shadow
+and multisampling kernels only for scenes that use them.
 """
 import numba
 import numpy as np
@@ -21,12 +21,12 @@ from numba import types
 
 from rasterizer.limits import TILE_SIZE
 from rasterizer.bundles import BACKGROUND, CLEAR, RASTER, SHADE, WRITE
-from rasterizer.scheduling import STATE_STRIDE, call_address, next_item, worker_address
+from rasterizer.scheduling import next_item, run_workers, unpack, worker_address
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import call_table, shade_tile
 from shading._calls import address_caller, by_argument_types, kernel_address, row_type
-from shading._jit import kernel, parallel_kernel
+from shading._jit import kernel
 
 #: What the raster pass returns: the used rectangle (ux0, uy0, ux1, uy1).
 _USED = types.UniTuple(types.int64, 4)
@@ -68,7 +68,7 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     features = (shading.shadow_maps.shape[0] > 0, offsets.shape[0] > 1)
     address, calls = by_argument_types(_render_worker, args, lambda: _render_calls(
         args, *features), extra=features)
-    _launch_render(address, workers, *args, calls)
+    run_workers(_render_worker, args + (calls,), workers, address)
 
 
 def _render_calls(args, shadows, multisampled):
@@ -92,34 +92,18 @@ def _render_calls(args, shadows, multisampled):
         i64, i64, _USED, numba.typeof(bins), numba.typeof(pieces), numba.typeof(surface),
         numba.typeof(shading), numba.typeof(prelit), numba.typeof(colors), numba.typeof(wants),
         numba.typeof(scratch), i64, numba.typeof(offsets), numba.typeof(calls)))
-    worker = kernel_address(_render_worker, (
-        types.int64[::1], i64, i64, i64, numba.typeof(args + (calls,))))
-    return worker, calls
-
-
-@parallel_kernel
-def _launch_render(address, workers, bins, pieces, masks, surface, shading, prelit, colors,
-                   targets, wants, scratch, offsets, tiles_x, passes, calls):
-    """One call per thread of the worker at ``address`` (``_render_worker``, by
-    ``rasterizer.scheduling.worker_address``; the bundles are separate arguments because
-    a prange body cannot take a tuple of them)."""
-    state = np.zeros(workers * STATE_STRIDE, np.int64)
-    for worker in numba.prange(workers):                 # one worker per thread
-        call_address(address, (state, np.int64(worker), np.int64(workers),
-                               np.int64(numba.get_thread_id()),
-                               (bins, pieces, masks, surface, shading, prelit, colors, targets,
-                                wants, scratch, offsets, tiles_x, passes, calls)))
+    return worker_address(_render_worker, args + (calls,)), calls
 
 
 @kernel
-def _render_worker(state, worker, workers, tid, args):
+def _render_worker(state, worker, workers, tid, packed):
     """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
     is its own compiled function, called by address from the table ``calls`` (a call
-    costs ~5 ns: bundles are passed by reference, no reference counts change: a prange
-    body's arrays have none): no function links in another pass, so each is compiled
-    once for all the variants that share it."""
+    costs ~5 ns: bundles are passed by reference, and no reference counts change: packed
+    arrays have no owner): no function links in another pass, so each is compiled once
+    for all the variants that share it."""
     (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch, offsets,
-     tiles_x, passes, calls) = args
+     tiles_x, passes, calls) = unpack(packed)
     width, height = np.int64(targets.width), np.int64(targets.height)
     tiles_x, tid = np.int64(tiles_x), np.int64(tid)
     n_tiles = bins.tile_start.shape[0] - 1
@@ -156,24 +140,13 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
-    args = (bins, pieces, offsets, scratch, tiles_x, out_z)
-    _launch_depth(worker_address(_depth_worker, args), workers, *args)
-
-
-@parallel_kernel
-def _launch_depth(address, workers, bins, pieces, offsets, scratch, tiles_x, out_z):
-    """As ``_launch_render``, for ``_depth_worker``."""
-    state = np.zeros(workers * STATE_STRIDE, np.int64)
-    for worker in numba.prange(workers):                 # one worker per thread
-        call_address(address, (state, np.int64(worker), np.int64(workers),
-                               np.int64(numba.get_thread_id()),
-                               (bins, pieces, offsets, scratch, tiles_x, out_z)))
+    run_workers(_depth_worker, (bins, pieces, offsets, scratch, tiles_x, out_z), workers)
 
 
 @kernel
-def _depth_worker(state, worker, workers, tid, args):
+def _depth_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``depth_tiles``."""
-    bins, pieces, offsets, scratch, tiles_x, out_z = args
+    bins, pieces, offsets, scratch, tiles_x, out_z = unpack(packed)
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
@@ -224,26 +197,14 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     out_depth : (size * size,) float32
         Out: row-major linear depth, within ``rect``.
     """
-    args = (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth)
-    _launch_shadow(worker_address(_shadow_worker, args), workers, *args)
-
-
-@parallel_kernel
-def _launch_shadow(address, workers, bins, pieces, scratch, rect, tiles_x, size, ortho, near,
-                   far, out_depth):
-    """As ``_launch_render``, for ``_shadow_worker``."""
-    state = np.zeros(workers * STATE_STRIDE, np.int64)
-    for worker in numba.prange(workers):                 # one worker per thread
-        call_address(address, (state, np.int64(worker), np.int64(workers),
-                               np.int64(numba.get_thread_id()),
-                               (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
-                                out_depth)))
+    run_workers(_shadow_worker, (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
+                                 out_depth), workers)
 
 
 @kernel
-def _shadow_worker(state, worker, workers, tid, args):
+def _shadow_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``shadow_map_tiles``: those within ``rect``."""
-    bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth = args
+    bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth = unpack(packed)
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:

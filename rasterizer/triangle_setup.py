@@ -23,7 +23,7 @@ from shading._jit import inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
-from rasterizer.scheduling import STATE_STRIDE, call_address, next_item, worker_address
+from rasterizer.scheduling import next_item, run_workers, unpack
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -295,30 +295,18 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     """
     # Batches of up to BATCH consecutive faces of one flat object, lit by
     # shading.batch.illuminate_batch (vectorised; identical to illuminate per face), on
-    # every thread (a prange over a worker called by address: the lighting code is then
-    # compiled once, not again for the prange's wrappers; rasterizer.scheduling).
+    # every thread (a worker run by address, rasterizer.scheduling.run_workers: the
+    # lighting code is compiled once, not again inside a prange's wrappers).
     args = (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth,
             out_a, out_s, out_normal)
-    _launch_light(worker_address(_light_worker, args), numba.get_num_threads(), *args)
-
-
-@parallel_kernel
-def _launch_light(address, workers, faces, world, face_object, modes, materials, lights,
-                  ambient, eye, maps, depth, out_a, out_s, out_normal):
-    """One call per thread of ``_light_worker`` at ``address``."""
-    state = np.zeros(workers * STATE_STRIDE, np.int64)
-    for worker in numba.prange(workers):
-        call_address(address, (state, np.int64(worker), np.int64(workers),
-                               np.int64(numba.get_thread_id()),
-                               (faces, world, face_object, modes, materials, lights, ambient,
-                                eye, maps, depth, out_a, out_s, out_normal)))
+    run_workers(_light_worker, args, numba.get_num_threads())
 
 
 @kernel
-def _light_worker(state, worker, workers, tid, args):
+def _light_worker(state, worker, workers, tid, packed):
     """One thread's batches of ``light_faces`` (``rasterizer.scheduling.next_item``)."""
     (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, out_a,
-     out_s, out_normal) = args
+     out_s, out_normal) = unpack(packed)
     n_faces = faces.shape[0]
     n_chunks = (n_faces + BATCH - 1) // BATCH
     w = np.empty(SCRATCH_ROWS * BATCH)

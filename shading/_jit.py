@@ -99,6 +99,11 @@ kernel = _jit(**_OPTIONS)
 #: Decorator for per-pixel helpers with many array arguments (the same options, inlined
 #: into the caller at Numba IR level): an out-of-line call would pay a reference-count
 #: increment and decrement per array per call, which costs more than the shading itself.
+#: Helpers of scalars only are plain ``kernel``s: LLVM inlines them just the same, while
+#: Numba's IR inlining copies the callee's whole variable scope once per block, at each
+#: call site, again inside every inlined caller (three inlined bilinear lookups with two
+#: inlined wrap helpers each took 2.6 of the 4.4 s that compiling a texture lookup took;
+#: with the wrap helpers as kernels, 1.9 s in all, the same frames).
 inline_kernel = _jit(inline="always", **_OPTIONS)
 
 #: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads).

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from shading._jit import inline_kernel
+from shading._jit import inline_kernel, kernel
 from shading.lights import DIRECTIONAL, SPOT
 from shading.materials import ILLUMINATION_MODELS
 
@@ -35,7 +35,7 @@ def pack_material(material):
                            [material.shininess]]).astype(np.float64)
 
 
-@inline_kernel
+@kernel
 def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew):
     """The normal flipped toward the eye where ``n.v < 0`` (two-sided lighting); (ex, ey,
     ez, ew) the homogeneous view point (``Camera.view_point``: ew = 0 for orthographic)."""
@@ -44,7 +44,7 @@ def face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew):
     return nx, ny, nz
 
 
-@inline_kernel
+@kernel
 def specular_power(c, alpha):
     """``max(0, c) ** alpha``; by repeated squaring when alpha is a whole number up to
     1024 (the usual case, and 3-10x cheaper than ``pow``; equal to it within rounding)."""

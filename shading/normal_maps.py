@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from shading._jit import inline_kernel
+from shading._jit import kernel
 
 __all__ = ["compute_tangents", "perturb_normal"]
 
@@ -57,7 +57,7 @@ def compute_tangents(vertices, faces, normals, uv):
     return np.ascontiguousarray(np.c_[ortho, w], dtype=np.float32)
 
 
-@inline_kernel
+@kernel
 def perturb_normal(nx, ny, nz, tx, ty, tz, tw, mr, mg, mb, scale):
     """The shading normal from unit normal N, interpolated tangent (tx, ty, tz; handedness
     tw) and a normal-map texel (mr, mg, mb) in [0, 1] (module docstring)."""

@@ -196,7 +196,7 @@ class Texture:
 
 # ----------------------------------------------------------------------------- kernels
 
-@inline_kernel
+@kernel
 def _wrap(i, n, mode):
     """Texel index i wrapped into 0 .. n-1 (repeat, clamp or mirrored repeat)."""
     if mode == CLAMP:
@@ -207,7 +207,7 @@ def _wrap(i, n, mode):
     return i % n
 
 
-@inline_kernel
+@kernel
 def _wrap_pair(i, n, mode):
     """Indices i and i + 1 wrapped (one integer division, not two)."""
     if mode == CLAMP:
@@ -406,7 +406,7 @@ def face_uv(f, faces, uv, grad):
              grad[3], grad[7]))
 
 
-@inline_kernel
+@kernel
 def uv_at(b0, b1, b2, inv_s, corners, sums):
     """(u, v, du/dx, dv/dx, du/dy, dv/dy) at a point with source barycentrics b and
     1/s (``face_uv``'s corners and sums): d b_j/dx = (Dx_j - b_j * Dxs) / s, so

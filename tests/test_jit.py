@@ -14,10 +14,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_kernels_cache_in_a_folder_named_for_the_sources():
+    import rasterizer.scheduling
     import rasterizer.tiles
     assert Path(_jit.CACHE_DIR) == Path(os.environ["NUMBA_CACHE_DIR"]) / (
         "kernels-" + _jit.source_digest())
-    for kernel in (rasterizer.tiles._launch_render, rasterizer.tiles._render_worker):
+    for kernel in (rasterizer.scheduling._launch, rasterizer.tiles._render_worker):
         assert Path(kernel._cache._cache_path).is_relative_to(_jit.CACHE_DIR)
     # the setting is restored after decorating: other libraries' kernels keep theirs
     assert numba.config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]

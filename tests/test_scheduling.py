@@ -1,10 +1,13 @@
-"""rasterizer.scheduling: the counters threads take tiles from."""
+"""rasterizer.scheduling: the counters threads take tiles from; workers run by address
+with their arguments packed."""
+import sys
+
 import numba
 import numpy as np
 import pytest
 
 from rasterizer.scheduling import (STATE_STRIDE, call_address, fetch_add, next_item,
-                                   worker_address)
+                                   pack_args, run_workers, unpack, worker_address)
 
 
 @numba.njit(parallel=True)
@@ -79,9 +82,9 @@ def test_segments_are_taken_exactly_once_and_owners_walk_forward(n, workers):
 
 
 @numba.njit(nogil=True)
-def _marking_worker(state, worker, workers, tid, args):
+def _marking_worker(state, worker, workers, tid, packed):
     """A worker of the shape ``worker_address`` compiles: marks the items it takes."""
-    n, marks, bundle = args
+    n, marks, bundle = unpack(packed)
     weights, scale = bundle
     item, seg = next_item(state, worker, worker, n, workers)
     while item >= 0:
@@ -89,16 +92,8 @@ def _marking_worker(state, worker, workers, tid, args):
         item, seg = next_item(state, worker, seg, n, workers)
 
 
-@numba.njit(parallel=True)
-def _launch_marking(address, workers, n, marks, bundle):
-    state = np.zeros(workers * STATE_STRIDE, np.int64)
-    for worker in numba.prange(workers):
-        call_address(address, (state, np.int64(worker), np.int64(workers),
-                               np.int64(numba.get_thread_id()), (n, marks, bundle)))
-
-
 @pytest.mark.parametrize("workers", [1, 2, 5])
-def test_a_worker_called_by_address_takes_every_item_once(workers):
+def test_workers_run_by_address_take_every_item_once(workers):
     n = 100_000
     marks, weights = np.zeros((workers, n)), np.arange(n, dtype=np.float64)
     args = (n, marks, (weights, 2.0))
@@ -106,7 +101,7 @@ def test_a_worker_called_by_address_takes_every_item_once(workers):
     assert worker_address(_marking_worker, (n + 1, marks, (weights, 3.0))) == address
     for _ in range(3):
         marks[:] = 0.0
-        _launch_marking(address, workers, *args)
+        run_workers(_marking_worker, args, workers)
         assert (marks.sum(axis=0) == 2.0 * weights).all()
         assert (np.count_nonzero(marks, axis=0)[1:] == 1).all()
 
@@ -116,8 +111,31 @@ def test_other_argument_types_get_their_own_compiled_worker():
     as_float = worker_address(_marking_worker, (n, marks, (np.ones(10), 1.0)))
     as_int = worker_address(_marking_worker, (n, marks, (np.ones(10, np.int64), 1.0)))
     assert as_float != as_int
-    _launch_marking(as_int, 1, n, marks, (np.arange(10, dtype=np.int64), 1.0))
+    run_workers(_marking_worker, (n, marks, (np.arange(10, dtype=np.int64), 1.0)), 1)
     assert marks[0].tolist() == list(range(10))
+
+
+@numba.njit(nogil=True)
+def _echo_worker(state, worker, workers, tid, packed):
+    """Copies what it unpacked into ``out`` (worker 0)."""
+    a, flags, small, out = unpack(packed)
+    if worker == 0:
+        out[0], out[1], out[2] = a[1, 1], a.shape[1], a.strides[1]
+        out[3], out[4], out[5], out[6] = flags[0], flags[1], flags[2], flags[3]
+        out[7] = small[2]
+
+
+def test_packed_arguments_arrive_as_they_were_and_are_not_owned_by_the_block():
+    a = np.arange(6.0).reshape(2, 3)[:, ::2]            # strided: shape, strides kept
+    small, out = np.arange(3, dtype=np.int16), np.zeros(8)
+    args = (a, (True, False, np.int32(-7), 2.5), small, out)
+    refs = [sys.getrefcount(x) for x in (a, small, out)]
+    block = pack_args(args)
+    assert block.dtype == np.int64 and block.ndim == 1
+    run_workers(_echo_worker, args, 2)
+    assert out.tolist() == [5.0, 2.0, 16.0, 1.0, 0.0, -7.0, 2.5, 2.0]
+    del block
+    assert [sys.getrefcount(x) for x in (a, small, out)] == refs
 
 
 def test_call_address_refuses_other_types():
