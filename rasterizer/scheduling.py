@@ -28,7 +28,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from shading._calls import by_argument_types, call_address, kernel_address
-from shading._jit import kernel, parallel_kernel
+from shading._jit import entry_kernel, kernel, parallel_kernel
 
 __all__ = ["fetch_add", "next_item", "call_address", "worker_address", "run_workers",
            "pack_args", "unpack", "STATE_STRIDE"]
@@ -179,7 +179,7 @@ def _pointer_to(typingctx, block):
     return types.voidptr(block), codegen
 
 
-@kernel
+@entry_kernel
 def pack_args(args):
     """The tuple ``args`` in one int64 block, for ``run_workers``: its arrays' data stay
     where they are (the caller keeps them alive while the workers run)."""

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-from shading._jit import inline_kernel, kernel, parallel_kernel
+from shading._jit import entry_kernel, inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
@@ -137,7 +137,7 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
                 out_clipped[f] = out_count[f]
 
 
-@kernel
+@entry_kernel
 def piece_offsets(counts, clipped, out_offsets, out_clip_offsets):
     """Exclusive prefix sums of :func:`count_pieces`' two outputs: each face's first
     piece and first clipped-piece row, (F + 1,) int64 each (one serial pass; two NumPy

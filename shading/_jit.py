@@ -37,8 +37,10 @@ if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
     os.environ["GOMP_SPINCOUNT"] = "10000"
 
 import numba  # noqa: E402
+from numba.core.registry import CPUDispatcher  # noqa: E402
 
-__all__ = ["kernel", "parallel_kernel", "inline_kernel", "CACHE_DIR", "source_digest"]
+__all__ = ["kernel", "entry_kernel", "parallel_kernel", "inline_kernel", "CACHE_DIR",
+           "source_digest"]
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 _PACKAGES = ("rasterizer", "shading")
@@ -77,24 +79,47 @@ def _cache_dir():
 CACHE_DIR = _cache_dir()
 
 
-def _jit(**options):
+class _FromKernelsOnly(CPUDispatcher):
+    """A ``kernel``: compiled without the wrapper through which Python calls a compiled
+    function (Numba otherwise generates and compiles one for every compiled version,
+    unboxing every argument: ~2 s of a cold start, for functions only other kernels
+    call). Called from Python, it raises TypeError instead of jumping to the missing
+    wrapper."""
+
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is called "
+                        "only from other kernels (it has no Python wrapper); call it from a "
+                        "numba.njit function")
+
+
+def _jit(kernels_only=False, **options):
     """``numba.njit(**options)``, with the cache located in ``CACHE_DIR`` (Numba chooses
     a function's cache folder when it is decorated, from ``numba.config.CACHE_DIR``; the
-    setting is restored at once, so other libraries' kernels keep theirs)."""
+    setting is restored at once, so other libraries' kernels keep theirs). With
+    ``kernels_only``, without a Python wrapper (``_FromKernelsOnly``)."""
+    if kernels_only:
+        options = dict(options, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     decorate = numba.njit(**options)
 
     def decorator(fn):
         saved = numba.config.CACHE_DIR
         numba.config.CACHE_DIR = CACHE_DIR
         try:
-            return decorate(fn)
+            dispatcher = decorate(fn)
         finally:
             numba.config.CACHE_DIR = saved
+        if kernels_only:        # (a subclass adding only __call__: the same object layout)
+            dispatcher.__class__ = _FromKernelsOnly
+        return dispatcher
     return decorator
 
 
-#: Decorator for serial kernels and for helpers called from other kernels.
-kernel = _jit(**_OPTIONS)
+#: Decorator for serial kernels called only from other kernels (or by address,
+#: ``shading._calls``): no Python wrapper is compiled for them.
+kernel = _jit(kernels_only=True, **_OPTIONS)
+
+#: Decorator for serial kernels that Python calls (the same options, with the wrapper).
+entry_kernel = _jit(**_OPTIONS)
 
 #: Decorator for per-pixel helpers with many array arguments (the same options, inlined
 #: into the caller at Numba IR level): an out-of-line call would pay a reference-count
@@ -106,5 +131,6 @@ kernel = _jit(**_OPTIONS)
 #: with the wrap helpers as kernels, 1.9 s in all, the same frames).
 inline_kernel = _jit(inline="always", **_OPTIONS)
 
-#: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads).
+#: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads),
+#: called from Python.
 parallel_kernel = _jit(parallel=True, **_OPTIONS)

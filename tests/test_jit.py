@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numba
+import pytest
 
 from shading import _jit
 
@@ -55,3 +56,16 @@ def test_other_versions_folders_unused_for_30_days_are_removed(tmp_path):
     assert Path(out).is_dir()
     assert not old.exists()
     assert (recent / "sub" / "x.nbi").exists() and (other / "sub" / "x.nbi").exists()
+
+
+def test_a_kernel_without_a_python_wrapper_refuses_a_python_call_and_works_in_kernels():
+    from shading.illumination import specular_power
+
+    @numba.njit
+    def power(c, alpha):
+        return specular_power(c, alpha)
+
+    assert power(0.5, 3.0) == 0.125
+    with pytest.raises(TypeError, match=r"shading\.illumination\.specular_power is called "
+                                        r"only from other kernels"):
+        specular_power(0.5, 3.0)

@@ -1,6 +1,7 @@
 """shading.batch: the batched (vectorised) illumination gives exactly the values of the
 per-point functions it mirrors, for every branch of the model."""
 
+import numba
 import numpy as np
 import pytest
 
@@ -9,6 +10,17 @@ from shading.illumination import face_toward, illuminate, pack_material
 from shading.lights import DirectionalLight, PointLight, SpotLight, pack_lights
 from shading.materials import ILLUMINATION_MODELS, Material
 from shading.shadowing import MAP_WIDTH
+
+
+# Kernels without a Python wrapper (shading._jit.kernel), called from njit shims.
+@numba.njit
+def _illuminate_batch(n, o, lights, ambient, materials, code, w, maps, depth):
+    batch.illuminate_batch(n, o, lights, ambient, materials, code, w, maps, depth, 0)
+
+
+@numba.njit
+def _face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew):
+    return face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew)
 
 
 def view_vectors(p, eye):
@@ -50,8 +62,8 @@ def test_illuminate_batch_equals_illuminate_bit_for_bit(model, shininess):
                                                  shininess=shininess))])
     code = ILLUMINATION_MODELS[model]
     w = scratch_with(p, nrm, v)
-    batch.illuminate_batch(n, 1, lights, ambient, materials, code, w,
-                           np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32))
+    _illuminate_batch(n, 1, lights, ambient, materials, code, w, np.zeros((0, MAP_WIDTH)),
+                      np.zeros(1, np.float32))
     got = np.stack([w[int(r):int(r) + n] for r in (batch.AR, batch.AG, batch.AB,
                                                     batch.SR, batch.SG, batch.SB)], axis=1)
     want = np.array([illuminate(*p[k], *nrm[k], *eye, lights, ambient, materials, 1, code)
@@ -85,7 +97,7 @@ def test_interpolate_surface_matches_plain_arithmetic(two_sided):
             inv = 1.0 / np.sqrt(length2)
             nv = [x * inv for x in nv]
         if two_sided:
-            nv = list(face_toward(*pt, *nv, *eye))
+            nv = list(_face_toward(*pt, *nv, *eye))
         view = [eye[c] - pt[c] for c in range(3)]
         inv = 1.0 / np.sqrt(sum(x * x for x in view))
         assert rows(batch.PX, batch.PY, batch.PZ)[k].tolist() == pt
