@@ -224,17 +224,16 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     workers = numba.get_num_threads()
-    with numba.parallel_chunksize(1):   # one worker per thread (rasterizer.scheduling)
-        if timings is not None:         # the passes are fused per tile: time them by parts
-            upto = []                   # seconds to stop after the raster, the shade pass
-            for passes in (1, 2):
-                start = time.perf_counter()
-                render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
-                             wants, scratch, offsets, tiles_x, workers, passes)
-                upto.append(time.perf_counter() - start)
-            clock.lap(None)
-        render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                     scratch, offsets, tiles_x, workers)
+    if timings is not None:             # the passes are fused per tile: time them by parts
+        upto = []                       # seconds to stop after the raster, the shade pass
+        for passes in (1, 2):
+            start = time.perf_counter()
+            render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
+                         wants, scratch, offsets, tiles_x, workers, passes)
+            upto.append(time.perf_counter() - start)
+        clock.lap(None)
+    render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
+                 scratch, offsets, tiles_x, workers)
     clock.lap("tiles")
     if timings is not None:
         for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
@@ -276,9 +275,8 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         workers = numba.get_num_threads()
-        with numba.parallel_chunksize(1):
-            depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                        workers, out)
+        depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
+                    workers, out)
     return out
 
 
@@ -306,9 +304,8 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
     rows, cols = filled // tiles_x, filled % tiles_x
     rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
     workers = numba.get_num_threads()
-    with numba.parallel_chunksize(1):
-        shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
-                         float(near), float(far), workers, out)
+    shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
+                     float(near), float(far), workers, out)
     return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 

@@ -190,8 +190,8 @@ def pack_args(args):
 
 @parallel_kernel
 def _launch(address, workers, block):
-    """``workers`` calls of the worker at ``address`` (one per thread under
-    ``numba.parallel_chunksize(1)``), each with a pointer to ``block``."""
+    """``workers`` calls of the worker at ``address`` (one per thread at a parallel chunk
+    size of 1), each with a pointer to ``block``."""
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     for worker in numba.prange(workers):
         call_address(address, (state, np.int64(worker), np.int64(workers),
@@ -214,5 +214,13 @@ def run_workers(worker, args, workers, address=None):
     if address is None:
         address = worker_address(worker, args)
     block = pack_args(args)
-    with numba.parallel_chunksize(1):       # one worker per thread
+    # One worker per thread. (Not ``with numba.parallel_chunksize(1)``: that is one shared
+    # object keeping one saved value, so nested uses, ours inside a caller's, restore the
+    # inner value: the chunk size stayed 1 after every frame, and every other prange
+    # loop of the process then handed out single iterations, 10x slower.)
+    saved = numba.get_parallel_chunksize()
+    numba.set_parallel_chunksize(1)
+    try:
         _launch(address, workers, block)
+    finally:
+        numba.set_parallel_chunksize(saved)

@@ -541,3 +541,13 @@ def test_timing_the_passes_leaves_the_frame_unchanged():
             "write-out"} <= set(timings)
     assert timings["raster"] > 0 and timings["tiles"] > 0
     assert timings["pieces"] > 0 and timings["tile_pieces"].sum() >= timings["pieces"]
+
+
+def test_a_render_leaves_the_parallel_chunk_size_as_it_was():
+    import numba
+    scene = rz.Scene(rz.Camera.look_at((0, 1, 4)), [rz.PointLight((2, 3, 4))], objects=[
+        rz.Object(rz.Mesh([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [[0, 1, 2]]), shading=shading)
+        for shading in ("flat", "phong")])
+    numba.set_parallel_chunksize(0)
+    rz.render(scene, 32, 24)
+    assert numba.get_parallel_chunksize() == 0

@@ -141,3 +141,18 @@ def test_packed_arguments_arrive_as_they_were_and_are_not_owned_by_the_block():
 def test_call_address_refuses_other_types():
     with pytest.raises(numba.TypingError):
         numba.njit(lambda a: call_address(a, 1.0))(0)
+
+
+def test_running_workers_leaves_the_callers_parallel_chunk_size_as_it_was():
+    # numba.parallel_chunksize is one shared object: used inside a caller's own `with`,
+    # it restored the inner value, and every later prange ran single iterations
+    marks = np.zeros((2, 10))
+    args = (10, marks, (np.ones(10), 1.0))
+    numba.set_parallel_chunksize(0)
+    run_workers(_marking_worker, args, 2)
+    assert numba.get_parallel_chunksize() == 0
+    with numba.parallel_chunksize(5):
+        run_workers(_marking_worker, args, 2)
+        assert numba.get_parallel_chunksize() == 5
+    assert numba.get_parallel_chunksize() == 0
+    assert marks.sum() == 20.0
