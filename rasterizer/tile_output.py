@@ -95,11 +95,15 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     n = np.uint64(ux1 - ux0 + 1)
     three = np.uint64(3)
     for i in range(y0, y1 + 1):
-        if i < uy0 or i > uy1:
-            _background_span(i, x0, x1, targets, wants)
+        inside = uy0 <= i <= uy1
+        # background: the whole row outside the used rectangle, else its two sides (one
+        # call site: each inlined copy of _background_span is six loops to compile)
+        for side in range(2 if inside else 1):
+            j0 = ux1 + 1 if side == 1 else x0
+            j1 = ux0 - 1 if inside and side == 0 else x1
+            _background_span(i, j0, j1, targets, wants)
+        if not inside:
             continue
-        _background_span(i, x0, ux0 - 1, targets, wants)
-        _background_span(i, ux1 + 1, x1, targets, wants)
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))  # tile pixel index of (i, ux0)
         out = np.uint64(i * width + ux0)                     # frame pixel index of (i, ux0)
         if targets.srgb:

@@ -369,17 +369,15 @@ def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants,
                 nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
         if tv.samples > 1:
             _add_constant(r, e, cr, cg, cb, nx, ny, nz, wants.normal and mode == FLAT, tv)
-            _store_ids(r, e, o, surface.face_local[f], tv, wants)
-            r = e
-            continue
-        r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
-        for idx in range(np.uint64(r), np.uint64(e)):
-            p = three * np.uint64(tv.frag[idx])
-            tv.color[p], tv.color[p + 1], tv.color[p + 2] = r32, g32, b32
-        if wants.normal and mode == FLAT:
+        else:
+            r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
             for idx in range(np.uint64(r), np.uint64(e)):
                 p = three * np.uint64(tv.frag[idx])
-                tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
+                tv.color[p], tv.color[p + 1], tv.color[p + 2] = r32, g32, b32
+            if wants.normal and mode == FLAT:
+                for idx in range(np.uint64(r), np.uint64(e)):
+                    p = three * np.uint64(tv.frag[idx])
+                    tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
         _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
 
