@@ -258,7 +258,8 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                 _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
                       snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
                       snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
-                      poly, 1, 2, -1, cull, width, height, margin, out_x, out_y, out_z,
+                      poly, np.int64(1), np.int64(2), np.int64(-1), cull, width, height,
+                      margin, out_x, out_y, out_z,
                       out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
                 continue
             clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
