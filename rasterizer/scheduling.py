@@ -198,22 +198,29 @@ def _launch(address, workers, block):
                                np.int64(numba.get_thread_id()), _pointer_to(block)))
 
 
-def worker_address(worker, args):
+def worker_address(worker, groups):
     """The address of ``worker(state, worker_index, workers, thread_id, packed)``
-    compiled for ``args`` (a tuple; the worker gets it with ``unpack(packed)``):
-    ``state`` is an int64 array, the three indices int64."""
-    return by_argument_types(worker, args, lambda: kernel_address(
-        worker, (types.int64[::1], types.int64, types.int64, types.int64,
-                 types.CPointer(numba.typeof(args)))))
+    compiled for ``groups`` (a tuple of argument tuples): ``state`` is an int64 array,
+    the three indices int64, and ``unpack(packed)`` gives one pointer per group, which
+    ``unpack`` turns into that group's tuple."""
+    return by_argument_types(worker, groups, lambda: kernel_address(
+        worker, (types.int64[::1], types.int64, types.int64, types.int64, types.CPointer(
+            types.BaseTuple.from_types([types.CPointer(numba.typeof(g)) for g in groups])))))
 
 
-def run_workers(worker, args, workers, address=None):
+def run_workers(worker, groups, workers, address=None):
     """Run ``worker`` (see ``worker_address``; or the one at ``address``) on ``workers``
-    threads with the tuple ``args``, and wait for them. Every worker takes items with
-    ``next_item`` from the same zeroed ``state``."""
+    threads with ``groups`` (a tuple of argument tuples), and wait for them. Every worker
+    takes items with ``next_item`` from the same zeroed ``state``.
+
+    Each group is packed by a ``pack_args`` compiled for its types (its Python wrapper
+    unboxes every array: 0.5 s to compile for stage 5's bundles), so a group whose types
+    recur with other workers or variants shares that compiled packing."""
     if address is None:
-        address = worker_address(worker, args)
-    block = pack_args(args)
+        address = worker_address(worker, groups)
+    blocks = [pack_args(group) for group in groups]
+    # the tuple of pointers the worker unpacks first: the blocks' addresses
+    block = np.array([b.__array_interface__["data"][0] for b in blocks], np.int64)
     # One worker per thread. (Not ``with numba.parallel_chunksize(1)``: that is one shared
     # object keeping one saved value, so nested uses, ours inside a caller's, restore the
     # inner value: the chunk size stayed 1 after every frame, and every other prange

@@ -68,7 +68,7 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     features = (shading.shadow_maps.shape[0] > 0, offsets.shape[0] > 1)
     address, calls = by_argument_types(_render_worker, args, lambda: _render_calls(
         args, *features), extra=features)
-    run_workers(_render_worker, args + (calls,), workers, address)
+    run_workers(_render_worker, _render_groups(args, calls), workers, address)
 
 
 def _render_calls(args, shadows, multisampled):
@@ -92,7 +92,17 @@ def _render_calls(args, shadows, multisampled):
         i64, i64, _USED, numba.typeof(bins), numba.typeof(pieces), numba.typeof(surface),
         numba.typeof(shading), numba.typeof(prelit), numba.typeof(colors), numba.typeof(wants),
         numba.typeof(scratch), i64, numba.typeof(offsets), numba.typeof(calls)))
-    return worker_address(_render_worker, args + (calls,)), calls
+    return worker_address(_render_worker, _render_groups(args, calls)), calls
+
+
+def _render_groups(args, calls):
+    """The render worker's arguments in two groups: what every variant has the same types
+    of, and the optional bundles (``scheduling.run_workers``: one compiled packing of the
+    first for all variants)."""
+    (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch, offsets,
+     tiles_x, passes) = args
+    return ((bins, pieces, surface, shading, targets, wants, scratch, offsets, tiles_x, passes,
+             calls), (masks, prelit, colors))
 
 
 @kernel
@@ -102,8 +112,10 @@ def _render_worker(state, worker, workers, tid, packed):
     costs ~5 ns: bundles are passed by reference, and no reference counts change: packed
     arrays have no owner): no function links in another pass, so each is compiled once
     for all the variants that share it."""
-    (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch, offsets,
-     tiles_x, passes, calls) = unpack(packed)
+    shared, optional = unpack(packed)
+    (bins, pieces, surface, shading, targets, wants, scratch, offsets, tiles_x, passes,
+     calls) = unpack(shared)
+    masks, prelit, colors = unpack(optional)
     width, height = np.int64(targets.width), np.int64(targets.height)
     tiles_x, tid = np.int64(tiles_x), np.int64(tid)
     n_tiles = bins.tile_start.shape[0] - 1
@@ -140,13 +152,13 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
-    run_workers(_depth_worker, (bins, pieces, offsets, scratch, tiles_x, out_z), workers)
+    run_workers(_depth_worker, ((bins, pieces, offsets, scratch, tiles_x, out_z),), workers)
 
 
 @kernel
 def _depth_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``depth_tiles``."""
-    bins, pieces, offsets, scratch, tiles_x, out_z = unpack(packed)
+    bins, pieces, offsets, scratch, tiles_x, out_z = unpack(unpack(packed)[0])
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
@@ -197,14 +209,15 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     out_depth : (size * size,) float32
         Out: row-major linear depth, within ``rect``.
     """
-    run_workers(_shadow_worker, (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
-                                 out_depth), workers)
+    run_workers(_shadow_worker, ((bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
+                                  out_depth),), workers)
 
 
 @kernel
 def _shadow_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``shadow_map_tiles``: those within ``rect``."""
-    bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, out_depth = unpack(packed)
+    (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
+     out_depth) = unpack(unpack(packed)[0])
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:

@@ -300,14 +300,14 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     # lighting code is compiled once, not again inside a prange's wrappers).
     args = (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth,
             out_a, out_s, out_normal)
-    run_workers(_light_worker, args, numba.get_num_threads())
+    run_workers(_light_worker, (args,), numba.get_num_threads())
 
 
 @kernel
 def _light_worker(state, worker, workers, tid, packed):
     """One thread's batches of ``light_faces`` (``rasterizer.scheduling.next_item``)."""
     (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, out_a,
-     out_s, out_normal) = unpack(packed)
+     out_s, out_normal) = unpack(unpack(packed)[0])
     n_faces = faces.shape[0]
     n_chunks = (n_faces + BATCH - 1) // BATCH
     w = np.empty(SCRATCH_ROWS * BATCH)

@@ -84,7 +84,7 @@ def test_segments_are_taken_exactly_once_and_owners_walk_forward(n, workers):
 @numba.njit(nogil=True)
 def _marking_worker(state, worker, workers, tid, packed):
     """A worker of the shape ``worker_address`` compiles: marks the items it takes."""
-    n, marks, bundle = unpack(packed)
+    n, marks, bundle = unpack(unpack(packed)[0])
     weights, scale = bundle
     item, seg = next_item(state, worker, worker, n, workers)
     while item >= 0:
@@ -97,28 +97,28 @@ def test_workers_run_by_address_take_every_item_once(workers):
     n = 100_000
     marks, weights = np.zeros((workers, n)), np.arange(n, dtype=np.float64)
     args = (n, marks, (weights, 2.0))
-    address = worker_address(_marking_worker, args)
-    assert worker_address(_marking_worker, (n + 1, marks, (weights, 3.0))) == address
+    address = worker_address(_marking_worker, (args,))
+    assert worker_address(_marking_worker, ((n + 1, marks, (weights, 3.0)),)) == address
     for _ in range(3):
         marks[:] = 0.0
-        run_workers(_marking_worker, args, workers)
+        run_workers(_marking_worker, (args,), workers)
         assert (marks.sum(axis=0) == 2.0 * weights).all()
         assert (np.count_nonzero(marks, axis=0)[1:] == 1).all()
 
 
 def test_other_argument_types_get_their_own_compiled_worker():
     n, marks = 10, np.zeros((1, 10))
-    as_float = worker_address(_marking_worker, (n, marks, (np.ones(10), 1.0)))
-    as_int = worker_address(_marking_worker, (n, marks, (np.ones(10, np.int64), 1.0)))
+    as_float = worker_address(_marking_worker, ((n, marks, (np.ones(10), 1.0)),))
+    as_int = worker_address(_marking_worker, ((n, marks, (np.ones(10, np.int64), 1.0)),))
     assert as_float != as_int
-    run_workers(_marking_worker, (n, marks, (np.arange(10, dtype=np.int64), 1.0)), 1)
+    run_workers(_marking_worker, ((n, marks, (np.arange(10, dtype=np.int64), 1.0)),), 1)
     assert marks[0].tolist() == list(range(10))
 
 
 @numba.njit(nogil=True)
 def _echo_worker(state, worker, workers, tid, packed):
     """Copies what it unpacked into ``out`` (worker 0)."""
-    a, flags, small, out = unpack(packed)
+    (a, flags), (small, out) = unpack(unpack(packed)[0]), unpack(unpack(packed)[1])
     if worker == 0:
         out[0], out[1], out[2] = a[1, 1], a.shape[1], a.strides[1]
         out[3], out[4], out[5], out[6] = flags[0], flags[1], flags[2], flags[3]
@@ -132,7 +132,7 @@ def test_packed_arguments_arrive_as_they_were_and_are_not_owned_by_the_block():
     refs = [sys.getrefcount(x) for x in (a, small, out)]
     block = pack_args(args)
     assert block.dtype == np.int64 and block.ndim == 1
-    run_workers(_echo_worker, args, 2)
+    run_workers(_echo_worker, ((a, args[1]), (small, out)), 2)     # two groups
     assert out.tolist() == [5.0, 2.0, 16.0, 1.0, 0.0, -7.0, 2.5, 2.0]
     del block
     assert [sys.getrefcount(x) for x in (a, small, out)] == refs
@@ -149,10 +149,10 @@ def test_running_workers_leaves_the_callers_parallel_chunk_size_as_it_was():
     marks = np.zeros((2, 10))
     args = (10, marks, (np.ones(10), 1.0))
     numba.set_parallel_chunksize(0)
-    run_workers(_marking_worker, args, 2)
+    run_workers(_marking_worker, (args,), 2)
     assert numba.get_parallel_chunksize() == 0
     with numba.parallel_chunksize(5):
-        run_workers(_marking_worker, args, 2)
+        run_workers(_marking_worker, (args,), 2)
         assert numba.get_parallel_chunksize() == 5
     assert numba.get_parallel_chunksize() == 0
     assert marks.sum() == 20.0
