@@ -101,10 +101,10 @@ def next_item(state, worker, seg, n_items, workers):
 # Why workers are called by address (``shading._calls``), from one launcher: a prange body
 # is compiled three times over (its gufunc and two wrappers), with everything it calls
 # linked in, and its arguments become the gufunc's: a launcher taking stage 5's bundles
-# cost ~2 s to compile, for each variant. So the arguments are packed into one block of
-# memory (``pack_args``, a small kernel per argument types), and a single prange kernel
-# (``_launch``: compiled once, for every worker and variant) calls the worker with a
-# pointer to it; the worker unpacks the tuple (``unpack``).
+# cost ~2 s to compile, for each variant. So the arguments are packed into blocks of
+# memory, group by group (``pack_args``, a small kernel per group's types), and a single
+# prange kernel (``_launch``: compiled once, for every worker and variant) calls the
+# worker with a pointer to the blocks' addresses; the worker unpacks them (``unpack``).
 
 def _without_owners(context, builder, ty, value):
     """``value`` of Numba type ``ty`` with every array's meminfo and parent pointer

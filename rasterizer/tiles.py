@@ -108,10 +108,9 @@ def _render_groups(args, calls):
 @kernel
 def _render_worker(state, worker, workers, tid, packed):
     """One thread's tiles, one at a time (``rasterizer.scheduling.next_item``). Each pass
-    is its own compiled function, called by address from the table ``calls`` (a call
-    costs ~5 ns: bundles are passed by reference, and no reference counts change: packed
-    arrays have no owner): no function links in another pass, so each is compiled once
-    for all the variants that share it."""
+    is its own compiled function, called by address from the table ``calls`` (once per
+    tile; no reference counts change: packed arrays have no owner): no function links in
+    another pass, so each is compiled once for all the variants that share it."""
     shared, optional = unpack(packed)
     (bins, pieces, surface, shading, targets, wants, scratch, offsets, tiles_x, passes,
      calls) = unpack(shared)

@@ -5,9 +5,10 @@ optimises and compiles that tree again as part of the caller: a tree four calls 
 compiled four times, once per variant of each caller. Called by address (an int64
 argument, so both stay cacheable), a kernel is compiled once, on its own, and only when
 something asks for its address: code for shadows or multisampling is not compiled for a
-scene without them. The price is the call itself (~5 ns with a dozen bundles: they are
-passed by reference) and no inlining across it, so it is for calls per tile, per run of
-fragments or per batch, not per pixel. Only the Python side (``kernel_address``) knows
+scene without them. The price is the call itself, with no inlining across it: Numba's
+calling convention passes every field of every bundle as its own argument (~400 for the
+shade pass), tens of nanoseconds, so it is for calls per tile or per batch (and per run
+of fragments only on a feature's own path, such as multisampling), never per pixel. Only the Python side (``kernel_address``) knows
 which compiled version an address names; ``call_site_types`` lets tests check that it
 asked for exactly the types the callers pass.
 """
