@@ -20,7 +20,7 @@ import numpy as np
 __all__ = ["Bins", "Pieces", "Masks", "Surface", "Shading", "Prelit", "Colors",
            "Targets", "Wants", "Scratch", "TileViews", "N_CALLS", "RASTER", "CLEAR", "SHADE",
            "WRITE", "BACKGROUND", "SHADOW_ROW", "SHADOWED_RUN", "GATHER_SAMPLES",
-           "BARYCENTRICS_MS", "ADD_BATCH"]
+           "BARYCENTRICS_MS", "ADD_BATCH", "ILLUMINATE"]
 
 # Slots of stage 5's ``calls`` table: (N_CALLS,) int64 addresses of the kernels the tile
 # worker and the shade pass call by address (``shading._calls``), 0 where a scene needs
@@ -28,7 +28,8 @@ __all__ = ["Bins", "Pieces", "Masks", "Surface", "Shading", "Prelit", "Colors",
 RASTER, CLEAR, SHADE, WRITE, BACKGROUND = 0, 1, 2, 3, 4     # rasterizer.tiles
 SHADOW_ROW, SHADOWED_RUN = 5, 6                             # shadows: shading.batch
 GATHER_SAMPLES, BARYCENTRICS_MS, ADD_BATCH = 7, 8, 9        # samples > 1: tile_shade
-N_CALLS = 10
+ILLUMINATE = 10                                             # Phong: shading.batch
+N_CALLS = 11
 
 
 class Bins(NamedTuple):

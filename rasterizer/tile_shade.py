@@ -27,18 +27,19 @@ import numba
 import numpy as np
 from numba import types
 
-from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, N_CALLS,
-                                SHADOW_ROW, SHADOWED_RUN, TileViews)
+from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLUMINATE,
+                                N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
-                           TG, TR, call_shadowed_light_run, face_colors_run, flat_run,
-                           gouraud_run, illuminate_batch, interpolate_surface, normal_map_run,
-                           reset_t, shadow_row, shadowed_light_run, texture_run, unlit_batch,
-                           uv_run, vertex_colors_run)
+                           TG, TR, call_illuminate_batch, call_shadowed_light_run,
+                           face_colors_run, flat_run, gouraud_run, illuminate_batch,
+                           interpolate_surface, normal_map_run, reset_t, shadow_row,
+                           shadowed_light_run, texture_run, unlit_batch, uv_run,
+                           vertex_colors_run)
 from shading.textures import P_LEVELS, P_NORMAL_LEVELS
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,
                                MODE_TWO_SIDED, SHADING_MODES, VERTEX_COLORS)
@@ -561,9 +562,10 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         _shade_runs(np.int64(i), np.int64(j), o, has_t, tv, bins, pieces, surface, shading,
                     prelit, colors, wants, calls)
         if mode == PHONG:
-            illuminate_batch(n, o, shading.lights, shading.ambient, shading.materials,
-                             shading.modes[o, MODE_ILLUMINATION], tv.batch,
-                             shading.shadow_maps, shading.shadow_depth, calls[SHADOW_ROW])
+            call_illuminate_batch(calls[ILLUMINATE], (
+                np.int64(n), np.int64(o), shading.lights, shading.ambient, shading.materials,
+                np.int32(shading.modes[o, MODE_ILLUMINATION]), tv.batch, shading.shadow_maps,
+                shading.shadow_depth, np.int64(calls[SHADOW_ROW])))
         elif mode == UNLIT:
             unlit_batch(n, o, shading.materials, tv.batch)
         if samples > 1:
@@ -590,6 +592,9 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
     """
     calls = np.zeros(N_CALLS, np.int64)
     i64, i32, typeof = types.int64, types.int32, numba.typeof
+    calls[ILLUMINATE] = kernel_address(illuminate_batch, (
+        i64, i64, typeof(shading.lights), typeof(shading.ambient), typeof(shading.materials),
+        i32, row["batch"], typeof(shading.shadow_maps), typeof(shading.shadow_depth), i64))
     if shadows:
         lights, maps, depth = (typeof(shading.lights), typeof(shading.shadow_maps),
                                typeof(shading.shadow_depth))

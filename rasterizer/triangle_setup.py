@@ -323,8 +323,9 @@ def _light_worker(state, worker, workers, tid, packed):
             if modes[o, MODE_SHADING] == FLAT:
                 _face_geometry(start, end, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
                                out_normal)
-                illuminate_batch(end - start, o, lights, ambient, materials,
-                                 modes[o, MODE_ILLUMINATION], w, maps, depth, np.int64(0))
+                illuminate_batch(np.int64(end - start), np.int64(o), lights, ambient, materials,
+                                 np.int32(modes[o, MODE_ILLUMINATION]), w, maps, depth,
+                                 np.int64(0))     # (the shade pass's types: one compile)
                 for k in range(np.uint64(end - start)):
                     f = np.uint64(start) + k
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]

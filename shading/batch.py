@@ -39,7 +39,8 @@ __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ",
            "DUDX", "DVDX", "DUDY", "DVDY", "uv_run", "normal_map_run",
            "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
            "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
-           "shadow_row", "shadowed_light_run", "call_shadow_row", "call_shadowed_light_run"]
+           "shadow_row", "shadowed_light_run", "call_shadow_row", "call_shadowed_light_run",
+           "call_illuminate_batch"]
 
 #: Most fragments (or faces) in one batch.
 BATCH = 64
@@ -215,6 +216,11 @@ def shadow_row(first, n, li, lights, maps, depth, w):
 #: Calls :func:`shadow_row` by address (``shading._calls``): shadow code is compiled only
 #: for scenes with shadows. Arguments (first, n, li: int64, lights, maps, depth, w).
 call_shadow_row = address_caller(shadow_row)
+
+#: Calls :func:`illuminate_batch` by address (from the shade pass: compiled once, not
+#: again inside each variant of it). Arguments (n, o: int64, lights, ambient, materials,
+#: model: int32, w, maps, depth, shadow_call: int64).
+call_illuminate_batch = address_caller(illuminate_batch)
 
 
 @kernel
