@@ -592,12 +592,12 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
     """
     calls = np.zeros(N_CALLS, np.int64)
     i64, i32, typeof = types.int64, types.int32, numba.typeof
+    lights, maps, depth = (typeof(shading.lights), typeof(shading.shadow_maps),
+                           typeof(shading.shadow_depth))
     calls[ILLUMINATE] = kernel_address(illuminate_batch, (
-        i64, i64, typeof(shading.lights), typeof(shading.ambient), typeof(shading.materials),
-        i32, row["batch"], typeof(shading.shadow_maps), typeof(shading.shadow_depth), i64))
+        i64, i64, lights, typeof(shading.ambient), typeof(shading.materials), i32,
+        row["batch"], maps, depth, i64))
     if shadows:
-        lights, maps, depth = (typeof(shading.lights), typeof(shading.shadow_maps),
-                               typeof(shading.shadow_depth))
         calls[SHADOW_ROW] = kernel_address(shadow_row, (i64, i64, i64, lights, maps, depth,
                                                         row["batch"]))
         if prelit is not None:

@@ -116,7 +116,7 @@ def _render_worker(state, worker, workers, tid, packed):
      calls) = unpack(shared)
     masks, prelit, colors = unpack(optional)
     width, height = np.int64(targets.width), np.int64(targets.height)
-    tiles_x, tid = np.int64(tiles_x), np.int64(tid)
+    tiles_x = np.int64(tiles_x)             # (the type the passes were compiled for)
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
