@@ -383,12 +383,14 @@ def _bin(pieces, width, height, ws):
 
 def _scratch(ws, entries):
     """Stage 5's per-thread tile buffers (``rasterizer.bundles.Scratch``) for ``entries``
-    raster entries per pixel (``raster_offsets``); as many fragments per pixel at most."""
+    raster entries per pixel (``raster_offsets``); as many fragments per pixel at most.
+    The raster pass's buffers and tables have ``ROW_PAD`` spare entries (it reads and
+    writes back whole groups of four entries: ``tile_raster._test_four``)."""
     threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
     row = -(-(tp * entries + ROW_PAD) // 8) * 8    # whole cache lines: rows start on one
     return Scratch(ws.get(f"zbuf{entries}", (threads, row), np.float64, align=64),
-                   ws.get(f"vis{entries}", (threads, tp * entries), np.int32),
+                   ws.get(f"vis{entries}", (threads, tp * entries + ROW_PAD), np.int32),
                    ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),
                    ws.get("tile_color", (threads, 3 * tp), np.float32),
@@ -396,8 +398,8 @@ def _scratch(ws, entries):
                    ws.get("tile_depth", (threads, tp), np.float32),
                    ws.get("tile_ids", (threads, 2 * tp), np.int32),
                    ws.get("tile_coverage", (threads, tp), np.float32),
-                   ws.get(f"edge_table{entries}", (threads, 3 * entries), np.int64),
-                   ws.get(f"depth_table{entries}", (threads, entries), np.float64))
+                   ws.get(f"edge_table{entries}", (threads, 3 * entries + ROW_PAD), np.int64),
+                   ws.get(f"depth_table{entries}", (threads, entries + ROW_PAD), np.float64))
 
 
 class Workspace:
