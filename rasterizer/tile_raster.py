@@ -80,21 +80,19 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_tabl
     r2 = a2 * (sx - X0) + b2 * (sy - Y0)
     step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
     step_y0, step_y1, step_y2 = b0 * SUBPIXEL, b1 * SUBPIXEL, b2 * SUBPIXEL
-    if offsets.shape[0] == 1:       # the pixel centre: the tight loop of the 1x case
-        for i in range(ci0, ci1 + 1):
+    if offsets.shape[0] == 1:       # the pixel centre: a row four pixels at a time
+        base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
+        w = np.uint64(cj1 - cj0 + 1)
+        plane = (np.float64(z0), np.float64(z1), np.float64(z2), inv_area)
+        for i in range(ci1 - ci0 + 1):
             e0, e1, e2 = r0, r1, r2
-            row = np.uint64((i - y0) * TILE_SIZE - x0)
-            for j in range(cj0, cj1 + 1):
-                if ((e0 + bias0) | (e1 + bias1) | (e2 + bias2)) >= 0:
-                    z = (np.float64(e0) * z0 + np.float64(e1) * z1
-                         + np.float64(e2) * z2) * inv_area
-                    k = row + np.uint64(j)
-                    if z < zbuf[k]:
-                        zbuf[k] = z
-                        vis[k] = slot
-                e0 += step_x0
-                e1 += step_x1
-                e2 += step_x2
+            for j in range(np.uint64(0), w, np.uint64(4)):
+                _test_row_four(zbuf, vis, base + j, w - j, (e0, e1, e2), (bias0, bias1, bias2),
+                               (step_x0, step_x1, step_x2), plane, slot)
+                e0 += 4 * step_x0
+                e1 += 4 * step_x1
+                e2 += 4 * step_x2
+            base += np.uint64(TILE_SIZE)
             r0 += step_y0
             r1 += step_y1
             r2 += step_y2
@@ -140,6 +138,87 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_tabl
         r2 += step_y2
 
 
+def _splat(builder, value):
+    """An LLVM vector of four copies of ``value``."""
+    vector = ir.VectorType(value.type, 4)
+    one = builder.insert_element(ir.Constant(vector, ir.Undefined), value,
+                                 ir.Constant(ir.IntType(32), 0))
+    return builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined),
+                                  ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
+
+
+def _four(builder, pointer, index, element):
+    """The address of ``pointer[index]`` as a vector of four ``element``, and its value."""
+    at = builder.bitcast(builder.gep(pointer, [index]), ir.VectorType(element, 4).as_pointer())
+    return at, builder.load(at, align=4)
+
+
+def _lanes_below(builder, count):
+    """Which of lanes 0 .. 3 are below ``count`` (an i64)."""
+    return builder.icmp_unsigned("<", ir.Constant(ir.VectorType(ir.IntType(64), 4), [0, 1, 2, 3]),
+                                 _splat(builder, count))
+
+
+def _store_winners(builder, win, z, old, z_at, slot, owner, vis_at):
+    """zbuf and vis where ``win``: z and slot; elsewhere what was read."""
+    builder.store(builder.select(win, z, old), z_at, align=4)
+    builder.store(builder.select(win, _splat(builder, slot), owner), vis_at, align=4)
+
+
+def _data(context, builder, signature, args, n):
+    """The data pointers of the first ``n`` arguments (arrays)."""
+    return [context.make_array(t)(context, builder, a).data
+            for t, a in zip(signature.args[:n], args[:n])]
+
+
+def _is_raster_buffers(zbuf, vis):
+    return (isinstance(zbuf, types.Array) and zbuf.layout == "C" and zbuf.dtype == types.float64
+            and isinstance(vis, types.Array) and vis.layout == "C" and vis.dtype == types.int32)
+
+
+@intrinsic
+def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, slot):
+    """Coverage and depth test of pixels k .. k + 3 of a row (those below ``count``) at
+    one sample per pixel, as LLVM vectors of four (see ``_test_four``). ``edges`` are
+    the first pixel's edge functions (e0, e1, e2), ``biases`` their top-left biases,
+    ``steps`` their change per pixel, ``plane`` (z0, z1, z2, 1 / area): z/w is
+    (e0 z0 + e1 z1 + e2 z2) / area, in float64 as the reference's. The lanes past
+    ``count`` store back what they read (within the tile, or its ``ROW_PAD`` spare
+    entries). Against the scalar loop with a branch per pixel: the raster pass of the
+    dragon at 1920x1080 5.5 -> 3.4 ms, the bunny (flat, 512x512) 2.5 -> 1.5 ms; the
+    teapot's large triangles unchanged."""
+    triple = types.UniTuple(types.int64, 3)
+    if not _is_raster_buffers(zbuf, vis):
+        return None
+    sig = types.none(zbuf, vis, types.uint64, types.uint64, triple, triple, triple,
+                     types.UniTuple(types.float64, 4), types.int32)
+
+    def codegen(context, builder, signature, args):
+        zs, owners = _data(context, builder, signature, args, 2)
+        k, count, edges, biases, steps, plane, slot = args[2:]
+        i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
+        lane = ir.Constant(ir.VectorType(i64, 4), [0, 1, 2, 3])
+        inside = z = None
+        for m in range(3):
+            e = builder.add(_splat(builder, builder.extract_value(edges, m)),
+                            builder.mul(lane, _splat(builder, builder.extract_value(steps, m))))
+            biased = builder.add(e, _splat(builder, builder.extract_value(biases, m)))
+            inside = biased if inside is None else builder.or_(inside, biased)
+            term = builder.fmul(builder.sitofp(e, ir.VectorType(f64, 4)),
+                                _splat(builder, builder.extract_value(plane, m)))
+            z = term if z is None else builder.fadd(z, term)
+        z = builder.fmul(z, _splat(builder, builder.extract_value(plane, 3)))
+        inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
+        z_at, old = _four(builder, zs, k, f64)
+        vis_at, owner = _four(builder, owners, k, i32)
+        win = builder.and_(builder.and_(inside, _lanes_below(builder, count)),
+                           builder.fcmp_ordered("<", z, old))
+        _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @intrinsic
 def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, edges, zc,
                full, slot):
@@ -152,49 +231,34 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
     than the arithmetic (the dragon at 1920x1080: the raster pass at 4 samples 25 -> 14
     ms, at 16 samples 50 -> 23 ms). A group may reach three entries past the pixel's (or the tables'): those
     lanes store back what they read, so every buffer has ``ROW_PAD`` spare entries."""
-    arrays = (edge_table, depth_table, zbuf, vis)
-    if not (all(isinstance(a, types.Array) and a.layout == "C" for a in arrays)
-            and edge_table.dtype == types.int64 and depth_table.dtype == types.float64
-            and zbuf.dtype == types.float64 and vis.dtype == types.int32):
+    tables = (edge_table, depth_table)
+    if not (_is_raster_buffers(zbuf, vis) and all(isinstance(a, types.Array) and a.layout == "C"
+                                                  for a in tables)
+            and edge_table.dtype == types.int64 and depth_table.dtype == types.float64):
         return None
     sig = types.none(edge_table, depth_table, zbuf, vis, types.uint64, types.uint64,
                      types.uint64, types.UniTuple(types.int64, 3), types.float64,
                      types.boolean, types.int32)
 
     def codegen(context, builder, signature, args):
-        tables, depths, zs, owners, s, n, base, edges, zc, full, slot = args
-        data = [context.make_array(t)(context, builder, a).data
-                for t, a in zip(signature.args[:4], (tables, depths, zs, owners))]
-
-        def four(pointer, index, element):
-            vector = ir.VectorType(element, 4)
-            at = builder.bitcast(builder.gep(pointer, [index]), vector.as_pointer())
-            return at, builder.load(at, align=4)
-
-        def splat(value):
-            vector = ir.VectorType(value.type, 4)
-            one = builder.insert_element(ir.Constant(vector, ir.Undefined), value,
-                                         ir.Constant(ir.IntType(32), 0))
-            return builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined),
-                                          ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
-
+        data = _data(context, builder, signature, args, 4)
+        s, n, base, edges, zc, full, slot = args[4:]
         i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
         inside = None
         for k in range(3):
             row = builder.add(builder.mul(ir.Constant(i64, k), n), s)
-            e = builder.add(four(data[0], row, i64)[1], splat(builder.extract_value(edges, k)))
+            e = builder.add(_four(builder, data[0], row, i64)[1],
+                            _splat(builder, builder.extract_value(edges, k)))
             inside = e if inside is None else builder.or_(inside, e)
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
-        inside = builder.or_(inside, splat(full))
-        z = builder.fadd(four(data[1], s, f64)[1], splat(zc))
+        inside = builder.or_(inside, _splat(builder, full))
+        z = builder.fadd(_four(builder, data[1], s, f64)[1], _splat(builder, zc))
         entry = builder.add(base, s)
-        z_at, old = four(data[2], entry, f64)
-        vis_at, owner = four(data[3], entry, i32)
-        lanes = builder.icmp_unsigned("<", ir.Constant(ir.VectorType(i64, 4), [0, 1, 2, 3]),
-                                      splat(builder.sub(n, s)))
-        win = builder.and_(builder.and_(inside, lanes), builder.fcmp_ordered("<", z, old))
-        builder.store(builder.select(win, z, old), z_at, align=4)
-        builder.store(builder.select(win, splat(slot), owner), vis_at, align=4)
+        z_at, old = _four(builder, data[2], entry, f64)
+        vis_at, owner = _four(builder, data[3], entry, i32)
+        win = builder.and_(builder.and_(inside, _lanes_below(builder, builder.sub(n, s))),
+                           builder.fcmp_ordered("<", z, old))
+        _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
         return context.get_dummy_value()
 
     return sig, codegen
