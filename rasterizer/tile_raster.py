@@ -32,6 +32,7 @@ from numba.extending import intrinsic
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.limits import ROW_PAD, TILE_SIZE
+from rasterizer.simd import data_pointers, lanes_below, load_four, splat
 from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
                               sample_texture, uv_at)
@@ -138,37 +139,10 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_tabl
         r2 += step_y2
 
 
-def _splat(builder, value):
-    """An LLVM vector of four copies of ``value``."""
-    vector = ir.VectorType(value.type, 4)
-    one = builder.insert_element(ir.Constant(vector, ir.Undefined), value,
-                                 ir.Constant(ir.IntType(32), 0))
-    return builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined),
-                                  ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4))
-
-
-def _four(builder, pointer, index, element):
-    """The address of ``pointer[index]`` as a vector of four ``element``, and its value."""
-    at = builder.bitcast(builder.gep(pointer, [index]), ir.VectorType(element, 4).as_pointer())
-    return at, builder.load(at, align=4)
-
-
-def _lanes_below(builder, count):
-    """Which of lanes 0 .. 3 are below ``count`` (an i64)."""
-    return builder.icmp_unsigned("<", ir.Constant(ir.VectorType(ir.IntType(64), 4), [0, 1, 2, 3]),
-                                 _splat(builder, count))
-
-
 def _store_winners(builder, win, z, old, z_at, slot, owner, vis_at):
     """zbuf and vis where ``win``: z and slot; elsewhere what was read."""
     builder.store(builder.select(win, z, old), z_at, align=4)
-    builder.store(builder.select(win, _splat(builder, slot), owner), vis_at, align=4)
-
-
-def _data(context, builder, signature, args, n):
-    """The data pointers of the first ``n`` arguments (arrays)."""
-    return [context.make_array(t)(context, builder, a).data
-            for t, a in zip(signature.args[:n], args[:n])]
+    builder.store(builder.select(win, splat(builder, slot), owner), vis_at, align=4)
 
 
 def _is_raster_buffers(zbuf, vis):
@@ -194,24 +168,24 @@ def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, 
                      types.UniTuple(types.float64, 4), types.int32)
 
     def codegen(context, builder, signature, args):
-        zs, owners = _data(context, builder, signature, args, 2)
+        zs, owners = data_pointers(context, builder, signature, args, 2)
         k, count, edges, biases, steps, plane, slot = args[2:]
         i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
         lane = ir.Constant(ir.VectorType(i64, 4), [0, 1, 2, 3])
         inside = z = None
         for m in range(3):
-            e = builder.add(_splat(builder, builder.extract_value(edges, m)),
-                            builder.mul(lane, _splat(builder, builder.extract_value(steps, m))))
-            biased = builder.add(e, _splat(builder, builder.extract_value(biases, m)))
+            e = builder.add(splat(builder, builder.extract_value(edges, m)),
+                            builder.mul(lane, splat(builder, builder.extract_value(steps, m))))
+            biased = builder.add(e, splat(builder, builder.extract_value(biases, m)))
             inside = biased if inside is None else builder.or_(inside, biased)
             term = builder.fmul(builder.sitofp(e, ir.VectorType(f64, 4)),
-                                _splat(builder, builder.extract_value(plane, m)))
+                                splat(builder, builder.extract_value(plane, m)))
             z = term if z is None else builder.fadd(z, term)
-        z = builder.fmul(z, _splat(builder, builder.extract_value(plane, 3)))
+        z = builder.fmul(z, splat(builder, builder.extract_value(plane, 3)))
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
-        z_at, old = _four(builder, zs, k, f64)
-        vis_at, owner = _four(builder, owners, k, i32)
-        win = builder.and_(builder.and_(inside, _lanes_below(builder, count)),
+        z_at, old = load_four(builder, zs, k, f64)
+        vis_at, owner = load_four(builder, owners, k, i32)
+        win = builder.and_(builder.and_(inside, lanes_below(builder, count)),
                            builder.fcmp_ordered("<", z, old))
         _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
         return context.get_dummy_value()
@@ -241,22 +215,22 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
                      types.boolean, types.int32)
 
     def codegen(context, builder, signature, args):
-        data = _data(context, builder, signature, args, 4)
+        data = data_pointers(context, builder, signature, args, 4)
         s, n, base, edges, zc, full, slot = args[4:]
         i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
         inside = None
         for k in range(3):
             row = builder.add(builder.mul(ir.Constant(i64, k), n), s)
-            e = builder.add(_four(builder, data[0], row, i64)[1],
-                            _splat(builder, builder.extract_value(edges, k)))
+            e = builder.add(load_four(builder, data[0], row, i64)[1],
+                            splat(builder, builder.extract_value(edges, k)))
             inside = e if inside is None else builder.or_(inside, e)
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
-        inside = builder.or_(inside, _splat(builder, full))
-        z = builder.fadd(_four(builder, data[1], s, f64)[1], _splat(builder, zc))
+        inside = builder.or_(inside, splat(builder, full))
+        z = builder.fadd(load_four(builder, data[1], s, f64)[1], splat(builder, zc))
         entry = builder.add(base, s)
-        z_at, old = _four(builder, data[2], entry, f64)
-        vis_at, owner = _four(builder, data[3], entry, i32)
-        win = builder.and_(builder.and_(inside, _lanes_below(builder, builder.sub(n, s))),
+        z_at, old = load_four(builder, data[2], entry, f64)
+        vis_at, owner = load_four(builder, data[3], entry, i32)
+        win = builder.and_(builder.and_(inside, lanes_below(builder, builder.sub(n, s))),
                            builder.fcmp_ordered("<", z, old))
         _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
         return context.get_dummy_value()
