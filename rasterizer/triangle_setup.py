@@ -107,7 +107,7 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
     out_count : (F,) int64
         Pieces of each face: 0 for a face wholly outside one plane and for an unclipped
         face of an object with culling that is culled or has no area (the sign test of
-        ``_emit``, on the same snapped vertices), so setup and binning never see it.
+        ``setup_pieces``, on the same snapped vertices), so setup and binning never see it.
     out_clipped : (F,) int64
         The same for faces that needed clipping, else 0 (their pieces store barycentrics).
     """
@@ -149,52 +149,6 @@ def piece_offsets(counts, clipped, out_offsets, out_clip_offsets):
         total_clipped += clipped[f]
         out_offsets[f + 1] = total
         out_clip_offsets[f + 1] = total_clipped
-
-
-@kernel
-def _emit(t, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k1, k2, clip_row,
-          cull, width, height, margin, out_x, out_y, out_z, out_invw, out_bary_index,
-          out_clip_bary, out_area, out_bbox):
-    """Set up piece t from three snapped vertices; an invisible piece gets area 0.
-    (Out of line: inlined at its two call sites, ``setup_pieces`` ran 13% faster, ~0.2 ms
-    on a 70k-triangle mesh, but took ~1.5 s longer to compile.)
-
-    For a clipped face (``clip_row >= 0``) the vertices' barycentrics are rows 0, k1, k2
-    of poly (columns 4..6) and go to ``out_clip_bary[clip_row]``.
-    """
-    area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-    # y points down, so area < 0 is counter-clockwise on screen: front-facing.
-    # cull: 0 none, 1 back faces, 2 front faces (CULL_MODES, CULL_FRONT).
-    if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
-        out_area[t] = 0
-        return
-    swapped = area < 0
-    if swapped:
-        k1, k2 = k2, k1
-        X1, Y1, z1, w1, X2, Y2, z2, w2 = X2, Y2, z2, w2, X1, Y1, z1, w1
-        area = -area
-    # Pixels whose centre (widened by margin) lies within the vertices' extent.
-    j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
-    j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
-    i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
-    i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
-    if j0 > j1 or i0 > i1:
-        out_area[t] = 0
-        return
-    out_area[t] = area
-    out_x[t, 0], out_x[t, 1], out_x[t, 2] = X0, X1, X2
-    out_y[t, 0], out_y[t, 1], out_y[t, 2] = Y0, Y1, Y2
-    out_z[t, 0], out_z[t, 1], out_z[t, 2] = z0, z1, z2
-    out_invw[t, 0], out_invw[t, 1], out_invw[t, 2] = w0, w1, w2
-    if clip_row < 0:
-        out_bary_index[t] = CORNERS_SWAPPED if swapped else CORNERS
-    else:
-        out_bary_index[t] = clip_row
-        for i in range(3):
-            out_clip_bary[clip_row, 0, i] = poly[0, 4 + i]
-            out_clip_bary[clip_row, 1, i] = poly[k1, 4 + i]
-            out_clip_bary[clip_row, 2, i] = poly[k2, 4 + i]
-    out_bbox[t, 0], out_bbox[t, 1], out_bbox[t, 2], out_bbox[t, 3] = j0, j1, i0, i1
 
 
 @parallel_kernel
@@ -253,27 +207,62 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                 continue
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
             cull = modes[face_object[f], MODE_CULL]
-            if (outcodes[a] | outcodes[b] | outcodes[c]) == 0:
-                out_face[t] = f
-                _emit(t, snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1],
-                      snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1],
-                      snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1],
-                      poly, np.int64(1), np.int64(2), np.int64(-1), cull, width, height,
-                      margin, out_x, out_y, out_z,
-                      out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
-                continue
-            clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
-            X0, Y0, z0, w0 = snap_vertex(poly[0, 0], poly[0, 1], poly[0, 2], poly[0, 3],
-                                         width, height)
-            for k in range(count):   # fan (0, k+1, k+2)
-                X1, Y1, z1, w1 = snap_vertex(poly[k + 1, 0], poly[k + 1, 1], poly[k + 1, 2],
-                                             poly[k + 1, 3], width, height)
-                X2, Y2, z2, w2 = snap_vertex(poly[k + 2, 0], poly[k + 2, 1], poly[k + 2, 2],
-                                             poly[k + 2, 3], width, height)
-                out_face[t + k] = f
-                _emit(t + k, X0, Y0, z0, w0, X1, Y1, z1, w1, X2, Y2, z2, w2, poly, k + 1,
-                      k + 2, clip_offsets[f] + k, cull, width, height, margin, out_x, out_y,
-                      out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox)
+            clipped = (outcodes[a] | outcodes[b] | outcodes[c]) != 0
+            if clipped:
+                clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
+                X0, Y0, z0, w0 = snap_vertex(poly[0, 0], poly[0, 1], poly[0, 2], poly[0, 3],
+                                             width, height)
+            else:
+                X0, Y0, z0, w0 = snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1]
+            # One piece, or the clipped polygon's fan (0, k+1, k+2). The piece's code is
+            # written once, here (as a function it cost 18 reference-count calls per piece
+            # for its array arguments: setup_pieces 2x slower).
+            for k in range(count):
+                if clipped:
+                    X1, Y1, z1, w1 = snap_vertex(poly[k + 1, 0], poly[k + 1, 1],
+                                                 poly[k + 1, 2], poly[k + 1, 3], width, height)
+                    X2, Y2, z2, w2 = snap_vertex(poly[k + 2, 0], poly[k + 2, 1],
+                                                 poly[k + 2, 2], poly[k + 2, 3], width, height)
+                else:
+                    X1, Y1, z1, w1 = snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1]
+                    X2, Y2, z2, w2 = snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1]
+                u = t + k
+                out_face[u] = f
+                area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+                # y points down, so area < 0 is counter-clockwise on screen: front-facing.
+                # cull: 0 none, 1 back faces, 2 front faces (CULL_MODES, CULL_FRONT).
+                if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
+                    out_area[u] = 0             # an invisible piece
+                    continue
+                k1, k2 = k + 1, k + 2
+                swapped = area < 0
+                if swapped:
+                    k1, k2 = k2, k1
+                    X1, Y1, z1, w1, X2, Y2, z2, w2 = X2, Y2, z2, w2, X1, Y1, z1, w1
+                    area = -area
+                # Pixels whose centre (widened by margin) lies within the vertices' extent.
+                j0 = max(0, (min(X0, X1, X2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
+                j1 = min(width - 1, (max(X0, X1, X2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
+                i0 = max(0, (min(Y0, Y1, Y2) - HALF_SUBPIXEL - margin + SUBPIXEL - 1) // SUBPIXEL)
+                i1 = min(height - 1, (max(Y0, Y1, Y2) - HALF_SUBPIXEL + margin) // SUBPIXEL)
+                if j0 > j1 or i0 > i1:
+                    out_area[u] = 0
+                    continue
+                out_area[u] = area
+                out_x[u, 0], out_x[u, 1], out_x[u, 2] = X0, X1, X2
+                out_y[u, 0], out_y[u, 1], out_y[u, 2] = Y0, Y1, Y2
+                out_z[u, 0], out_z[u, 1], out_z[u, 2] = z0, z1, z2
+                out_invw[u, 0], out_invw[u, 1], out_invw[u, 2] = w0, w1, w2
+                if clipped:     # the vertices' barycentrics in the source face
+                    row = clip_offsets[f] + k
+                    out_bary_index[u] = row
+                    for i in range(3):
+                        out_clip_bary[row, 0, i] = poly[0, 4 + i]
+                        out_clip_bary[row, 1, i] = poly[k1, 4 + i]
+                        out_clip_bary[row, 2, i] = poly[k2, 4 + i]
+                else:
+                    out_bary_index[u] = CORNERS_SWAPPED if swapped else CORNERS
+                out_bbox[u, 0], out_bbox[u, 1], out_bbox[u, 2], out_bbox[u, 3] = j0, j1, i0, i1
 
 
 def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye, maps,
