@@ -30,6 +30,7 @@ samples per pixel, for shadow maps). Multisampling rules: ``rasterizer.conventio
 
 import contextlib
 import math
+import sys
 import threading
 import time
 
@@ -119,8 +120,9 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
     the raster and after the shade pass), plus "pieces" (the number of screen triangles
     after clipping and culling) and "tile_pieces" (pieces binned to each tile, an array),
     for the benchmarks. ``workspace``, a
-    :class:`Workspace`, keeps the scratch buffers for the next call (the returned Frame's
-    buffers are always new).
+    :class:`Workspace`, keeps the scratch buffers for the next call, and hands out the
+    memory of its earlier frames nothing refers to any more (the returned Frame's
+    buffers never share memory with anything alive: ``Workspace.frame_buffers``).
     """
     if not isinstance(packed, PackedScene):
         raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
@@ -194,14 +196,15 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
 
     # 5. raster, shade and write-out, tile by tile
     want = {k: k in outputs for k in OUTPUTS}
-    buffers = {
-        "color": np.empty((height, width, 3), np.uint8),
-        "depth": np.empty((height, width) if want["depth"] else (1, 1), np.float32),
-        "normal": np.empty((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
-        "object_id": np.empty((height, width) if want["object_id"] else (1, 1), np.int32),
-        "face_id": np.empty((height, width) if want["face_id"] else (1, 1), np.int32),
-        "coverage": np.empty((height, width) if want["coverage"] else (1, 1), np.float32),
+    specs = {
+        "color": ((height, width, 3), np.uint8),
+        "depth": ((height, width) if want["depth"] else (1, 1), np.float32),
+        "normal": ((height, width, 3) if want["normal"] else (1, 1, 3), np.float32),
+        "object_id": ((height, width) if want["object_id"] else (1, 1), np.int32),
+        "face_id": ((height, width) if want["face_id"] else (1, 1), np.int32),
+        "coverage": ((height, width) if want["coverage"] else (1, 1), np.float32),
     }
+    buffers = dict(zip(specs, ws.frame_buffers(list(specs.values()))))
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
     targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height,
                       srgb)
@@ -402,14 +405,55 @@ def _scratch(ws, entries):
                    ws.get(f"depth_table{entries}", (threads, entries + ROW_PAD), np.float64))
 
 
+#: A Workspace keeps the memory of up to this many earlier frames (each of at most
+#: FRAME_KEEP_BYTES) to hand out again once nothing refers to it.
+FRAME_BLOCKS = 2
+FRAME_KEEP_BYTES = 256 << 20
+
+
 class Workspace:
     """Scratch buffers reused across renders (per-vertex, per-piece and bin arrays), so a
-    steady stream of frames does not pay for fresh memory every time. Not thread-safe:
-    give each rendering thread its own."""
+    steady stream of frames does not pay for fresh memory every time; and the memory of
+    earlier frames nothing refers to any more (``frame_buffers``). Not thread-safe: give
+    each rendering thread its own."""
 
     def __init__(self):
         self._buffers = {}
+        self._frames = []
         self.shadow_cache = ShadowCache()
+
+    def frame_buffers(self, specs):
+        """New output arrays, one per ``(shape, dtype)`` of ``specs``, each C-contiguous
+        and 64-byte aligned within one block of memory.
+
+        The block of an earlier frame is handed out again once nothing refers to it: the
+        Frame, its arrays and every view of them are gone (CPython's reference count of
+        the block is then ours alone), so a returned array never shares memory with
+        anything alive. Fresh memory costs the kernel's zeroing of each page at first
+        touch: at 1920x1080 with all five outputs (55 MB) that took longer than the
+        render wrote into it."""
+        sizes = [-(-math.prod(shape) * np.dtype(dtype).itemsize // 64) * 64
+                 for shape, dtype in specs]
+        total = sum(sizes) + 64
+        block = None
+        for i in range(len(self._frames)):
+            # referenced by the list and by getrefcount's argument only: free
+            if self._frames[i].size >= total and sys.getrefcount(self._frames[i]) == 2:
+                block = self._frames[i]
+                break
+        if block is None:
+            block = np.empty(total, np.uint8)
+            if total <= FRAME_KEEP_BYTES:
+                self._frames = ([b for b in self._frames if b.size >= total]
+                                + [block])[-FRAME_BLOCKS:]
+        at = -block.ctypes.data % 64
+        arrays = []
+        for (shape, dtype), size in zip(specs, sizes):
+            dtype = np.dtype(dtype)
+            count = math.prod(shape)
+            arrays.append(block[at:at + count * dtype.itemsize].view(dtype).reshape(shape))
+            at += size
+        return arrays
 
     def get(self, name, shape, dtype, align=None):
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under

@@ -529,6 +529,33 @@ def test_packed_scene_renders_many_views():
         seen.append(fast.face_id)
 
 
+def test_a_workspace_reuses_only_the_memory_of_frames_nothing_refers_to():
+    # A Frame the caller holds, or any view of one, keeps its memory; once every reference
+    # is gone a later render of the same workspace writes into that memory again.
+    from rasterizer.pipeline import Workspace
+    scene = rz.default_scene()
+    packed, ws = pack_scene(scene), Workspace()
+    want = render_packed(packed, scene.camera, 64, 48)          # a workspace of its own
+    names = ("color", "depth", "normal", "object_id", "face_id")
+    first = render_packed(packed, scene.camera, 64, 48, workspace=ws)
+    second = render_packed(packed, scene.camera, 64, 48, workspace=ws)
+    assert not any(np.shares_memory(getattr(first, a), getattr(second, b))
+                   for a in names for b in names)
+    row = first.depth[10]                   # a view outlives its frame
+    address = second.color.ctypes.data
+    del first
+    third = render_packed(packed, scene.camera, 64, 48, workspace=ws)
+    assert not any(np.shares_memory(row, getattr(f, k)) for f in (second, third)
+                   for k in names)
+    np.testing.assert_array_equal(row, want.depth[10])
+    assert second == want and third == want
+    del second, row
+    fourth = render_packed(packed, scene.camera, 64, 48, workspace=ws)
+    assert fourth.color.ctypes.data == address      # the second frame's memory, again
+    assert fourth == want and third == want
+    assert not any(np.shares_memory(getattr(third, k), getattr(fourth, k)) for k in names)
+
+
 def test_timing_the_passes_leaves_the_frame_unchanged():
     # With timings, stage 5 also runs stopping after the raster and the shade pass; the
     # frame is the one a plain render gives, and each pass gets its share.
