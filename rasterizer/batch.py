@@ -254,7 +254,8 @@ def default_manifest(jobs):
 
 def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=None,
                 allow_outside_paths=False, chunk=DEFAULT_CHUNK, resume=False, manifest=None,
-                use_reference=False, progress=None, on_error=None, numba_threads=None):
+                use_reference=False, progress=None, on_error=None, numba_threads=None,
+                own_cluster=False):
     """Render scene files, on ``client`` (a ``distributed.Client``) or in this process
     (None). Returns the manifest records written, in the order their files landed.
 
@@ -275,6 +276,9 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
         Called for a scene that fails (loading, rendering or writing); default: raise.
     numba_threads : int, optional
         Numba threads per worker (default: the worker host's cores / its workers).
+    own_cluster : bool
+        ``client``'s cluster was made for this batch (the CLI's ``--workers``): its
+        workers do not log a lost scheduler connection (the teardown after Ctrl-C).
 
     Raises
     ------
@@ -385,7 +389,7 @@ def render_many(scene_paths, client=None, overrides=(), output=None, out_dir=Non
         for address in client.scheduler_info()["workers"]:
             host = address.rsplit(":", 1)[0]
             per_host[host] = per_host.get(host, 0) + 1
-        client.register_plugin(WorkerSetup(stand_ins, numba_threads, per_host),
+        client.register_plugin(WorkerSetup(stand_ins, numba_threads, per_host, own_cluster),
                                name=WorkerSetup.name)
         shipped = {j: client.scatter([jobs[j][1], packed[j]], broadcast=True) for j in packed}
         owner = {}

@@ -289,7 +289,8 @@ def _cmd_render_batch(args, parser, start):
                 batch.render_many(args.scenes, client, _overrides(args), args.output,
                                   args.out_dir, args.allow_outside_paths,
                                   args.chunk or batch.DEFAULT_CHUNK, args.resume,
-                                  args.manifest, args.reference, progress, on_error, threads)
+                                  args.manifest, args.reference, progress, on_error, threads,
+                                  own_cluster=cluster is not None)
             except ValueError as exc:       # outputs that two scenes would both write
                 _failure_or_interrupt(exc)
                 print(f"rasterizer: error: {exc}", file=sys.stderr)

@@ -176,6 +176,39 @@ def test_a_scene_failing_on_a_worker_is_named_and_the_others_finish(tmp_path, cl
     assert sorted(_files(tmp_path / "o")) == ["diffuse_sphere.png", "specular_spheres.png"]
 
 
+def test_workers_of_the_cli_cluster_drop_only_lost_connection_errors():
+    # What a worker of the CLI's own cluster logs when the interrupted CLI tears the
+    # cluster down mid-heartbeat (the traceback the Ctrl-C test saw about 1 run in 10 on a
+    # busy machine) is dropped; every other record passes.
+    pytest.importorskip("distributed")
+    import logging
+
+    from distributed.comm.core import CommClosedError
+    from tornado.iostream import StreamClosedError
+
+    from rasterizer._dask_worker import without_disconnect_errors
+
+    def record(exc):
+        info = (type(exc), exc, exc.__traceback__) if exc is not None else None
+        return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1,
+                                 "Failed to communicate with scheduler during heartbeat.",
+                                 (), info)
+
+    def raised(exc, cause=None):
+        try:
+            raise exc from cause
+        except type(exc) as caught:
+            return caught
+
+    closed = raised(CommClosedError("in <TCP (closed)>: Stream is closed"),
+                    StreamClosedError())
+    assert not without_disconnect_errors(record(closed))
+    assert not without_disconnect_errors(record(raised(StreamClosedError())))
+    assert not without_disconnect_errors(record(raised(RuntimeError("wrapped"), closed)))
+    assert without_disconnect_errors(record(raised(ValueError("a real bug"))))
+    assert without_disconnect_errors(record(None))
+
+
 def test_ctrl_c_cancels_and_leaves_no_partial_file(tmp_path):
     pytest.importorskip("distributed")
     (tmp_path / "anim.toml").write_text(ANIM.format(output="a.png", frames=400).replace(
