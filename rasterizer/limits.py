@@ -41,9 +41,9 @@ TILE_PIXELS = TILE_SIZE * TILE_SIZE
 #: The depth-only raster pass runs its rows in whole steps of this many pixels (LLVM's
 #: vector width, so no scalar remainder loop), the extra ones masked off; tile depth
 #: buffers have this many spare entries at their end for the last row's overhang. The
-#: multisampled raster pass tests a pixel's entries in groups of four
-#: (``tile_raster._test_four``), up to three past the last: its buffers and tables have
-#: the same spare entries.
+#: raster pass tests four pixels of a row, or four entries of a pixel, at a time
+#: (``tile_raster._test_row_four``, ``_test_four``), up to three past the last: its
+#: buffers and tables have the same spare entries.
 ROW_PAD = 4
 assert ROW_PAD >= 3
 SAMPLE_COUNTS = tuple(sorted(SAMPLE_PATTERNS))

@@ -139,8 +139,14 @@ def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_tabl
         r2 += step_y2
 
 
-def _store_winners(builder, win, z, old, z_at, slot, owner, vis_at):
-    """zbuf and vis where ``win``: z and slot; elsewhere what was read."""
+def _depth_test_four(builder, zbuf, vis, at, count, inside, z, slot):
+    """The depth test of entries at .. at + 3 (data pointers ``zbuf``, ``vis``): where a
+    lane is below ``count``, ``inside`` and ``z`` is nearer than the stored z/w, store z
+    and ``slot``; every other lane stores back what it read."""
+    z_at, old = load_four(builder, zbuf, at, ir.DoubleType())
+    vis_at, owner = load_four(builder, vis, at, ir.IntType(32))
+    win = builder.and_(builder.and_(inside, lanes_below(builder, count)),
+                       builder.fcmp_ordered("<", z, old))
     builder.store(builder.select(win, z, old), z_at, align=4)
     builder.store(builder.select(win, splat(builder, slot), owner), vis_at, align=4)
 
@@ -170,7 +176,7 @@ def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, 
     def codegen(context, builder, signature, args):
         zs, owners = data_pointers(context, builder, signature, args, 2)
         k, count, edges, biases, steps, plane, slot = args[2:]
-        i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
+        i64, f64 = ir.IntType(64), ir.DoubleType()
         lane = ir.Constant(ir.VectorType(i64, 4), [0, 1, 2, 3])
         inside = z = None
         for m in range(3):
@@ -183,11 +189,7 @@ def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, 
             z = term if z is None else builder.fadd(z, term)
         z = builder.fmul(z, splat(builder, builder.extract_value(plane, 3)))
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
-        z_at, old = load_four(builder, zs, k, f64)
-        vis_at, owner = load_four(builder, owners, k, i32)
-        win = builder.and_(builder.and_(inside, lanes_below(builder, count)),
-                           builder.fcmp_ordered("<", z, old))
-        _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
+        _depth_test_four(builder, zs, owners, k, count, inside, z, slot)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -203,8 +205,9 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
     Written out because LLVM keeps per-entry code scalar: it turns each entry's selects
     into two unpredictable branches (edge pixels' coverage is random), which cost more
     than the arithmetic (the dragon at 1920x1080: the raster pass at 4 samples 25 -> 14
-    ms, at 16 samples 50 -> 23 ms). A group may reach three entries past the pixel's (or the tables'): those
-    lanes store back what they read, so every buffer has ``ROW_PAD`` spare entries."""
+    ms, at 16 samples 50 -> 23 ms). A group may reach three entries past the pixel's (or
+    the tables'): those lanes store back what they read, so every buffer has ``ROW_PAD``
+    spare entries."""
     tables = (edge_table, depth_table)
     if not (_is_raster_buffers(zbuf, vis) and all(isinstance(a, types.Array) and a.layout == "C"
                                                   for a in tables)
@@ -217,7 +220,7 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
     def codegen(context, builder, signature, args):
         data = data_pointers(context, builder, signature, args, 4)
         s, n, base, edges, zc, full, slot = args[4:]
-        i64, f64, i32 = ir.IntType(64), ir.DoubleType(), ir.IntType(32)
+        i64 = ir.IntType(64)
         inside = None
         for k in range(3):
             row = builder.add(builder.mul(ir.Constant(i64, k), n), s)
@@ -226,13 +229,10 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
             inside = e if inside is None else builder.or_(inside, e)
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
         inside = builder.or_(inside, splat(builder, full))
-        z = builder.fadd(load_four(builder, data[1], s, f64)[1], splat(builder, zc))
-        entry = builder.add(base, s)
-        z_at, old = load_four(builder, data[2], entry, f64)
-        vis_at, owner = load_four(builder, data[3], entry, i32)
-        win = builder.and_(builder.and_(inside, lanes_below(builder, builder.sub(n, s))),
-                           builder.fcmp_ordered("<", z, old))
-        _store_winners(builder, win, z, old, z_at, slot, owner, vis_at)
+        z = builder.fadd(load_four(builder, data[1], s, ir.DoubleType())[1],
+                         splat(builder, zc))
+        _depth_test_four(builder, data[2], data[3], builder.add(base, s), builder.sub(n, s),
+                         inside, z, slot)
         return context.get_dummy_value()
 
     return sig, codegen

@@ -90,6 +90,15 @@ def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_
         out_zw[v, 1] = iw
 
 
+@kernel
+def _invisible(area, cull):
+    """Whether a snapped triangle of twice-signed ``area`` draws nothing: no area, or
+    culled. y points down, so area < 0 is counter-clockwise on screen: front-facing;
+    cull is 0 none, 1 back faces, 2 front faces (CULL_MODES, CULL_FRONT). The one test
+    of ``count_pieces`` and ``setup_pieces``, which must agree."""
+    return area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0)
+
+
 @parallel_kernel
 def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out_count,
                  out_clipped):
@@ -106,8 +115,8 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
     gx, gy : float
     out_count : (F,) int64
         Pieces of each face: 0 for a face wholly outside one plane and for an unclipped
-        face of an object with culling that is culled or has no area (the sign test of
-        ``setup_pieces``, on the same snapped vertices), so setup and binning never see it.
+        face of an object with culling that is culled or has no area (``_invisible``, on
+        the same snapped vertices as ``setup_pieces``), so setup and binning never see it.
     out_clipped : (F,) int64
         The same for faces that needed clipping, else 0 (their pieces store barycentrics).
     """
@@ -129,7 +138,7 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
                     X0, Y0 = snapped[a, 0], snapped[a, 1]
                     area = ((snapped[b, 0] - X0) * (snapped[c, 1] - Y0)
                             - (snapped[b, 1] - Y0) * (snapped[c, 0] - X0))
-                    if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
+                    if _invisible(area, cull):
                         out_count[f] = 0
             else:
                 n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
@@ -229,10 +238,8 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                 u = t + k
                 out_face[u] = f
                 area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-                # y points down, so area < 0 is counter-clockwise on screen: front-facing.
-                # cull: 0 none, 1 back faces, 2 front faces (CULL_MODES, CULL_FRONT).
-                if area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0):
-                    out_area[u] = 0             # an invisible piece
+                if _invisible(area, cull):
+                    out_area[u] = 0
                     continue
                 k1, k2 = k + 1, k + 2
                 swapped = area < 0
