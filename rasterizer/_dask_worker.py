@@ -1,6 +1,7 @@
 """The Dask worker plugin of ``rasterizer.batch`` (imported only when a cluster is used:
 dask.distributed is an optional extra)."""
 
+import contextlib
 import logging
 import os
 
@@ -64,7 +65,12 @@ class WorkerSetup(WorkerPlugin):
         import numba
 
         import rasterizer
+        from rasterizer import compile_ahead
         numba.set_num_threads(self.threads)
-        for scene, outputs, samples in self.stand_ins:
-            rasterizer.render(scene, 8, 8, outputs=outputs, samples=samples)
+        # A worker with fewer threads than the host's cores shares it with other workers,
+        # compiling at the same time: no compile helper process besides (compile_ahead).
+        shared = self.threads < (os.cpu_count() or 1)
+        with compile_ahead.serial() if shared else contextlib.nullcontext():
+            for scene, outputs, samples in self.stand_ins:
+                rasterizer.render(scene, 8, 8, outputs=outputs, samples=samples)
 

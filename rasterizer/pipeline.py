@@ -33,10 +33,12 @@ import math
 import sys
 import threading
 import time
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from rasterizer import compile_ahead
 from rasterizer.binning import bin_pieces
 from rasterizer.bundles import (Bins, Colors, Masks, Pieces, Prelit, Scratch, Shading,
                                 Surface, Targets, Wants)
@@ -49,7 +51,7 @@ from rasterizer.limits import (MAX_PIECES, ROW_PAD, TILE_PIXELS, TILE_SIZE, as_i
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
-from rasterizer.tiles import depth_tiles, render_tiles, shadow_map_tiles
+from rasterizer.tiles import depth_tiles, render_arguments, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
                                        piece_offsets, project_vertices, setup_pieces)
 from rasterizer.vertex_stage import (light_vertices, transform_clip, transform_tangents,
@@ -142,21 +144,37 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
 
 
 def _render_packed(packed, camera, width, height, outputs, timings, workspace, samples, srgb):
+    # A first render of its kind compiles stage 5 on the other core (rasterizer.compile_ahead)
+    p = packed
+    variant = (p.uses("flat"), p.uses("gouraud"), p.has_colors, p.has_textures,
+               p.has_alpha_masks, p.has_normal_maps,
+               any(light.shadows for light in p.light_objects), samples > 1, outputs, srgb)
+    cold = compile_ahead.start(variant, lambda: _dry_tile_arguments(
+        p, camera, width, height, outputs, samples, srgb))
+    succeeded = False
+    try:
+        frame = _render_stages(p, camera, width, height, outputs, timings, workspace,
+                               samples, srgb, cold)
+        succeeded = True
+        return frame
+    finally:
+        if cold is not None:
+            cold.close(succeeded)
+
+
+def _render_stages(p, camera, width, height, outputs, timings, workspace, samples, srgb,
+                   cold):
     clock = _Clock(timings)
     ws = Workspace() if workspace is None else workspace
-    p = packed
     view_proj = camera.view_projection(width, height)
     eye = camera.view_point         # (4,): the eye and 1, or toward it and 0 (orthographic)
-    n_vert = len(p.vertices)
 
     # 1. vertices
     world, clip, normal = _transform(p, view_proj, ws)
     flat, gouraud = p.uses("flat"), p.uses("gouraud")
     # Shadow maps (rasterizer.shadow_pass), kept while no light or geometry moves; prelit
     # (flat, Gouraud) lighting leaves out the lights that have them.
-    # (no light with shadows: empty maps, made here, not module globals, which Numba
-    # types as read-only: another compiled signature)
-    lights, maps, map_depth = p.lights, np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32)
+    lights, maps, map_depth = _no_shadow_maps(p)
     if any(light.shadows for light in p.light_objects):
         first, maps, map_depth = ws.shadow_cache.get(p, p.light_objects, world,
                                                      _shadow_map, ws)
@@ -165,15 +183,15 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
             lights[index, 16] = row
         clock.lap("shadows")
     plain_lights = np.ascontiguousarray(lights[lights[:, 16] < 0])
-    # Prelit parts no object uses are (1, 3) placeholders.
-    n_lit_vert = n_vert if gouraud else 1
-    n_lit_face = len(p.faces) if flat else 1
-    prelit = Prelit(*(ws.get(k, (n_lit_face, 3), np.float32)
-                      for k in ("face_a", "face_s", "face_n")),
-                    *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
+    prelit = _prelit_buffers(p, ws)
     if gouraud:
         light_vertices(world, normal, p.vertex_object, p.modes, p.materials, plain_lights,
                        p.ambient, eye, prelit.vert_a, prelit.vert_s)
+    tangent = _tangent_buffer(p, ws)
+    if p.has_normal_maps:
+        transform_tangents(p.tangents, p.vertex_object, p.models, tangent)
+    else:
+        tangent[:] = 0.0
     clock.lap("vertex")
 
     # 2 + 3. clipping and triangle setup (with several samples a pixel is touched by a
@@ -183,8 +201,6 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, plain_lights,
                     p.ambient, eye, maps, map_depth, prelit.face_a, prelit.face_s,
                     prelit.face_n)
-    if not (flat or gouraud):
-        prelit = None
     clock.lap("setup")
 
     # 4. binning
@@ -195,6 +211,46 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
         timings["tile_pieces"] = np.diff(bins.tile_start)
 
     # 5. raster, shade and write-out, tile by tile
+    args, buffers, background = _tile_arguments(
+        p, camera, width, height, outputs, samples, srgb, ws,
+        _Stages(world, normal, lights, maps, map_depth, prelit if flat or gouraud else None,
+                tangent, pieces, bins, tiles_x))
+    workers = numba.get_num_threads()
+    if timings is not None:             # the passes are fused per tile: time them by parts
+        upto = []                       # seconds to stop after the raster, the shade pass
+        for passes in (1, 2):
+            start = time.perf_counter()
+            render_tiles(*args, workers, passes, cold=cold)
+            upto.append(time.perf_counter() - start)
+        clock.lap(None)
+    render_tiles(*args, workers, cold=cold)
+    clock.lap("tiles")
+    if timings is not None:
+        for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
+                               ("write-out", timings["tiles"] - upto[1])):
+            timings[stage] = timings.get(stage, 0.0) + max(seconds, 0.0)
+    return Frame(buffers["color"],
+                 **{k: buffers[k] if k in outputs else None for k in OUTPUTS[1:]},
+                 background=background)
+
+
+class _Stages(NamedTuple):
+    """What stages 1-4 hand to stage 5 (``_tile_arguments``)."""
+    world: np.ndarray
+    normal: np.ndarray
+    lights: np.ndarray
+    maps: np.ndarray
+    map_depth: np.ndarray
+    prelit: Prelit
+    tangent: np.ndarray
+    pieces: Pieces
+    bins: Bins
+    tiles_x: int
+
+
+def _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, stages):
+    """Stage 5's arguments (``tiles.render_tiles``'s, without ``workers``), the frame's
+    buffers by output name, and the background colour in bytes."""
     want = {k: k in outputs for k in OUTPUTS}
     specs = {
         "color": ((height, width, 3), np.uint8),
@@ -208,42 +264,63 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
     targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height,
                       srgb)
-    surface = Surface(p.faces, p.face_object, p.face_local, world, normal)
+    s = stages
+    surface = Surface(p.faces, p.face_object, p.face_local, s.world, s.normal)
     dm = camera.depth_map()
-    shading = Shading(p.modes, p.materials, lights, p.ambient, eye, maps, map_depth,
-                      np.zeros(3), np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
+    shading = Shading(p.modes, p.materials, s.lights, p.ambient, camera.view_point, s.maps,
+                      s.map_depth, np.zeros(3),
+                      np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
     colors = None
     if p.has_colors or p.has_textures:
-        tangent = ws.get("tangent", (n_vert if p.has_normal_maps else 1, 4), np.float32)
-        if p.has_normal_maps:
-            transform_tangents(p.tangents, p.vertex_object, p.models, tangent)
-        else:
-            tangent[:] = 0.0
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,
-                        p.texels, tangent)
+                        p.texels, s.tangent)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
     masks = (Masks(p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params, p.texels)
              if p.has_alpha_masks else None)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
-    workers = numba.get_num_threads()
-    if timings is not None:             # the passes are fused per tile: time them by parts
-        upto = []                       # seconds to stop after the raster, the shade pass
-        for passes in (1, 2):
-            start = time.perf_counter()
-            render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
-                         wants, scratch, offsets, tiles_x, workers, passes)
-            upto.append(time.perf_counter() - start)
-        clock.lap(None)
-    render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                 scratch, offsets, tiles_x, workers)
-    clock.lap("tiles")
-    if timings is not None:
-        for stage, seconds in (("raster", upto[0]), ("shade", upto[1] - upto[0]),
-                               ("write-out", timings["tiles"] - upto[1])):
-            timings[stage] = timings.get(stage, 0.0) + max(seconds, 0.0)
-    return Frame(buffers["color"], **{k: buffers[k] if want[k] else None for k in OUTPUTS[1:]},
-                 background=background)
+    args = (s.bins, s.pieces, masks, surface, shading, s.prelit, colors, targets, wants,
+            scratch, offsets, s.tiles_x)
+    return args, buffers, background
+
+
+def _dry_tile_arguments(p, camera, width, height, outputs, samples, srgb):
+    """``tiles.render_arguments`` of a render of ``p`` (their types: what
+    ``compile_ahead`` compiles ahead), made without running any kernel: stages 1-4's
+    buffers are allocated as a render allocates them, and left unfilled."""
+    ws = Workspace()
+    world, _, normal = _vertex_buffers(p, ws)
+    lights, maps, map_depth = _no_shadow_maps(p)
+    if any(light.shadows for light in p.light_objects):
+        maps = np.zeros((1, MAP_WIDTH))            # (a map's row; its depth: float32)
+    prelit = _prelit_buffers(p, ws) if p.uses("flat") or p.uses("gouraud") else None
+    tiles_x, tiles_y = -(-width // TILE_SIZE), -(-height // TILE_SIZE)
+    bins = Bins(np.zeros(tiles_x * tiles_y + 1, np.int64), ws.get("bins", (0,), np.int32))
+    args, _, _ = _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, _Stages(
+        world, normal, lights, maps, map_depth, prelit, _tangent_buffer(p, ws),
+        _piece_buffers(ws, 0, 0), bins, tiles_x))
+    return render_arguments(*args)
+
+
+def _no_shadow_maps(p):
+    """(lights, shadow maps, map depth) of a scene without shadows. (Empty maps made
+    here, not module globals, which Numba types as read-only: another signature.)"""
+    return p.lights, np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32)
+
+
+def _prelit_buffers(p, ws):
+    """Stage 1's and 3's prelit colours (``Prelit``); parts no object uses are (1, 3)
+    placeholders."""
+    n_lit_vert = len(p.vertices) if p.uses("gouraud") else 1
+    n_lit_face = len(p.faces) if p.uses("flat") else 1
+    return Prelit(*(ws.get(k, (n_lit_face, 3), np.float32)
+                    for k in ("face_a", "face_s", "face_n")),
+                  *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
+
+
+def _tangent_buffer(p, ws):
+    """World tangents for normal maps ((V, 4) float32; (1, 4) when no object has one)."""
+    return ws.get("tangent", (len(p.vertices) if p.has_normal_maps else 1, 4), np.float32)
 
 
 def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
@@ -315,14 +392,18 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
 
 def _transform(p, view_proj, ws):
     """Stage 1's transforms: world positions, clip coordinates, world normals."""
-    n_vert = len(p.vertices)
-    world = ws.get("world", (n_vert, 3), np.float32)
-    clip = ws.get("clip", (n_vert, 4), np.float64)
-    normal = ws.get("normal", (n_vert, 3), np.float32)
-    if n_vert:
+    world, clip, normal = _vertex_buffers(p, ws)
+    if len(p.vertices):
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
                            p.normal_matrices, view_proj, world, clip, normal)
     return world, clip, normal
+
+
+def _vertex_buffers(p, ws):
+    """Stage 1's outputs, unfilled: world positions, clip coordinates, world normals."""
+    n_vert = len(p.vertices)
+    return (ws.get("world", (n_vert, 3), np.float32), ws.get("clip", (n_vert, 4), np.float64),
+            ws.get("normal", (n_vert, 3), np.float32))
 
 
 def _transform_clip(p, view_proj, ws):
@@ -359,20 +440,27 @@ def _setup(p, clip, width, height, margin, ws, clock, modes=None):
         raise ValueError(f"scene: {n_pieces} screen triangles after clipping, more than the "
                          f"{MAX_PIECES} one frame can hold")
     clock.lap("clip")
-    # At least two records and clipped matrices, so the field views keep one memory layout
-    # (a single row would look C-contiguous to Numba: another compiled signature).
+    pieces = _piece_buffers(ws, n_pieces, n_clipped)
+    if n_pieces:
+        setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, modes, offsets,
+                     clip_offsets, pieces.x, pieces.y, pieces.z, pieces.invw,
+                     pieces.bary_index, pieces.clip_bary, pieces.area, pieces.bbox,
+                     pieces.face, gx, gy, width, height, margin)
+    return pieces
+
+
+def _piece_buffers(ws, n_pieces, n_clipped):
+    """Stage 3's output for ``n_pieces`` pieces (``n_clipped`` of them clipped), unfilled
+    but for the padding rows, which draw nothing. At least two records and clipped
+    matrices, so the field views keep one memory layout (a single row would look
+    C-contiguous to Numba: another compiled signature)."""
     record = ws.get("raster_record", (max(n_pieces, 2),), RASTER_RECORD, align=64)
     pieces = Pieces(record["x"], record["y"], record["z"], record["area"], record["bbox"],
                     ws.get("sinvw", (max(n_pieces, 2), 3), np.float32),
                     ws.get("sbary_index", (max(n_pieces, 2),), np.int32),
                     ws.get("sclip_bary", (max(n_clipped, 2), 3, 3), np.float64),
                     ws.get("sface", (max(n_pieces, 2),), np.int32))
-    pieces.area[n_pieces:] = 0                  # padding rows draw nothing
-    if n_pieces:
-        setup_pieces(p.faces, clip, outcodes, snapped, zw, p.face_object, modes, offsets,
-                     clip_offsets, pieces.x, pieces.y, pieces.z, pieces.invw,
-                     pieces.bary_index, pieces.clip_bary, pieces.area, pieces.bbox,
-                     pieces.face, gx, gy, width, height, margin)
+    pieces.area[n_pieces:] = 0
     return pieces
 
 

@@ -198,14 +198,15 @@ def _launch(address, workers, block):
                                np.int64(numba.get_thread_id()), _pointer_to(block)))
 
 
-def worker_address(worker, groups):
+def worker_address(worker, groups, hook=None):
     """The address of ``worker(state, worker_index, workers, thread_id, packed)``
     compiled for ``groups`` (a tuple of argument tuples): ``state`` is an int64 array,
     the three indices int64, and ``unpack(packed)`` gives one pointer per group, which
-    ``unpack`` turns into that group's tuple."""
+    ``unpack`` turns into that group's tuple. (``hook``: ``shading._calls.kernel_address``.)"""
     return by_argument_types(worker, groups, lambda: kernel_address(
         worker, (types.int64[::1], types.int64, types.int64, types.int64, types.CPointer(
-            types.BaseTuple.from_types([types.CPointer(numba.typeof(g)) for g in groups])))))
+            types.BaseTuple.from_types([types.CPointer(numba.typeof(g)) for g in groups]))),
+        hook))
 
 
 def run_workers(worker, groups, workers, address=None):

@@ -576,7 +576,7 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
 
 
 def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shadows,
-               multisampled):
+               multisampled, hook=None):
     """A ``calls`` table (``rasterizer.bundles``: (N_CALLS,) int64) with the addresses of
     the shade pass's optional kernels this scene needs, zeros elsewhere.
 
@@ -589,6 +589,8 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
         Numba type of one thread's row of each field of ``rasterizer.bundles.Scratch``.
     shadows, multisampled : bool
         Whether any light has a shadow map; whether there are several samples per pixel.
+    hook : callable, optional
+        Passed to every ``shading._calls.kernel_address`` (``rasterizer.compile_ahead``).
     """
     calls = np.zeros(N_CALLS, np.int64)
     i64, i32, typeof = types.int64, types.int32, numba.typeof
@@ -596,24 +598,24 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
                            typeof(shading.shadow_depth))
     calls[ILLUMINATE] = kernel_address(illuminate_batch, (
         i64, i64, lights, typeof(shading.ambient), typeof(shading.materials), i32,
-        row["batch"], maps, depth, i64))
+        row["batch"], maps, depth, i64), hook)
     if shadows:
         calls[SHADOW_ROW] = kernel_address(shadow_row, (i64, i64, i64, lights, maps, depth,
-                                                        row["batch"]))
+                                                        row["batch"]), hook)
         if prelit is not None:
             calls[SHADOWED_RUN] = kernel_address(shadowed_light_run, (
                 types.uint64, i64, i64, i64, types.boolean, typeof(surface.faces),
                 typeof(surface.world), typeof(surface.normal), typeof(prelit.face_n), i32,
                 typeof(shading.eye), lights, typeof(shading.zero3), typeof(shading.materials),
-                i64, i32, maps, depth, row["batch"]))
+                i64, i32, maps, depth, row["batch"]), hook)
     if multisampled:
         tv = _tile_views_type(bins, shading, offsets, row)
         boolean = types.boolean
         calls[GATHER_SAMPLES] = kernel_address(_gather_samples,
-                                               (tv, types.UniTuple(i64, 4), boolean))
+                                               (tv, types.UniTuple(i64, 4), boolean), hook)
         calls[BARYCENTRICS_MS] = kernel_address(_barycentrics_ms, (
-            types.uint64, typeof(pieces), tv, i64, i64, i64, boolean))
-        calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, tv, boolean, boolean))
+            types.uint64, typeof(pieces), tv, i64, i64, i64, boolean), hook)
+        calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, tv, boolean, boolean), hook)
     return calls
 
 

@@ -11,7 +11,7 @@ called by address with its arguments packed). Each thread takes tiles one at a t
 own run of consecutive tiles first, then helping the others (tile costs differ wildly;
 ``rasterizer.scheduling``); every variant (which optional bundles are None) compiles to
 its own cached code. The render worker calls each pass by address too (the ``calls``
-table of ``rasterizer.bundles``, built once per argument types by ``_render_calls``): a
+table of ``rasterizer.bundles``, built once per argument types by ``render_calls``): a
 pass is compiled once for all the variants that share it, and the shade pass's shadow
 and multisampling kernels only for scenes that use them.
 """
@@ -25,7 +25,8 @@ from rasterizer.scheduling import next_item, run_workers, unpack, worker_address
 from rasterizer.tile_output import clear_tile, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import call_table, shade_tile
-from shading._calls import address_caller, by_argument_types, kernel_address, row_type
+from shading._calls import (address_caller, by_argument_types, is_built, kernel_address,
+                            row_type)
 from shading._jit import kernel
 
 #: What the raster pass returns: the used rectangle (ux0, uy0, ux1, uy1).
@@ -38,10 +39,19 @@ _shade = address_caller(shade_tile)
 _write = address_caller(write_tile)
 _background = address_caller(write_background)
 
-__all__ = ["render_tiles", "depth_tiles", "shadow_map_tiles"]
+__all__ = ["render_tiles", "render_arguments", "render_features", "render_calls",
+           "render_calls_built", "render_groups", "depth_tiles", "shadow_map_tiles"]
+
+def render_arguments(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
+                     scratch, offsets, tiles_x, passes=3):
+    """The arguments of a render, as ``render_calls`` and ``render_groups`` take them (see
+    ``render_tiles``)."""
+    return (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
+            offsets, tiles_x, passes)
+
 
 def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets, wants,
-                 scratch, offsets, tiles_x, workers, passes=3):
+                 scratch, offsets, tiles_x, workers, passes=3, cold=None):
     """Rasterize, shade and write out every tile.
 
     Parameters
@@ -62,40 +72,59 @@ def render_tiles(bins, pieces, masks, surface, shading, prelit, colors, targets,
     passes : int
         3 (all passes); 1 or 2 stop after the raster or shade pass, leaving the outputs
         unwritten: only for timing the passes separately.
+    cold : rasterizer.compile_ahead.ColdStart, optional
+        A helper process compiling some of the kernels (a cold start).
     """
-    args = (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
-            offsets, tiles_x, passes)
-    features = (shading.shadow_maps.shape[0] > 0, offsets.shape[0] > 1)
-    address, calls = by_argument_types(_render_worker, args, lambda: _render_calls(
-        args, *features), extra=features)
-    run_workers(_render_worker, _render_groups(args, calls), workers, address)
+    args = render_arguments(bins, pieces, masks, surface, shading, prelit, colors, targets,
+                            wants, scratch, offsets, tiles_x, passes)
+    features = render_features(args)
+    address, calls = by_argument_types(_render_worker, args, lambda: render_calls(
+        args, *features, hook=None if cold is None else cold.hook), extra=features)
+    if cold is not None:
+        cold.finish()           # (the helper's packing of the worker's argument groups)
+    run_workers(_render_worker, render_groups(args, calls), workers, address)
 
 
-def _render_calls(args, shadows, multisampled):
+def render_features(args):
+    """(shadows, multisampled) of ``render_arguments``: whether any light has a shadow
+    map, whether there are several samples per pixel."""
+    shading, offsets = args[4], args[10]
+    return shading.shadow_maps.shape[0] > 0, offsets.shape[0] > 1
+
+
+def render_calls_built(args):
+    """Whether this process has the render worker and its calls for the types of
+    ``args`` (``render_arguments``)."""
+    return is_built(_render_worker, args, render_features(args))
+
+
+def render_calls(args, shadows, multisampled, hook=None):
     """The worker's address and the table of what it and the shade pass call by address
-    (``rasterizer.tile_shade.call_table``), for these argument types and features."""
+    (``rasterizer.tile_shade.call_table``), for these argument types (``args``:
+    ``render_arguments``) and features (``render_features``). ``hook``: passed to every
+    ``shading._calls.kernel_address`` (``rasterizer.compile_ahead``)."""
     (bins, pieces, masks, surface, shading, prelit, colors, targets, wants, scratch,
      offsets) = args[:11]
     i64 = types.int64
     row = {name: row_type(numba.typeof(getattr(scratch, name))) for name in scratch._fields}
     calls = call_table(bins, pieces, surface, shading, prelit, wants, offsets, row,
-                       shadows, multisampled)
+                       shadows, multisampled, hook)
     calls[RASTER] = kernel_address(
         raster_tile, (i64, numba.typeof(bins), numba.typeof(pieces), numba.typeof(masks), i64,
                       i64, i64, numba.typeof(offsets), row["zbuf"], row["vis"],
-                      row["edge_table"], row["depth_table"]))
+                      row["edge_table"], row["depth_table"]), hook)
     lanes = (numba.typeof(targets), numba.typeof(wants), numba.typeof(scratch), i64)
-    calls[CLEAR] = kernel_address(clear_tile, (i64, i64, _USED) + lanes)
-    calls[WRITE] = kernel_address(write_tile, (i64, i64, _USED) + lanes)
-    calls[BACKGROUND] = kernel_address(write_background, (i64, i64) + lanes[:2])
+    calls[CLEAR] = kernel_address(clear_tile, (i64, i64, _USED) + lanes, hook)
+    calls[WRITE] = kernel_address(write_tile, (i64, i64, _USED) + lanes, hook)
+    calls[BACKGROUND] = kernel_address(write_background, (i64, i64) + lanes[:2], hook)
     calls[SHADE] = kernel_address(shade_tile, (
         i64, i64, _USED, numba.typeof(bins), numba.typeof(pieces), numba.typeof(surface),
         numba.typeof(shading), numba.typeof(prelit), numba.typeof(colors), numba.typeof(wants),
-        numba.typeof(scratch), i64, numba.typeof(offsets), numba.typeof(calls)))
-    return worker_address(_render_worker, _render_groups(args, calls)), calls
+        numba.typeof(scratch), i64, numba.typeof(offsets), numba.typeof(calls)), hook)
+    return worker_address(_render_worker, render_groups(args, calls), hook), calls
 
 
-def _render_groups(args, calls):
+def render_groups(args, calls):
     """The render worker's arguments in two groups: what every variant has the same types
     of, and the optional bundles (``scheduling.run_workers``: one compiled packing of the
     first for all variants)."""

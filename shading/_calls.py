@@ -22,7 +22,7 @@ from numba.core.callconv import excinfo_t
 from numba.extending import intrinsic
 
 __all__ = ["call_address", "address_caller", "call_site_types", "mismatched_calls",
-           "kernel_address", "by_argument_types", "row_type"]
+           "kernel_address", "by_argument_types", "is_built", "row_type"]
 
 
 def _call_codegen(result_type):
@@ -113,27 +113,36 @@ class _Addresses:
         self._lock = threading.RLock()
         self._known = {}
 
-    def compiled(self, kernel, arg_types, return_type):
+    def compiled(self, kernel, arg_types, return_type, hook=None):
         key = (kernel, arg_types)
         address = self._known.get(key)
         if address is None:
             with self._lock:
                 if key in self._known:                  # another thread was first
                     return self._known[key]
-                kernel.compile(arg_types)               # or load it from the disk cache
-                compiled = kernel.overloads[arg_types]
-                name = kernel.py_func.__name__
-                got = compiled.signature.return_type
-                if got != return_type:
-                    raise TypeError(f"{name} compiled for {arg_types} returns {got}, but "
-                                    f"its address_caller expects {return_type}")
-                address = compiled.library.get_pointer_to_function(
-                    compiled.fndesc.llvm_func_name)
-                if not address:
-                    raise RuntimeError(f"no compiled code for {name}")
-                _REQUESTED.setdefault(kernel, set()).add(arg_types)
-                self._known[key] = address
+
+                def compile():
+                    kernel.compile(arg_types)           # or load it from the disk cache
+                    compiled = kernel.overloads[arg_types]
+                    name = kernel.py_func.__name__
+                    got = compiled.signature.return_type
+                    if got != return_type:
+                        raise TypeError(f"{name} compiled for {arg_types} returns {got}, but "
+                                        f"its address_caller expects {return_type}")
+                    address = compiled.library.get_pointer_to_function(
+                        compiled.fndesc.llvm_func_name)
+                    if not address:
+                        raise RuntimeError(f"no compiled code for {name}")
+                    _REQUESTED.setdefault(kernel, set()).add(arg_types)
+                    return address
+
+                address = compile() if hook is None else hook(kernel, arg_types, compile)
+                if address:                     # (0: the hook compiled nothing; not kept)
+                    self._known[key] = address
         return address
+
+    def is_built(self, owner, args, extra):
+        return (owner, compute_fingerprint(args), extra) in self._known
 
     def built(self, owner, args, extra, build):
         key = (owner, compute_fingerprint(args), extra)
@@ -150,19 +159,31 @@ class _Addresses:
 _ADDRESSES = _Addresses()
 
 
-def kernel_address(kernel, arg_types):
+def kernel_address(kernel, arg_types, hook=None):
     """The address of ``kernel`` compiled for ``arg_types`` (a tuple of Numba types),
     for its ``address_caller`` (or ``call_address``) in another kernel. Compiles it, or
     loads it from the disk cache, on first use. The call's arguments must have exactly
     these types: cast scalars at the call (``np.int64(i)``); an array's type is
-    ``numba.typeof`` of the array passed (``row_type`` for a row of one)."""
-    return _ADDRESSES.compiled(kernel, tuple(arg_types), _RETURNS.get(kernel, types.none))
+    ``numba.typeof`` of the array passed (``row_type`` for a row of one).
+
+    ``hook``, if given, is called instead of compiling, as ``hook(kernel, arg_types,
+    compile)``, and returns ``compile()`` (the address), or 0 to compile nothing (then
+    nothing is kept: a later call compiles): for compiling in another process
+    (``rasterizer.compile_ahead``)."""
+    return _ADDRESSES.compiled(kernel, tuple(arg_types), _RETURNS.get(kernel, types.none),
+                               hook)
 
 
 def row_type(array_type):
     """The Numba type of ``a[i]`` in a kernel, for ``a`` of Numba type ``array_type``."""
     layout = "C" if array_type.layout == "C" else "A"
     return array_type.copy(ndim=array_type.ndim - 1, layout=layout)
+
+
+def is_built(owner, args, extra=None):
+    """Whether ``by_argument_types(owner, args, ..., extra)`` has built its value (in this
+    process) for the types of ``args``."""
+    return _ADDRESSES.is_built(owner, args, extra)
 
 
 def by_argument_types(owner, args, build, extra=None):
