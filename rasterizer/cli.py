@@ -368,13 +368,16 @@ def _cmd_warmup(args):
     import numba
 
     from rasterizer.warmup import warmup
+    from rasterizer.compile_ahead import may_help
     start = time.perf_counter()
-    seconds = warmup(progress=not args.quiet and sys.stderr.isatty())
+    processes = 2 if may_help() else 1
+    seconds = warmup(progress=not args.quiet and sys.stderr.isatty(), processes=processes)
     if not args.quiet:
         for name, s in seconds.items():
             print(f"  {name}: {s:.1f} s")
         print(f"compiled {len(seconds)} variants in {time.perf_counter() - start:.1f} s "
-              f"(cache: {numba.config.CACHE_DIR or 'beside the package sources'})")
+              f"({processes} process{'es' if processes > 1 else ''}; cache: "
+              f"{numba.config.CACHE_DIR or 'beside the package sources'})")
     return 0
 
 

@@ -5,11 +5,18 @@ one tiny scene per variant, so that afterwards every process starts rendering in
 second, whatever it renders. ``rasterizer warmup`` on the command line.
 """
 
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["warmup", "VARIANTS"]
+__all__ = ["warmup", "VARIANTS", "SECOND_PROCESS"]
 
 #: The compiled variants of stage 5 (which optional bundles a scene needs), and the
 #: depth-only render: the objects of a tiny scene that needs each.
@@ -46,32 +53,129 @@ def _scene(objects):
     return rz.Scene(camera, [rz.PointLight((2, 3, 4))], 0.1, built)
 
 
-def warmup(progress=False):
+#: The variants the second process compiles (``warmup(processes=2)``): about half of the
+#: time, counting what each process compiles for its first variant (stages 1-4 and the
+#: passes every variant shares). One process, in order: 17, 10, 10, 8, 7, 1, 3, 7 s.
+SECOND_PROCESS = ("colors (textures, vertex and face colours)", "prelit + colors",
+                  "colors + alpha masks", "prelit + colors + alpha masks")
+
+
+def warmup(progress=False, processes=None):
     """Compile (or load) every variant; returns {variant name: seconds}.
 
     Parameters
     ----------
     progress : bool
         Show a progress bar (tqdm) on standard error.
+    processes : {1, 2}, optional
+        Compile in this process alone, or also in a second one (``SECOND_PROCESS``'s
+        variants, into a cache folder of its own, copied into this one's by
+        ``rasterizer.compile_ahead.merge_cache``). Default: 2 where a compile helper may
+        run (``compile_ahead.may_help``: two cores, a writable cache folder).
     """
     from tqdm import tqdm
 
+    from rasterizer import compile_ahead
+    if processes is None:
+        processes = 2 if compile_ahead.may_help() else 1
+    if processes not in (1, 2):
+        raise ValueError(f"processes: must be 1 or 2, got {processes!r}")
+    names = list(VARIANTS)
+    second = _Second(SECOND_PROCESS) if processes == 2 else None
+    seconds = {}
+    with tqdm(total=len(names), unit="variant", disable=not progress) as bar, \
+            compile_ahead.serial():
+        try:
+            for name in names:
+                if second is None or name not in SECOND_PROCESS:
+                    bar.set_description(name)
+                    seconds[name] = _compile(name)
+                    bar.update()
+            if second is not None:
+                bar.set_description("the second process")
+                for name, s in second.results():
+                    seconds[name] = s
+                    bar.update()
+        finally:
+            if second is not None:
+                second.close()
+        for name in names:              # what the second process did not compile
+            if name not in seconds:
+                seconds[name] = _compile(name)
+                bar.update()
+    return {name: seconds[name] for name in names}
+
+
+def _compile(name):
+    """Render variant ``name``'s tiny scene; the seconds it took."""
     from rasterizer.pack import pack_scene
     from rasterizer.pipeline import render, render_depth
-    seconds = {}
-    with tqdm(VARIANTS.items(), unit="variant", disable=not progress) as bar:
-        for name, objects in bar:
-            bar.set_description(name)
-            start = time.perf_counter()
-            scene = _scene(objects)
-            if name.startswith("depth"):
-                render_depth(pack_scene(scene), scene.camera.view_projection(8, 8), 8, 8, 4)
-            elif name.startswith("shadow"):
-                from shading.lights import PointLight
-                scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
-                render(scene, 8, 8)
-                render(scene, 8, 8, samples=4)      # multisampling's kernels (any variant)
+    start = time.perf_counter()
+    scene = _scene(VARIANTS[name])
+    if name.startswith("depth"):
+        render_depth(pack_scene(scene), scene.camera.view_projection(8, 8), 8, 8, 4)
+    elif name.startswith("shadow"):
+        from shading.lights import PointLight
+        scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
+        render(scene, 8, 8)
+        render(scene, 8, 8, samples=4)      # multisampling's kernels (any variant)
+    else:
+        render(scene, 8, 8)
+    return time.perf_counter() - start
+
+
+class _Second:
+    """The second warm-up process: compiles ``names`` into a cache folder of its own,
+    reports each as a JSON line (then the addresses it gave out for types no call site
+    passes: ``shading._calls.mismatched_calls``, exact there, as it compiled everything),
+    and its cache is copied into this process's when done."""
+
+    def __init__(self, names):
+        self._dir = tempfile.mkdtemp(prefix="rasterizer-warmup-")
+        root = str(Path(__file__).resolve().parents[1])
+        path = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+        env = dict(os.environ, NUMBA_CACHE_DIR=self._dir, PYTHONPATH=path)
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", "from rasterizer.warmup import _second; _second()",
+                 *names], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
+                text=True)
+        except OSError:
+            self._proc = None
+
+    def results(self):
+        """(name, seconds) of each variant as it is compiled; then copies the cache.
+        RuntimeError if it gave out an address for types no call site passes."""
+        if self._proc is None:
+            return
+        for line in self._proc.stdout:
+            report = json.loads(line)
+            if "mismatched" in report:
+                if report["mismatched"]:
+                    raise RuntimeError("kernel addresses for types no call site passes: "
+                                       f"{report['mismatched']}")
             else:
-                render(scene, 8, 8)
-            seconds[name] = time.perf_counter() - start
-    return seconds
+                yield report["name"], report["seconds"]
+        self._proc.wait()
+        # (what it reported is complete in its cache, also if it failed after that)
+        from rasterizer import compile_ahead
+        from shading._jit import CACHE_DIR
+        compile_ahead.merge_cache(os.path.join(self._dir, os.path.basename(CACHE_DIR)))
+
+    def close(self):
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.kill()
+            self._proc.wait()
+            self._proc.stdout.close()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _second():
+    """The second warm-up process (``_Second``)."""
+    from rasterizer import compile_ahead
+    from shading._calls import mismatched_calls
+    with compile_ahead.serial():
+        for name in sys.argv[1:]:
+            print(json.dumps({"name": name, "seconds": _compile(name)}), flush=True)
+    print(json.dumps({"mismatched": mismatched_calls()}), flush=True)
