@@ -32,7 +32,7 @@ from numba.extending import intrinsic
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.limits import ROW_PAD, TILE_SIZE
-from rasterizer.simd import data_pointers, lanes_below, load_four, splat
+from shading._simd import data_pointers, lanes_below, load_four, splat
 from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
                               sample_texture, uv_at)

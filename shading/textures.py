@@ -39,8 +39,12 @@ import math
 import os
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from shading._jit import inline_kernel, kernel
+from shading._simd import data_pointers, load_four, splat
 
 __all__ = ["Texture", "FILTERS", "WRAPS", "COLOR_SPACES", "MAX_LEVELS", "build_mipmaps",
            "srgb_to_linear", "linear_to_srgb", "sample_texture", "sample_bilinear",
@@ -244,11 +248,32 @@ def _bilinear_xy(texels, offset, width, height, x, y, wrap_s, wrap_t):
     i01 = np.uint64(offset + y0 * width + x1)
     i10 = np.uint64(offset + y1 * width + x0)
     i11 = np.uint64(offset + y1 * width + x1)
-    r = w00 * texels[i00, 0] + w01 * texels[i01, 0] + w10 * texels[i10, 0] + w11 * texels[i11, 0]
-    g = w00 * texels[i00, 1] + w01 * texels[i01, 1] + w10 * texels[i10, 1] + w11 * texels[i11, 1]
-    b = w00 * texels[i00, 2] + w01 * texels[i01, 2] + w10 * texels[i10, 2] + w11 * texels[i11, 2]
-    a = w00 * texels[i00, 3] + w01 * texels[i01, 3] + w10 * texels[i10, 3] + w11 * texels[i11, 3]
-    return r, g, b, a
+    return _blend_four(texels, i00, i01, i10, i11, w00, w01, w10, w11)
+
+
+@intrinsic
+def _blend_four(typingctx, texels, i00, i01, i10, i11, w00, w01, w10, w11):
+    """``w00 * texels[i00] + w01 * texels[i01] + w10 * texels[i10] + w11 * texels[i11]``
+    (RGBA, float32), each texel's four channels loaded and weighted as one LLVM vector:
+    the operations and their order of four scalar sums, so the same bits, in a quarter
+    of the instructions (LLVM leaves the scalar sums scalar: textured frames were ~1 ms
+    slower at 1920x1080). ``texels``: (N, 4) float32, C-contiguous; indices uint64."""
+    if not (isinstance(texels, types.Array) and texels.dtype == types.float32
+            and texels.ndim == 2 and texels.layout == "C"):
+        return None
+    result = types.UniTuple(types.float32, 4)
+
+    def codegen(context, builder, signature, args):
+        data, = data_pointers(context, builder, signature, args, 1)
+        total = None
+        for index, weight in zip(args[1:5], args[5:9]):
+            _, texel = load_four(builder, data, builder.mul(index, ir.Constant(index.type, 4)),
+                                 ir.FloatType())
+            term = builder.fmul(splat(builder, weight), texel)
+            total = term if total is None else builder.fadd(total, term)
+        return context.make_tuple(builder, result, [
+            builder.extract_element(total, ir.Constant(ir.IntType(32), k)) for k in range(4)])
+    return result(texels, i00, i01, i10, i11, w00, w01, w10, w11), codegen
 
 
 @inline_kernel
@@ -299,9 +324,25 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
     ``taps`` bilinear lookups (1, or N along the major axis; ceil(N / 2) on the coarser
     level); one or two lookups straight for bilinear and trilinear.
     """
-    mode = np.int64(params[o, P_FILTER])
-    wrap_s, wrap_t = np.int64(params[o, P_WRAP_S]), np.int64(params[o, P_WRAP_T])
-    n_levels = np.int64(params[o, P_LEVELS if slot == BASE_SLOT else P_NORMAL_LEVELS])
+    mode, wrap_s, wrap_t, n_levels, max_aniso = _sampler(params, o, slot)
+    return _sample_at(texels, levels, o, slot, mode, wrap_s, wrap_t, n_levels, max_aniso,
+                      u, v, dudx, dvdx, dudy, dvdy)
+
+
+@inline_kernel
+def _sampler(params, o, slot):
+    """Object o's sampler settings for its texture ``slot``: (filter, wrap s, wrap t,
+    mip levels, max anisotropy)."""
+    return (np.int64(params[o, P_FILTER]), np.int64(params[o, P_WRAP_S]),
+            np.int64(params[o, P_WRAP_T]),
+            np.int64(params[o, P_LEVELS if slot == BASE_SLOT else P_NORMAL_LEVELS]),
+            params[o, P_ANISOTROPY])
+
+
+@inline_kernel
+def _sample_at(texels, levels, o, slot, mode, wrap_s, wrap_t, n_levels, max_aniso, u, v,
+               dudx, dvdx, dudy, dvdy):
+    """:func:`_sample` with the sampler settings given (``_sampler``)."""
     off, w, h = _level(levels, o, slot, 0)
     if mode == NEAREST:
         return _nearest(texels, off, w, h, u, v, wrap_s, wrap_t)
@@ -320,7 +361,6 @@ def _sample(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy):
             lam = 0.5 * math.log2(q_max)
             if mode == ANISOTROPIC:
                 q_min = min(qx, qy)
-                max_aniso = params[o, P_ANISOTROPY]
                 eta = min(math.sqrt(q_max / q_min), max_aniso) if q_min > 0.0 else max_aniso
                 taps = np.int64(math.ceil(eta))
                 du, dv = (dudx, dvdx) if qx > qy else (dudy, dvdy)
@@ -383,11 +423,18 @@ def sample_rows(texels, levels, params, o, slot, w, src, first, n, dst):
     ``src`` (6 offsets), RGB written to the rows at ``dst`` (3 offsets; the shade pass
     has no use for alpha, and leaving it out lets LLVM drop its arithmetic: 15% of an
     anisotropic lookup). One call per run of fragments, not per fragment (an
-    out-of-line call costs reference counts on its array arguments)."""
+    out-of-line call costs reference counts on its array arguments). The sampler
+    settings and row offsets are read once: as far as LLVM knows, each store into ``w``
+    may change any array, so it read them again for every point (~0.7 ms of a textured
+    1920x1080 frame)."""
+    mode, wrap_s, wrap_t, n_levels, max_aniso = _sampler(params, o, slot)
+    s0, s1, s2, s3, s4, s5 = src[0], src[1], src[2], src[3], src[4], src[5]
+    d0, d1, d2 = dst[0], dst[1], dst[2]
     for k in range(np.uint64(first), np.uint64(first + n)):
-        r, g, b, _ = _sample(texels, levels, params, o, slot, w[src[0] + k], w[src[1] + k],
-                             w[src[2] + k], w[src[3] + k], w[src[4] + k], w[src[5] + k])
-        w[dst[0] + k], w[dst[1] + k], w[dst[2] + k] = r, g, b
+        r, g, b, _ = _sample_at(texels, levels, o, slot, mode, wrap_s, wrap_t, n_levels,
+                                max_aniso, w[s0 + k], w[s1 + k], w[s2 + k], w[s3 + k],
+                                w[s4 + k], w[s5 + k])
+        w[d0 + k], w[d1 + k], w[d2 + k] = r, g, b
 
 
 @inline_kernel
