@@ -31,6 +31,7 @@ from shading._calls import by_argument_types, call_address, kernel_address
 from shading._jit import entry_kernel, kernel, parallel_kernel
 
 __all__ = ["fetch_add", "next_item", "call_address", "worker_address", "run_workers",
+           "pack_local",
            "pack_args", "unpack", "STATE_STRIDE"]
 
 #: int64 entries per segment in the scheduling state (``next_item``): its claim count,
@@ -164,6 +165,28 @@ def unpack(typingctx, packed):
         return model.from_data(builder, builder.load(pointer))
 
     return packed.dtype(packed), codegen
+
+
+@intrinsic
+def pack_local(typingctx, args):
+    """A pointer to the tuple ``args`` (arrays without owners) in the calling kernel's
+    stack frame, for ``unpack`` in a kernel it calls: valid until the caller returns, and
+    one slot per call site (a later call there overwrites it). A kernel called by name
+    gets every field of every array of its arguments as an argument of its own (~400
+    for the shade pass's bundles): per call, the caller writes them all out again."""
+    if not isinstance(args, types.BaseTuple):
+        return None
+    result = types.CPointer(args)
+
+    def codegen(context, builder, signature, llargs):
+        args_type = signature.args[0]
+        model = context.data_model_manager[args_type]
+        data = model.as_data(builder, _without_owners(context, builder, args_type, llargs[0]))
+        slot = cgutils.alloca_once(builder, data.type)
+        builder.store(data, slot)
+        return builder.bitcast(slot, context.get_value_type(result))
+
+    return result(args), codegen
 
 
 @intrinsic

@@ -32,6 +32,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from rasterizer.scheduling import pack_local, unpack
 from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
@@ -261,10 +262,13 @@ def _next_run(r, i1, tv, bins, pieces):
 
 
 @kernel
-def _shade_runs(i0, i1, o, has_t, tv, bins, pieces, surface, shading, prelit, colors, wants,
-                calls):
+def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
-    flat/Gouraud A and S, the interpolated surface where needed, and the ids."""
+    flat/Gouraud A and S, the interpolated surface where needed, and the ids. ``packed``:
+    ``scheduling.pack_local`` of (tv, bins, pieces, surface, shading, wants, calls); the
+    optional bundles stay arguments (Numba prunes the code of one that is None only when
+    it is an argument)."""
+    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
     modes = shading.modes
     mode = modes[o, MODE_SHADING]
     # Flat and Gouraud lighting is prelit without the lights that have shadows: their
@@ -348,10 +352,12 @@ def _store_ids(r0, r1, o, local, tv, wants):
 
 
 @kernel
-def _constant_runs(i0, i1, o, tv, bins, pieces, surface, shading, prelit, wants, calls):
+def _constant_runs(i0, i1, o, prelit, packed):
     """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
     per piece, computed once per run and stored straight into the tile scratch. The
-    values are those of the general path (A + S of the face, or kd)."""
+    values are those of the general path (A + S of the face, or kd). ``packed``: as
+    ``_shade_runs``'s."""
+    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
     mode = shading.modes[o, MODE_SHADING]
     materials = shading.materials
     three = np.uint64(3)
@@ -531,6 +537,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1,
                   bins.tile_start[tile + 1] - start)
     cap = np.uint64(tv.cap)
+    # what the per-batch kernels take, stored once (not written out again per call)
+    packed = pack_local((tv, bins, pieces, surface, shading, wants, calls))
     i = np.uint64(0)
     while i < n_frag:
         slot = tv.frag[cap + i]
@@ -553,14 +561,12 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         constant = not has_t and ((mode == FLAT and shading.shadow_maps.shape[0] == 0)
                                   or (mode == UNLIT and not wants.normal))
         if constant:
-            _constant_runs(np.int64(i), np.int64(j), o, tv, bins, pieces, surface, shading,
-                           prelit, wants, calls)
+            _constant_runs(np.int64(i), np.int64(j), o, prelit, packed)
             i = j
             continue
         if has_t:
             reset_t(n, tv.batch)
-        _shade_runs(np.int64(i), np.int64(j), o, has_t, tv, bins, pieces, surface, shading,
-                    prelit, colors, wants, calls)
+        _shade_runs(np.int64(i), np.int64(j), o, has_t, prelit, colors, packed)
         if mode == PHONG:
             call_illuminate_batch(calls[ILLUMINATE], (
                 np.int64(n), np.int64(o), shading.lights, shading.ambient, shading.materials,

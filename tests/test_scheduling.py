@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rasterizer.scheduling import (STATE_STRIDE, call_address, fetch_add, next_item,
-                                   pack_args, run_workers, unpack, worker_address)
+                                   pack_args, pack_local, run_workers, unpack,
+                                   worker_address)
 
 
 @numba.njit(parallel=True)
@@ -136,6 +137,29 @@ def test_packed_arguments_arrive_as_they_were_and_are_not_owned_by_the_block():
     assert out.tolist() == [5.0, 2.0, 16.0, 1.0, 0.0, -7.0, 2.5, 2.0]
     del block
     assert [sys.getrefcount(x) for x in (a, small, out)] == refs
+
+
+@numba.njit(nogil=True)
+def _add_unpacked(packed, scale):
+    """out[0] += a[1, 1] * scale, from the packed (a, out)."""
+    a, out = unpack(packed)
+    out[0] += a[1, 1] * scale
+
+
+@numba.njit(nogil=True)
+def _pack_and_call(a, out):
+    packed = pack_local((a, out))           # once, then used by several calls
+    for scale in range(1, 4):
+        _add_unpacked(packed, scale)
+
+
+def test_a_tuple_packed_on_the_stack_reaches_the_kernels_called_with_it():
+    a = np.arange(6.0).reshape(2, 3)[:, ::2]            # strided: shape, strides kept
+    out = np.zeros(1)
+    refs = [sys.getrefcount(x) for x in (a, out)]
+    _pack_and_call(a, out)
+    assert out[0] == 5.0 * (1 + 2 + 3)
+    assert [sys.getrefcount(x) for x in (a, out)] == refs       # not owned, not freed
 
 
 def test_call_address_refuses_other_types():
