@@ -125,7 +125,8 @@ class Targets(NamedTuple):
     object_id: np.ndarray       # (H*W,) int32, -1 = empty
     face_id: np.ndarray         # (H*W,) int32, -1 = empty
     coverage: np.ndarray        # (H*W,) float32 fraction of the samples covered
-    background: np.ndarray      # (3,) uint8
+    background: np.ndarray      # (3 * TILE_SIZE,) uint8: the background colour's bytes,
+                                # once per pixel of a tile row (a row's colour: one copy)
     width: int
     height: int
     srgb: bool                  # encode colour as sRGB at write-out (output_encoding)

@@ -262,8 +262,8 @@ def _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, stages
     }
     buffers = dict(zip(specs, ws.frame_buffers(list(specs.values()))))
     background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
-    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background, width, height,
-                      srgb)
+    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS),
+                      np.tile(background, TILE_SIZE), width, height, srgb)
     s = stages
     surface = Surface(p.faces, p.face_object, p.face_local, s.world, s.normal)
     dm = camera.depth_map()

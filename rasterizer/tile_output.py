@@ -136,13 +136,14 @@ def _background_span(i, j0, j1, targets, wants):
         return
     out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
     out_object, out_face = targets.object_id, targets.face_id
-    bg0, bg1, bg2 = targets.background[0], targets.background[1], targets.background[2]
     out = np.uint64(i * targets.width + j0)
     n = np.uint64(j1 - j0 + 1)
     three = np.uint64(3)
-    for c in range(n):
-        o = three * (out + c)
-        out_color[o], out_color[o + 1], out_color[o + 2] = bg0, bg1, bg2
+    # one copy of a row of background bytes (a byte at a time, three per pixel, was most
+    # of an all-background frame's time)
+    bg, at = targets.background, three * out
+    for q in range(three * n):
+        out_color[at + q] = bg[q]
     if wants.depth:
         for c in range(n):
             out_depth[out + c] = 0.0
