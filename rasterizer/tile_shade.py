@@ -185,11 +185,13 @@ def _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area):
 
 
 @kernel
-def _barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
+def _barycentrics_ms(t, packed, r0, r1, first, want_depth):
     """``_barycentrics`` for multisampled fragments: at the pixel centre (the same
     arithmetic) when the piece covers it, else at the mean position of the samples it
     covers (the centre's exact edge functions plus the mean offset's share, in float64).
-    Depth only for fragments at the centre (the pixel's depth is the centre's)."""
+    Depth only for fragments at the centre (the pixel's depth is the centre's).
+    ``packed``: the shade pass's ``pack_local`` (see ``_shade_runs``)."""
+    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
     px, py, pinvw = pieces.x, pieces.y, pieces.invw
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
@@ -239,9 +241,9 @@ call_barycentrics_ms = address_caller(_barycentrics_ms)
 
 
 @inline_kernel
-def _bary(t, pieces, tv, r0, r1, first, want_depth, calls):
+def _bary(t, pieces, tv, r0, r1, first, want_depth, calls, packed):
     if tv.samples > 1:
-        call_barycentrics_ms(calls[BARYCENTRICS_MS], (np.uint64(t), pieces, tv, np.int64(r0),
+        call_barycentrics_ms(calls[BARYCENTRICS_MS], (np.uint64(t), packed, np.int64(r0),
                                                       np.int64(r1), np.int64(first),
                                                       want_depth))
     else:
@@ -287,7 +289,7 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         first, m = r - i0, e - r
         if need_bary:
-            _bary(t, pieces, tv, r, e, first, wants.depth, calls)
+            _bary(t, pieces, tv, r, e, first, wants.depth, calls, packed)
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
@@ -365,7 +367,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         if wants.depth:             # (non-literal arguments: one compiled version)
-            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls)
+            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls, packed)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
@@ -413,9 +415,10 @@ def _add_constant(r0, r1, cr, cg, cb, nx, ny, nz, want_normal, tv):
 
 
 @kernel
-def _add_batch(i0, n, tv, has_t, want_normal):
+def _add_batch(i0, n, packed, has_t, want_normal):
     """Multisampled ``_store``: add each fragment's share of its clamped colour; the
-    normal of the fragments at the centre."""
+    normal of the fragments at the centre. ``packed``: as ``_barycentrics_ms``'s."""
+    tv = unpack(packed)[0]
     w = tv.batch
     cap2 = np.uint64(2 * tv.cap)
     inv = 1.0 / tv.samples
@@ -575,7 +578,7 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         elif mode == UNLIT:
             unlit_batch(n, o, shading.materials, tv.batch)
         if samples > 1:
-            call_add_batch(calls[ADD_BATCH], (np.int64(i), n, tv, has_t, wants.normal))
+            call_add_batch(calls[ADD_BATCH], (np.int64(i), n, packed, has_t, wants.normal))
         else:
             _store(np.int64(i), n, tv, has_t, wants.normal)
         i = j
@@ -619,9 +622,14 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
         boolean = types.boolean
         calls[GATHER_SAMPLES] = kernel_address(_gather_samples,
                                                (tv, types.UniTuple(i64, 4), boolean), hook)
+        # (what shade_tile packs: pack_local)
+        packed = types.CPointer(types.BaseTuple.from_types(
+            (tv, typeof(bins), typeof(pieces), typeof(surface), typeof(shading), typeof(wants),
+             types.int64[::1])))
         calls[BARYCENTRICS_MS] = kernel_address(_barycentrics_ms, (
-            types.uint64, typeof(pieces), tv, i64, i64, i64, boolean), hook)
-        calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, tv, boolean, boolean), hook)
+            types.uint64, packed, i64, i64, i64, boolean), hook)
+        calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, packed, boolean, boolean),
+                                          hook)
     return calls
 
 
