@@ -107,6 +107,13 @@ def pytest_terminal_summary(terminalreporter):
                           f"anisotropic 16x {_ms(g('anisotropic'))} ms "
                           f"({_ratio(g('anisotropic'), g('bilinear'))}x)")
             continue
+        if group.startswith("colour sources "):
+            g = peers.get
+            _NOTES.append(f"{group}: plain {_ms(g('plain'))} ms, textured "
+                          f"{_ms(g('textured'))} ms ({_ratio(g('textured'), g('plain'))}x), "
+                          f"vertex colours {_ms(g('vertex colours'))} ms "
+                          f"({_ratio(g('vertex colours'), g('plain'))}x)")
+            continue
         if group.startswith("mipmaps "):
             _NOTES.append(f"{group} construction (once per texture): "
                           f"{_ms(peers.get('ours'))} ms")

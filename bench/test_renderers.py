@@ -13,8 +13,9 @@ is one full frame into new images, compared like for like:
 import numpy as np
 import pytest
 
+import rasterizer as rz
 from bench.scenes import (MESHES, checker_plane_scene, load_mesh, mesh_scene, textured_head,
-                          textured_filter_scene)
+                          textured_filter_scene, textured_scene)
 from rasterizer import reference
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
@@ -115,6 +116,30 @@ def test_texture_filters(interleaved, name):
             scene = checker_plane_scene(peer, width, height)
         fns[peer] = _ours(scene, width, height, ALL)
     interleaved(f"textures {name} phong {width}x{height}", fns, rounds=15)
+
+
+# Textured and vertex-coloured against plain Phong at the same coverage (issue #10's
+# bound: at most 1.3x): the head at 1920x1080, default outputs, one mesh (its normals and
+# UVs) drawn plain, with its diffuse map (the default trilinear filter) and with vertex
+# colours; interleaved frame by frame.
+def test_colour_sources_against_plain(interleaved):
+    width, height = 1920, 1080
+    textured = textured_scene(width, height)
+    if textured is None:
+        pytest.skip("../shared/meshes/african_head not available")
+    mesh = textured.objects[0].mesh
+    coloured = rz.Mesh(mesh.vertices, mesh.faces, normals=mesh.normals, uv=mesh.uv,
+                       vertex_colors=np.random.default_rng(1).random((len(mesh.vertices), 3)))
+    plain_material = rz.Material(diffuse=1.0, specular=0.3, shininess=20)
+    fns = {}
+    for peer, m, material in (("plain", mesh, plain_material),
+                              ("textured", mesh, textured.objects[0].material),
+                              ("vertex colours", coloured, plain_material)):
+        scene = rz.Scene(textured.camera, textured.lights, textured.ambient,
+                         [rz.Object(m, material, shading="phong")],
+                         background=textured.background)
+        fns[peer] = _ours(scene, width, height, ALL)
+    interleaved(f"colour sources head phong {width}x{height}", fns, rounds=25)
 
 
 def test_mipmap_construction(timed, note):
