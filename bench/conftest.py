@@ -86,6 +86,13 @@ def _ratio(a, b):
     return "-" if a is None or b is None else f"{a / b:.2f}"
 
 
+def _against(group, peers, base, others):
+    """"group: base X ms, other Y ms (Y/X x), ..." for an interleaved group."""
+    g = peers.get
+    return f"{group}: {base} {_ms(g(base))} ms, " + ", ".join(
+        f"{peer} {_ms(g(peer))} ms ({_ratio(g(peer), g(base))}x)" for peer in others)
+
+
 def pytest_terminal_summary(terminalreporter):
     """One row per scene: colour only and all outputs side by side, ratios of medians
     measured in the same run; "budget" is colour-only + 1.5 x numpy-fill (the extra
@@ -101,18 +108,10 @@ def pytest_terminal_summary(terminalreporter):
                           f"({_ratio(g('point 6x1024'), g('frame'))})")
             continue
         if group.startswith("textures "):
-            g = peers.get
-            _NOTES.append(f"{group}: bilinear {_ms(g('bilinear'))} ms, trilinear "
-                          f"{_ms(g('trilinear'))} ms ({_ratio(g('trilinear'), g('bilinear'))}x), "
-                          f"anisotropic 16x {_ms(g('anisotropic'))} ms "
-                          f"({_ratio(g('anisotropic'), g('bilinear'))}x)")
+            _NOTES.append(_against(group, peers, "bilinear", ("trilinear", "anisotropic")))
             continue
         if group.startswith("colour sources "):
-            g = peers.get
-            _NOTES.append(f"{group}: plain {_ms(g('plain'))} ms, textured "
-                          f"{_ms(g('textured'))} ms ({_ratio(g('textured'), g('plain'))}x), "
-                          f"vertex colours {_ms(g('vertex colours'))} ms "
-                          f"({_ratio(g('vertex colours'), g('plain'))}x)")
+            _NOTES.append(_against(group, peers, "plain", ("textured", "vertex colours")))
             continue
         if group.startswith("mipmaps "):
             _NOTES.append(f"{group} construction (once per texture): "

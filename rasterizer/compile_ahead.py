@@ -1,29 +1,27 @@
-"""A cold start on two cores: while this process compiles stages 1-4 of its first render,
-a helper process compiles stage 5's biggest kernels.
+"""Cold start on two cores: a helper process compiles stage 5 while this one compiles
+stages 1-4.
 
-Numba compiles one function at a time per process (a global lock), so a first render with
-an empty cache compiled for ~20 s on one core while the other idled. When a render finds
-that the kernels of its stage 5 are in neither this process nor the disk cache (a marker
-file per set of argument types, ``CACHE_DIR/ahead/``), it starts a helper process
-(``_helper``) with the Numba types of stage 5's arguments (from
-``pipeline``'s dry run of the frame's packing: no kernel runs). The helper builds stand-in
-values of those types (``stand_in``) and asks ``tiles.render_calls`` for the addresses of
-``HELPER_KERNELS`` only, into a cache folder of its own, reporting each when done. This
-process asks for the same kernels later, in the same order; before each of the helper's,
-it waits for the helper's report and copies the helper's new cache entries into its own
-cache (``merge_cache``), so Numba loads instead of compiling them. Nothing depends on the
-helper: if it fails, is slow past ``WAIT_SECONDS``, or cannot start, this process
-compiles what is missing itself; each entry Numba loads was compiled from the same source
-by the same Numba on the same machine (the cache key says so).
+Numba compiles one function at a time per process, so a first render with an empty cache
+used one core for ~20 s. When a render's stage 5 is compiled neither in this process nor
+on disk (``start``; a marker file per set of argument types in ``CACHE_DIR/ahead/``):
 
-Off with ``RASTERIZER_COMPILE_AHEAD=0``, on machines with one core, when the cache folder
-is not writable, and within ``serial`` (``rasterizer.warmup``, which splits its variants
-between two processes instead, and Dask workers that share their host with others).
+1. The pipeline makes stage 5's arguments without running a kernel (a dry run of the
+   packing); their Numba types go to a helper process (``_helper``) on its stdin.
+2. The helper builds values of those types (``stand_in``), asks ``tiles.render_calls``
+   for ``HELPER_KERNELS`` only, compiling them into a cache folder of its own, and
+   reports each on its stdout.
+3. This process compiles stages 1-4, then asks for stage 5's kernels in the same order;
+   before each of the helper's, it waits for the report and copies the helper's new cache
+   entries into its own cache (``merge_cache``): Numba then loads them.
 
-Numba's cache files are read and written through ``numba.core.caching``'s
-``IndexDataCacheFile``: the index is an unlocked read-modify-write, so only this process
-writes its cache folder (the helper writes its own, copied here under Numba's compiler
-lock, while this process is not compiling).
+Nothing depends on the helper: when it fails, is slower than ``WAIT_SECONDS`` or cannot
+start, this process compiles what is missing. An entry loaded was compiled from the same
+sources by the same Numba for the same CPU (Numba's cache key says so). Only this process
+writes its cache folder (Numba's index is an unlocked read-modify-write: the helper writes
+its own), and it copies under Numba's compiler lock. Off with
+``RASTERIZER_COMPILE_AHEAD=0``, with one core, a read-only cache, on Windows, and within
+``serial`` (``rasterizer.warmup``, which splits its variants between two processes
+instead; Dask workers that share their host).
 """
 
 import contextlib
@@ -111,8 +109,8 @@ def start(variant, probe):
 
 
 def may_help():
-    if _SERIAL or os.environ.get(ENVIRONMENT, "1") == "0":
-        return False
+    if _SERIAL or os.environ.get(ENVIRONMENT, "1") == "0" or sys.platform == "win32":
+        return False                    # (Windows: select() cannot wait on a pipe)
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:                      # (not Linux)
@@ -345,4 +343,5 @@ def _helper():
         pack_args(group)
     report(_END)
     sys.stdin.buffer.read()         # until the rendering process has copied the cache
+    shutil.rmtree(os.environ["NUMBA_CACHE_DIR"], ignore_errors=True)   # (if it died)
 
