@@ -231,12 +231,21 @@ def _drop_frames(exc):
     interrupt is handled; by then the temporary file is closed, and the ZipFile's
     ``__del__`` printed a traceback ("seek of closed file") under the clean exit 130.
     Freed here it closes into the still-open temporary file, which is deleted anyway;
-    anything its ``__del__`` raises is about that discarded file."""
+    anything its ``__del__`` raises is about that discarded file. The frames of every
+    exception in the chain are cleared: zipfile can replace the interrupt by its own
+    error (closing a half-written member), whose context then holds the interrupted
+    frames (seen once in a burst of signals)."""
     import gc
     hook = sys.unraisablehook
     sys.unraisablehook = lambda unraisable: None
     try:
-        traceback.clear_frames(exc.__traceback__)
+        chain, seen = [exc], set()
+        while chain:
+            e = chain.pop()
+            if e is not None and id(e) not in seen:
+                seen.add(id(e))
+                traceback.clear_frames(e.__traceback__)
+                chain += [e.__context__, e.__cause__]
         gc.collect()
     finally:
         sys.unraisablehook = hook
