@@ -109,6 +109,8 @@ def start(variant, probe):
 
 
 def may_help():
+    """Whether a helper process may compile: not turned off (``ENVIRONMENT``, ``serial``,
+    Windows), two cores or more, and a writable cache folder."""
     if _SERIAL or os.environ.get(ENVIRONMENT, "1") == "0" or sys.platform == "win32":
         return False                    # (Windows: select() cannot wait on a pipe)
     try:
@@ -147,9 +149,9 @@ class ColdStart:
         try:
             message = pickle.dumps((arg_types, features))
             self._proc = subprocess.Popen(
-                [sys.executable, "-c", "from rasterizer.compile_ahead import _helper; _helper()"],
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+                [sys.executable, "-c", "from rasterizer.compile_ahead import _helper; "
+                 "_helper()"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL, env=env)
             self._proc.stdin.write(message)
             self._proc.stdin.flush()
         except (OSError, pickle.PicklingError, AttributeError, TypeError):
