@@ -389,7 +389,11 @@ def _terminate(signum, frame):
     signal.signal(signal.SIGINT, _ignore)
     signal.signal(signal.SIGTERM, _ignore)
     _INTERRUPTED.set()
-    raise KeyboardInterrupt
+    # inside a writer's step that must not be cut, the writer raises when it is done
+    # (not imported yet: no such step; a handler must not import)
+    writers = sys.modules.get("rasterizer.writers")
+    if writers is None or not writers.defer_interrupt():
+        raise KeyboardInterrupt
 
 
 #: Set by the first SIGINT/SIGTERM. The KeyboardInterrupt it raises can be replaced on

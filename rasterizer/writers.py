@@ -36,25 +36,52 @@ import numpy as np
 
 from rasterizer.frame import ALPHA_EXTENSIONS
 
-__all__ = ["write_frame", "encode_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write"]
+__all__ = ["write_frame", "encode_frame", "write_gif", "frame_paths", "atomic_file", "atomic_write",
+           "defer_interrupt"]
 
 _COLOR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 
 
+class _Deferral:
+    """The main thread's sections that a signal handler must not cut (``_signals_deferred``):
+    how many are open, and whether a handler asked to interrupt meanwhile."""
+    depth = 0
+    pending = False
+
+
+def defer_interrupt():
+    """For a signal handler that raises (the CLI's): True if the main thread is inside a
+    section that creates or removes a temporary file; the handler then returns, and the
+    section raises KeyboardInterrupt when it ends."""
+    if _Deferral.depth:
+        _Deferral.pending = True
+        return True
+    return False
+
+
 @contextlib.contextmanager
 def _signals_deferred():
-    """Hold SIGINT and SIGTERM until the block ends (then they are delivered): the steps
-    that create or remove a temporary file must not be cut in half by a handler that
-    raises. Only the main thread runs Python signal handlers; elsewhere this is a no-op."""
+    """Hold SIGINT and SIGTERM until the block ends: the steps that create or remove a
+    temporary file must not be cut in half by a handler that raises. Blocking them in this
+    thread is not enough in a process with other threads (a Dask client's, OpenMP's): the
+    kernel hands the signal to one of those, and CPython runs the Python handler in the
+    main thread at once; so a handler asks ``defer_interrupt`` first (a temporary file was
+    left behind by a Ctrl-C that landed between its creation and its name being kept).
+    Only the main thread runs Python signal handlers; elsewhere this is a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     held = {signal.SIGINT, signal.SIGTERM}
     old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    _Deferral.depth += 1
     try:
         yield
     finally:
+        _Deferral.depth -= 1
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if not _Deferral.depth and _Deferral.pending:
+            _Deferral.pending = False
+            raise KeyboardInterrupt
 
 
 _UMASK_LOCK = threading.Lock()

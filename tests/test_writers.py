@@ -1,5 +1,6 @@
 """Output files: naming, encodings of each buffer, atomic replacement."""
 
+import contextlib
 import errno
 import os
 import stat
@@ -213,3 +214,44 @@ def test_an_interrupt_inside_the_archive_leaves_no_file_and_no_late_error(tmp_pa
     gc.collect()
     assert late == []
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_another_thread_receives_waits_for_the_temporary_file_step(tmp_path):
+    """A process-directed signal can go to any thread (a Dask client's, OpenMP's); CPython
+    then runs the handler in the main thread at once, whatever the main thread blocked.
+    A handler that asks ``defer_interrupt`` (the CLI's) lets the step that creates or
+    removes a temporary file finish, and the step raises when it ends."""
+    import signal
+
+    from rasterizer import writers
+
+    def handler(signum, frame):
+        if not writers.defer_interrupt():
+            raise KeyboardInterrupt
+
+    def sender(go, sent):
+        """A thread started before the step (so SIGINT is not blocked in it) that
+        receives the signal itself."""
+        go.wait()
+        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+        sent.set()
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        for deferred in (True, False):
+            go, sent, steps = threading.Event(), threading.Event(), []
+            thread = threading.Thread(target=sender, args=(go, sent))
+            thread.start()
+            with pytest.raises(KeyboardInterrupt):
+                with writers._signals_deferred() if deferred else contextlib.nullcontext():
+                    go.set()
+                    sent.wait()
+                    for _ in range(10000):      # the handler runs in here
+                        steps.append(1)
+                    steps.append("done")
+            thread.join()
+            # deferred: the step completed, then the interrupt; else it was cut short
+            assert ("done" in steps) == deferred
+        assert not writers.defer_interrupt()    # outside a step: the handler raises
+    finally:
+        signal.signal(signal.SIGINT, old)
