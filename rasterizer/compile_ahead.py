@@ -49,6 +49,7 @@ from numba.np.numpy_support import as_dtype
 from shading._jit import CACHE_DIR
 
 __all__ = ["ColdStart", "start", "serial", "may_help", "stand_in", "merge_cache",
+           "child_environment",
            "HELPER_KERNELS", "ENVIRONMENT", "WAIT_SECONDS"]
 
 #: Set to "0" to compile everything in the rendering process.
@@ -142,10 +143,7 @@ class ColdStart:
 
     def _spawn(self, arg_types, features):
         self._dir = tempfile.mkdtemp(prefix="rasterizer-compile-ahead-")
-        root = str(Path(__file__).resolve().parents[1])
-        path = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
-        env = dict(os.environ, NUMBA_CACHE_DIR=self._dir, PYTHONPATH=path,
-                   **{ENVIRONMENT: "0"})
+        env = child_environment(self._dir)
         try:
             message = pickle.dumps((arg_types, features))
             self._proc = subprocess.Popen(
@@ -204,7 +202,7 @@ class ColdStart:
 
     def _merge(self):
         if self._dir is not None:
-            merge_cache(os.path.join(self._dir, os.path.basename(CACHE_DIR)))
+            merge_cache(self._dir)
 
     def _stop(self):
         proc, self._proc = self._proc, None
@@ -247,10 +245,22 @@ def _dispatchers():
     return seen.values()
 
 
-def merge_cache(root):
-    """Copy the entries of the Numba cache folder ``root`` (another process's
-    ``NUMBA_CACHE_DIR``, for the same sources) that this process's disk cache lacks into
-    it, under Numba's compiler lock. Returns the number of entries copied."""
+def child_environment(numba_cache_dir):
+    """The environment for a process that compiles for this one (what it compiles is
+    copied in later by ``merge_cache``): this one's, with ``NUMBA_CACHE_DIR`` its own
+    folder, this checkout first on ``PYTHONPATH``, and no helper of its own."""
+    root = str(Path(__file__).resolve().parents[1])
+    path = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+    return dict(os.environ, NUMBA_CACHE_DIR=numba_cache_dir, PYTHONPATH=path,
+                **{ENVIRONMENT: "0"})
+
+
+def merge_cache(numba_cache_dir):
+    """Copy the entries that another process compiled with ``NUMBA_CACHE_DIR`` set to
+    ``numba_cache_dir`` (``child_environment``), for the same sources, and that this
+    process's disk cache lacks, into it, under Numba's compiler lock. Returns the number
+    of entries copied."""
+    root = os.path.join(numba_cache_dir, os.path.basename(CACHE_DIR))
     copied = 0
     with global_compiler_lock:
         for dispatcher in _dispatchers():

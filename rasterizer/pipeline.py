@@ -145,15 +145,12 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
 
 def _render_packed(packed, camera, width, height, outputs, timings, workspace, samples, srgb):
     # A first render of its kind compiles stage 5 on the other core (rasterizer.compile_ahead)
-    p = packed
-    variant = (p.uses("flat"), p.uses("gouraud"), p.has_colors, p.has_textures,
-               p.has_alpha_masks, p.has_normal_maps,
-               any(light.shadows for light in p.light_objects), samples > 1, outputs, srgb)
-    cold = compile_ahead.start(variant, lambda: _dry_tile_arguments(
-        p, camera, width, height, outputs, samples, srgb))
+    p, uses = packed, _uses(packed)
+    cold = compile_ahead.start((uses, samples > 1, outputs, srgb), lambda: _dry_tile_arguments(
+        p, uses, camera, width, height, outputs, samples, srgb))
     succeeded = False
     try:
-        frame = _render_stages(p, camera, width, height, outputs, timings, workspace,
+        frame = _render_stages(p, uses, camera, width, height, outputs, timings, workspace,
                                samples, srgb, cold)
         succeeded = True
         return frame
@@ -162,7 +159,24 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
             cold.close(succeeded)
 
 
-def _render_stages(p, camera, width, height, outputs, timings, workspace, samples, srgb,
+class _Uses(NamedTuple):
+    """What the objects (and lights) of a packed scene use: each is a NumPy reduction, so
+    they are found once per frame (``_uses``) and handed to every stage."""
+    flat: bool
+    gouraud: bool
+    colors: bool            # vertex or face colours, or textures
+    alpha_masks: bool
+    normal_maps: bool
+    shadows: bool
+
+
+def _uses(p):
+    return _Uses(p.uses("flat"), p.uses("gouraud"), p.has_colors or p.has_textures,
+                 p.has_alpha_masks, p.has_normal_maps,
+                 any(light.shadows for light in p.light_objects))
+
+
+def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, samples, srgb,
                    cold):
     clock = _Clock(timings)
     ws = Workspace() if workspace is None else workspace
@@ -171,11 +185,11 @@ def _render_stages(p, camera, width, height, outputs, timings, workspace, sample
 
     # 1. vertices
     world, clip, normal = _transform(p, view_proj, ws)
-    flat, gouraud = p.uses("flat"), p.uses("gouraud")
+    flat, gouraud = uses.flat, uses.gouraud
     # Shadow maps (rasterizer.shadow_pass), kept while no light or geometry moves; prelit
     # (flat, Gouraud) lighting leaves out the lights that have them.
     lights, maps, map_depth = _no_shadow_maps(p)
-    if any(light.shadows for light in p.light_objects):
+    if uses.shadows:
         first, maps, map_depth = ws.shadow_cache.get(p, p.light_objects, world,
                                                      _shadow_map, ws)
         lights = p.lights.copy()
@@ -183,12 +197,12 @@ def _render_stages(p, camera, width, height, outputs, timings, workspace, sample
             lights[index, 16] = row
         clock.lap("shadows")
     plain_lights = np.ascontiguousarray(lights[lights[:, 16] < 0])
-    prelit = _prelit_buffers(p, ws)
+    prelit = _prelit_buffers(p, uses, ws)
     if gouraud:
         light_vertices(world, normal, p.vertex_object, p.modes, p.materials, plain_lights,
                        p.ambient, eye, prelit.vert_a, prelit.vert_s)
-    tangent = _tangent_buffer(p, ws)
-    if p.has_normal_maps:
+    tangent = _tangent_buffer(p, uses, ws)
+    if uses.normal_maps:
         transform_tangents(p.tangents, p.vertex_object, p.models, tangent)
     else:
         tangent[:] = 0.0
@@ -212,7 +226,7 @@ def _render_stages(p, camera, width, height, outputs, timings, workspace, sample
 
     # 5. raster, shade and write-out, tile by tile
     args, buffers, background = _tile_arguments(
-        p, camera, width, height, outputs, samples, srgb, ws,
+        p, uses, camera, width, height, outputs, samples, srgb, ws,
         _Stages(world, normal, lights, maps, map_depth, prelit if flat or gouraud else None,
                 tangent, pieces, bins, tiles_x))
     workers = numba.get_num_threads()
@@ -248,7 +262,7 @@ class _Stages(NamedTuple):
     tiles_x: int
 
 
-def _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, stages):
+def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, stages):
     """Stage 5's arguments (``tiles.render_tiles``'s, without ``workers``), the frame's
     buffers by output name, and the background colour in bytes."""
     want = {k: k in outputs for k in OUTPUTS}
@@ -271,12 +285,12 @@ def _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, stages
                       s.map_depth, np.zeros(3),
                       np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
     colors = None
-    if p.has_colors or p.has_textures:
+    if uses.colors:
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,
                         p.texels, s.tangent)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
     masks = (Masks(p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params, p.texels)
-             if p.has_alpha_masks else None)
+             if uses.alpha_masks else None)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     args = (s.bins, s.pieces, masks, surface, shading, s.prelit, colors, targets, wants,
@@ -284,20 +298,21 @@ def _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, stages
     return args, buffers, background
 
 
-def _dry_tile_arguments(p, camera, width, height, outputs, samples, srgb):
+def _dry_tile_arguments(p, uses, camera, width, height, outputs, samples, srgb):
     """``tiles.render_arguments`` of a render of ``p`` (their types: what
     ``compile_ahead`` compiles ahead), made without running any kernel: stages 1-4's
     buffers are allocated as a render allocates them, and left unfilled."""
     ws = Workspace()
     world, _, normal = _vertex_buffers(p, ws)
     lights, maps, map_depth = _no_shadow_maps(p)
-    if any(light.shadows for light in p.light_objects):
+    if uses.shadows:
         maps = np.zeros((1, MAP_WIDTH))            # (a map's row; its depth: float32)
-    prelit = _prelit_buffers(p, ws) if p.uses("flat") or p.uses("gouraud") else None
+    prelit = _prelit_buffers(p, uses, ws) if uses.flat or uses.gouraud else None
     tiles_x, tiles_y = -(-width // TILE_SIZE), -(-height // TILE_SIZE)
     bins = Bins(np.zeros(tiles_x * tiles_y + 1, np.int64), ws.get("bins", (0,), np.int32))
-    args, _, _ = _tile_arguments(p, camera, width, height, outputs, samples, srgb, ws, _Stages(
-        world, normal, lights, maps, map_depth, prelit, _tangent_buffer(p, ws),
+    args, _, _ = _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws,
+                                 _Stages(world, normal, lights, maps, map_depth, prelit,
+                                         _tangent_buffer(p, uses, ws),
         _piece_buffers(ws, 0, 0), bins, tiles_x))
     return render_arguments(*args)
 
@@ -308,19 +323,19 @@ def _no_shadow_maps(p):
     return p.lights, np.zeros((0, MAP_WIDTH)), np.zeros(1, np.float32)
 
 
-def _prelit_buffers(p, ws):
+def _prelit_buffers(p, uses, ws):
     """Stage 1's and 3's prelit colours (``Prelit``); parts no object uses are (1, 3)
     placeholders."""
-    n_lit_vert = len(p.vertices) if p.uses("gouraud") else 1
-    n_lit_face = len(p.faces) if p.uses("flat") else 1
+    n_lit_vert = len(p.vertices) if uses.gouraud else 1
+    n_lit_face = len(p.faces) if uses.flat else 1
     return Prelit(*(ws.get(k, (n_lit_face, 3), np.float32)
                     for k in ("face_a", "face_s", "face_n")),
                   *(ws.get(k, (n_lit_vert, 3), np.float32) for k in ("vert_a", "vert_s")))
 
 
-def _tangent_buffer(p, ws):
+def _tangent_buffer(p, uses, ws):
     """World tangents for normal maps ((V, 4) float32; (1, 4) when no object has one)."""
-    return ws.get("tangent", (len(p.vertices) if p.has_normal_maps else 1, 4), np.float32)
+    return ws.get("tangent", (len(p.vertices) if uses.normal_maps else 1, 4), np.float32)
 
 
 def render_depth(packed, view_proj, width, height, samples=1, workspace=None):

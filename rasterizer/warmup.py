@@ -6,13 +6,11 @@ second, whatever it renders. ``rasterizer warmup`` on the command line.
 """
 
 import json
-import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -131,15 +129,13 @@ class _Second:
     and its cache is copied into this process's when done."""
 
     def __init__(self, names):
+        from rasterizer.compile_ahead import child_environment
         self._dir = tempfile.mkdtemp(prefix="rasterizer-warmup-")
-        root = str(Path(__file__).resolve().parents[1])
-        path = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
-        env = dict(os.environ, NUMBA_CACHE_DIR=self._dir, PYTHONPATH=path)
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", "from rasterizer.warmup import _second; _second()",
-                 *names], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
-                text=True)
+                 *names], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                env=child_environment(self._dir), text=True)
         except OSError:
             self._proc = None
 
@@ -158,9 +154,8 @@ class _Second:
                 yield report["name"], report["seconds"]
         self._proc.wait()
         # (what it reported is complete in its cache, also if it failed after that)
-        from rasterizer import compile_ahead
-        from shading._jit import CACHE_DIR
-        compile_ahead.merge_cache(os.path.join(self._dir, os.path.basename(CACHE_DIR)))
+        from rasterizer.compile_ahead import merge_cache
+        merge_cache(self._dir)
 
     def close(self):
         if self._proc is not None:

@@ -18,6 +18,19 @@ from rasterizer import reference  # noqa: E402
 
 MESH_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "meshes"
 
+#: Python source for a script run in a fresh process: ``compiled`` lists the qualified name
+#: of every function Numba compiles from then on (not those it loads from the cache).
+RECORD_COMPILES = """
+import numba.core.event as ev
+compiled = []
+class Listener(ev.Listener):
+    def on_start(self, event):
+        compiled.append(event.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, event):
+        pass
+ev.register("numba:compile", Listener())
+"""
+
 #: Both renderers, for tests of the conventions that each must obey.
 RENDERERS = {"reference": reference.render, "fast": rasterizer.render}
 

@@ -17,6 +17,7 @@ import pytest
 from numba import types
 
 import rasterizer as rz
+from conftest import RECORD_COMPILES
 from rasterizer import compile_ahead, pipeline
 from rasterizer.bundles import Bins, Wants
 from rasterizer.pack import pack_scene
@@ -26,21 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # A cold render in a fresh cache (multisampled, textured Phong and flat objects, so the
 # helper compiles every kernel it can), then the same in a second process.
-COLD = """
+COLD = RECORD_COMPILES + """
 import json, sys
-import numba.core.event as ev
 import numpy as np
 import rasterizer as rz
 from rasterizer import compile_ahead
 from rasterizer.warmup import _scene
 
-compiled, spawned = [], []
-class Listener(ev.Listener):
-    def on_start(self, event):
-        compiled.append(event.data["dispatcher"].py_func.__qualname__)
-    def on_end(self, event):
-        pass
-ev.register("numba:compile", Listener())
+spawned = []
 spawn = compile_ahead.ColdStart._spawn
 def spy(self, *args):
     spawned.append(1)
@@ -175,7 +169,7 @@ def test_the_dry_run_has_the_types_of_a_render(monkeypatch, name, samples):
     outputs = ("color", "depth", "coverage") if samples > 1 else rz.DEFAULT_OUTPUTS
     rz.render(scene, 70, 40, outputs=outputs, samples=samples)
     packed = pack_scene(scene)
-    dry = pipeline._dry_tile_arguments(packed, scene.camera, 70, 40,
+    dry = pipeline._dry_tile_arguments(packed, pipeline._uses(packed), scene.camera, 70, 40,
                                        rz.frame.check_outputs(outputs), samples, False)
     real = passed[0][:12] + (3,)                    # (then workers; passes defaults to 3)
     assert [numba.typeof(a) for a in dry] == [numba.typeof(a) for a in real]

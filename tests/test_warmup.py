@@ -8,22 +8,16 @@ import sys
 import tempfile
 from pathlib import Path
 
+from conftest import RECORD_COMPILES
+
 ROOT = Path(__file__).resolve().parents[1]
 
-CHECK = """
-import numba.core.event as ev
+CHECK = RECORD_COMPILES + """
 import rasterizer as rz
 from rasterizer.pack import pack_scene
 from rasterizer.pipeline import render_depth
 from rasterizer.warmup import VARIANTS, _scene
 
-compiled = []
-class Listener(ev.Listener):
-    def on_start(self, event):
-        compiled.append(event.data["dispatcher"].py_func.__qualname__)
-    def on_end(self, event):
-        pass
-ev.register("numba:compile", Listener())
 for name, objects in VARIANTS.items():
     scene = _scene(objects)
     if name.startswith("depth"):
