@@ -160,6 +160,7 @@ class Scratch(NamedTuple):
     coverage: np.ndarray        # (threads, TP) float32 fraction of samples covered
     edge_table: np.ndarray      # (threads, 3 * R) int64 a piece's per-sample edge shares
     depth_table: np.ndarray     # (threads, R) float64 a piece's per-sample z/w shares
+    row_bytes: np.ndarray       # (threads, 3 * TILE_SIZE) uint8 a tile row's colour bytes
 
 
 class TileViews(NamedTuple):

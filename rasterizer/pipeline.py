@@ -505,7 +505,8 @@ def _scratch(ws, entries):
                    ws.get("tile_ids", (threads, 2 * tp), np.int32),
                    ws.get("tile_coverage", (threads, tp), np.float32),
                    ws.get(f"edge_table{entries}", (threads, 3 * entries + ROW_PAD), np.int64),
-                   ws.get(f"depth_table{entries}", (threads, entries + ROW_PAD), np.float64))
+                   ws.get(f"depth_table{entries}", (threads, entries + ROW_PAD), np.float64),
+                   ws.get("row_bytes", (threads, 3 * TILE_SIZE), np.uint8))
 
 
 #: A Workspace keeps the memory of up to this many earlier frames (each of at most

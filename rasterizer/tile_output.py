@@ -13,16 +13,160 @@ exactly that byte. The outputs arrive as flat (H*W*k,) views (``rasterizer.bundl
 once per frame: every row is one base pointer plus a unit stride (a reshape per row would
 update the array's reference count each time; slice assignment would pay an overlap check
 per call).
+
+The frame's buffers are written with non-temporal ("streaming") stores, whole 64-byte
+lines at a time (``_copy_row``, ``_fill_row``; the partial lines at a row's ends with
+plain stores): at 1920x1080 the five buffers are 55 MB, more than the last-level cache, and
+a plain store first reads each line it writes. Streaming wrote a 1080p normal buffer from
+tile rows in 0.9 ms instead of 3.7 ms (two threads, this machine). Streaming stores are
+weakly ordered: each worker ends with ``stream_fence`` before the frame is read.
 """
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.tile_raster import tile_bounds
 from shading._jit import inline_kernel, kernel
 
-__all__ = ["clear_tile", "write_tile", "write_background"]
+__all__ = ["clear_tile", "write_tile", "write_background", "stream_fence"]
+
+#: Bytes per cache line: the unit of a streaming store.
+LINE = 64
 
 _TP = np.uint64(TILE_PIXELS)
+
+
+def _element_pointer(context, builder, array_type, array, index, index_type):
+    a = context.make_array(array_type)(context, builder, array)
+    i = context.cast(builder, index, index_type, types.intp)
+    return cgutils.get_item_pointer(context, builder, array_type, a, [i], wraparound=False)
+
+
+def _line_of(context, array_type):
+    """The LLVM vector type of one 64-byte line of ``array_type``'s elements."""
+    element = context.get_data_type(array_type.dtype)
+    return ir.VectorType(element, LINE // (array_type.dtype.bitwidth // 8))
+
+
+def _store_streaming(builder, value, pointer):
+    store = builder.store(value, builder.bitcast(pointer, value.type.as_pointer()), align=LINE)
+    store.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+
+
+def _is_flat(array):
+    return isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"
+
+
+@intrinsic
+def _address(typingctx, array, index):
+    """The address of ``array[index]`` (1-D C-contiguous), as uint64."""
+    if not (_is_flat(array) and isinstance(index, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        pointer = _element_pointer(context, builder, signature.args[0], args[0], args[1],
+                                   signature.args[1])
+        return builder.ptrtoint(pointer, ir.IntType(64))
+
+    return types.uint64(array, index), codegen
+
+
+@intrinsic
+def _stream_line(typingctx, dst, i, src, j):
+    """``dst[i:i + L] = src[j:j + L]`` (L: 64 bytes of elements) as one streaming store;
+    ``dst[i]`` must be 64-byte aligned, ``src`` of the same dtype (any alignment)."""
+    if not (_is_flat(dst) and _is_flat(src) and dst.dtype == src.dtype
+            and isinstance(i, types.Integer) and isinstance(j, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        dt, it, st, jt = signature.args
+        line = _line_of(context, dt)
+        source = _element_pointer(context, builder, st, args[2], args[3], jt)
+        value = builder.load(builder.bitcast(source, line.as_pointer()),
+                             align=dt.dtype.bitwidth // 8)
+        _store_streaming(builder, value, _element_pointer(context, builder, dt, args[0],
+                                                          args[1], it))
+        return context.get_dummy_value()
+
+    return types.void(dst, i, src, j), codegen
+
+
+@intrinsic
+def _stream_fill_line(typingctx, dst, i, value):
+    """``dst[i:i + L] = value`` (L: 64 bytes of elements) as one streaming store;
+    ``dst[i]`` must be 64-byte aligned."""
+    if not (_is_flat(dst) and isinstance(i, types.Integer)
+            and isinstance(value, (types.Integer, types.Float))):
+        return None
+
+    def codegen(context, builder, signature, args):
+        dt, it, vt = signature.args
+        line = _line_of(context, dt)
+        v = context.cast(builder, args[2], vt, dt.dtype)
+        splat = ir.Constant(line, ir.Undefined)
+        for lane in range(line.count):
+            splat = builder.insert_element(splat, v, ir.IntType(32)(lane))
+        _store_streaming(builder, splat, _element_pointer(context, builder, dt, args[0],
+                                                          args[1], it))
+        return context.get_dummy_value()
+
+    return types.void(dst, i, value), codegen
+
+
+@intrinsic
+def stream_fence(typingctx):
+    """Order this thread's streaming stores before its later stores (a full fence:
+    ``mfence`` on x86, which drains the write-combining buffers)."""
+    def codegen(context, builder, signature, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
+@inline_kernel
+def _head(dst, d0, n):
+    """How many of ``dst[d0:d0 + n]`` precede its first 64-byte boundary (at most n)."""
+    size = np.uint64(dst.itemsize)
+    return min((np.uint64(LINE) - _address(dst, d0) % np.uint64(LINE)) % np.uint64(LINE)
+               // size, np.uint64(n))
+
+
+@inline_kernel
+def _copy_row(dst, d0, src, s0, n):
+    """``dst[d0:d0 + n] = src[s0:s0 + n]``: the whole lines of dst streamed, the partial
+    ones at the ends stored plainly (a neighbouring tile's thread may write the rest)."""
+    d0, s0, n = np.uint64(d0), np.uint64(s0), np.uint64(n)
+    per = np.uint64(LINE // dst.itemsize)
+    head = _head(dst, d0, n)
+    for c in range(head):
+        dst[d0 + c] = src[s0 + c]
+    c = head
+    while c + per <= n:
+        _stream_line(dst, d0 + c, src, s0 + c)
+        c += per
+    for q in range(c, n):
+        dst[d0 + q] = src[s0 + q]
+
+
+@inline_kernel
+def _fill_row(dst, d0, value, n):
+    """``dst[d0:d0 + n] = value``, streamed like ``_copy_row``."""
+    d0, n = np.uint64(d0), np.uint64(n)
+    per = np.uint64(LINE // dst.itemsize)
+    head = _head(dst, d0, n)
+    for c in range(head):
+        dst[d0 + c] = value
+    c = head
+    while c + per <= n:
+        _stream_fill_line(dst, d0 + c, value)
+        c += per
+    for q in range(c, n):
+        dst[d0 + q] = value
 
 
 @kernel
@@ -88,7 +232,7 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, targets.height)
     ux0, uy0, ux1, uy1 = used
     color, depth, normal = scratch.color[tid], scratch.depth[tid], scratch.normal[tid]
-    ids = scratch.ids[tid]
+    ids, row_bytes = scratch.ids[tid], scratch.row_bytes[tid]
     out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
     out_object, out_face = targets.object_id, targets.face_id
     coverage, out_coverage = scratch.coverage[tid], targets.coverage
@@ -108,25 +252,21 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
         out = np.uint64(i * width + ux0)                     # frame pixel index of (i, ux0)
         if targets.srgb:
             for q in range(three * n):
-                out_color[three * out + q] = _to_srgb_byte(color[three * row + q])
+                row_bytes[q] = _to_srgb_byte(color[three * row + q])
         else:
             for q in range(three * n):
-                out_color[three * out + q] = _to_byte(color[three * row + q])
+                row_bytes[q] = _to_byte(color[three * row + q])
+        _copy_row(out_color, three * out, row_bytes, 0, three * n)
         if wants.depth:
-            for c in range(n):
-                out_depth[out + c] = depth[row + c]
+            _copy_row(out_depth, out, depth, row, n)
         if wants.normal:
-            for q in range(three * n):
-                out_normal[three * out + q] = normal[three * row + q]
+            _copy_row(out_normal, three * out, normal, three * row, three * n)
         if wants.object_id:
-            for c in range(n):
-                out_object[out + c] = ids[row + c]
+            _copy_row(out_object, out, ids, row, n)
         if wants.face_id:
-            for c in range(n):
-                out_face[out + c] = ids[_TP + row + c]
+            _copy_row(out_face, out, ids, _TP + row, n)
         if wants.coverage:
-            for c in range(n):
-                out_coverage[out + c] = coverage[row + c]
+            _copy_row(out_coverage, out, coverage, row, n)
 
 
 @inline_kernel
@@ -141,24 +281,17 @@ def _background_span(i, j0, j1, targets, wants):
     three = np.uint64(3)
     # one copy of a row of background bytes (a byte at a time, three per pixel, was most
     # of an all-background frame's time)
-    bg, at = targets.background, three * out
-    for q in range(three * n):
-        out_color[at + q] = bg[q]
+    _copy_row(out_color, three * out, targets.background, 0, three * n)
     if wants.depth:
-        for c in range(n):
-            out_depth[out + c] = 0.0
+        _fill_row(out_depth, out, np.float32(0.0), n)
     if wants.normal:
-        for c in range(three * n):
-            out_normal[three * out + c] = 0.0
+        _fill_row(out_normal, three * out, np.float32(0.0), three * n)
     if wants.object_id:
-        for c in range(n):
-            out_object[out + c] = -1
+        _fill_row(out_object, out, np.int32(-1), n)
     if wants.face_id:
-        for c in range(n):
-            out_face[out + c] = -1
+        _fill_row(out_face, out, np.int32(-1), n)
     if wants.coverage:
-        for c in range(n):
-            targets.coverage[out + c] = 0.0
+        _fill_row(targets.coverage, out, np.float32(0.0), n)
 
 
 @kernel

@@ -22,7 +22,7 @@ from numba import types
 from rasterizer.limits import TILE_SIZE
 from rasterizer.bundles import BACKGROUND, CLEAR, RASTER, SHADE, WRITE
 from rasterizer.scheduling import next_item, run_workers, unpack, worker_address
-from rasterizer.tile_output import clear_tile, write_background, write_tile
+from rasterizer.tile_output import clear_tile, stream_fence, write_background, write_tile
 from rasterizer.tile_raster import raster_depth_tile, raster_tile, tile_bounds
 from rasterizer.tile_shade import call_table, shade_tile
 from shading._calls import (address_caller, by_argument_types, is_built, kernel_address,
@@ -163,6 +163,7 @@ def _render_worker(state, worker, workers, tid, packed):
             if passes >= 3:
                 _write(calls[WRITE], (tile, tiles_x, used, targets, wants, scratch, tid))
         tile, seg = next_item(state, worker, seg, n_tiles, workers)
+    stream_fence()                      # the write-out's streaming stores, before the join
 
 
 def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
