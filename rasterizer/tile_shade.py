@@ -141,6 +141,35 @@ def _gather_samples(tv, used, want_coverage):
 
 
 @inline_kernel
+def _edge_planes(t, pieces, tv):
+    """Piece t's three edge functions as exact integer planes over the tile's pixel
+    centres: e_k = a_k * column + b_k * row + c_k (column, row within the tile), the same
+    int64 values as evaluating each edge at the pixel's subpixel position."""
+    px, py = pieces.x, pieces.y
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL     # the tile's first pixel centre
+    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
+    a0, a1, a2 = Y1 - Y2, Y2 - Y0, Y0 - Y1
+    b0, b1, b2 = X2 - X1, X0 - X2, X1 - X0
+    return (a0 * SUBPIXEL, b0 * SUBPIXEL, a0 * (ox - X1) + b0 * (oy - Y1),
+            a1 * SUBPIXEL, b1 * SUBPIXEL, a1 * (ox - X2) + b1 * (oy - Y2),
+            a2 * SUBPIXEL, b2 * SUBPIXEL, a2 * (ox - X0) + b2 * (oy - Y0))
+
+
+@inline_kernel
+def _weights(frag, planes, w0, w1, w2):
+    """Perspective weights q_k = e_k / w_k at tile pixel ``frag`` (its edge functions
+    exact in int64, as in the raster pass and the reference)."""
+    a0, b0, c0, a1, b1, c1, a2, b2, c2 = planes
+    k = np.uint64(np.uint32(frag))              # (non-negative: unsigned, shifts)
+    cx = np.int64(k % np.uint64(TILE_SIZE))
+    cy = np.int64(k // np.uint64(TILE_SIZE))
+    return (np.float64(a0 * cx + b0 * cy + c0) * w0, np.float64(a1 * cx + b1 * cy + c1) * w1,
+            np.float64(a2 * cx + b2 * cy + c2) * w2)
+
+
+@inline_kernel
 def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
     """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
     in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
@@ -148,30 +177,62 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
 
     Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
     cancels), then mapped into the source face (corners, corners with the last two
-    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s. The edge
-    functions are exact int64, as in the raster pass and the reference.
+    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s. One
+    straight loop per kind of source map (LLVM vectorises each), the depth's scatter
+    into the tile after it.
     """
-    px, py, pinvw = pieces.x, pieces.y, pieces.invw
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    pinvw = pieces.invw
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    planes = _edge_planes(t, pieces, tv)
     swapped, clipped, m = source_map(t, pieces)
+    w, frag = tv.batch, tv.frag
+    n, r, at = np.uint64(r1 - r0), np.uint64(r0), np.uint64(first)
+    j1, j2 = (B2, B1) if swapped else (B1, B2)
+    if clipped:
+        for i in range(n):
+            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
+            inv_s = 1.0 / (q0 + q1 + q2)
+            b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+            w[B0 + at + i], w[B1 + at + i], w[B2 + at + i] = b0, b1, b2
+            w[INV_S + at + i] = inv_s
+    else:
+        for i in range(n):
+            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
+            inv_s = 1.0 / (q0 + q1 + q2)
+            w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = q0 * inv_s, q1 * inv_s, q2 * inv_s
+            w[INV_S + at + i] = inv_s
+    if want_depth:
+        if tv.ortho:
+            _depths(t, pieces, tv, r0, r1)
+        else:
+            area = np.float64(pieces.area[t])
+            for i in range(n):
+                tv.depth[np.uint64(np.uint32(frag[r + i]))] = area * w[INV_S + at + i]
+
+
+@inline_kernel
+def _depths(t, pieces, tv, r0, r1):
+    """The depth alone of fragments r0 .. r1-1 (one sample per pixel), all in piece t:
+    ``_barycentrics``'s arithmetic without the barycentrics, for pieces whose colour does
+    not depend on where in the face a pixel is. Perspective: a straight loop into the
+    batch scratch's INV_S row (LLVM vectorises it), then the scatter into the tile."""
+    pinvw = pieces.invw
+    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+    planes = _edge_planes(t, pieces, tv)
     area = np.float64(pieces.area[t])
-    w = tv.batch
-    at = np.uint64(first)
-    for idx in range(np.uint64(r0), np.uint64(r1)):
-        k = np.uint64(tv.frag[idx])
-        sx = np.int64(tv.x0 + k % TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
-        sy = np.int64(tv.y0 + k // TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
-        q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * w0
-        q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * w1
-        q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * w2
-        inv_s = 1.0 / (q0 + q1 + q2)
-        b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
-        w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
-        if want_depth:
-            tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
-        at += np.uint64(1)
+    w, frag = tv.batch, tv.frag
+    n, r = np.uint64(r1 - r0), np.uint64(r0)
+    if tv.ortho:
+        for i in range(n):
+            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
+            tv.depth[np.uint64(np.uint32(frag[r + i]))] = _view_depth(
+                tv, pieces, t, q0, q1, q2, 1.0 / (q0 + q1 + q2), area)
+        return
+    for i in range(n):
+        q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
+        w[INV_S + i] = area * (1.0 / (q0 + q1 + q2))
+    for i in range(n):
+        tv.depth[np.uint64(np.uint32(frag[r + i]))] = w[INV_S + i]
 
 
 @inline_kernel
@@ -366,8 +427,11 @@ def _constant_runs(i0, i1, o, prelit, packed):
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
-        if wants.depth:             # (non-literal arguments: one compiled version)
-            _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls, packed)
+        if wants.depth:
+            if tv.samples > 1:      # (non-literal arguments: one compiled version)
+                _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls, packed)
+            else:
+                _depths(t, pieces, tv, r, e)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
