@@ -136,8 +136,13 @@ def render_packed(packed, camera, width, height, outputs=DEFAULT_OUTPUTS, timing
     srgb = check_encoding(output_encoding) == "srgb"
     maps = sum(light.shadow_resolution ** 2 * (6 if isinstance(light, PointLight) else 1)
                for light in packed.light_objects if light.shadows)
-    check_memory(render_bytes(packed.n_faces, width, height) + maps * 16,
-                 f"render of {packed.n_faces} triangles at {width}x{height}")
+    needed = render_bytes(packed.n_faces, width, height) + maps * 16
+    # (reading the OS's figures costs ~35 us: once per workspace and size, whose buffers
+    # then hold what a repeat of the render needs)
+    if workspace is None or needed > workspace.checked_bytes:
+        check_memory(needed, f"render of {packed.n_faces} triangles at {width}x{height}")
+        if workspace is not None:
+            workspace.checked_bytes = needed
     with _parallel_section():
         return _render_packed(packed, camera, width, height, outputs, timings, workspace,
                               samples, srgb)
@@ -525,6 +530,9 @@ class Workspace:
         self._buffers = {}
         self._frames = []
         self.shadow_cache = ShadowCache()
+        #: The largest render (estimated bytes) whose memory check passed with this
+        #: workspace: smaller ones skip the check (``render_packed``).
+        self.checked_bytes = 0
 
     def frame_buffers(self, specs):
         """New output arrays, one per ``(shape, dtype)`` of ``specs``, each C-contiguous

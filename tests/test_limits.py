@@ -47,6 +47,16 @@ _CHILD = textwrap.dedent("""
         except limits.InsufficientMemoryError as exc:
             print(name, "refused:", exc)
     print("small", rz.render(mesh, 64, 64).color.shape)
+    # a workspace that passed the check for a small render checks a larger one again
+    from rasterizer.pipeline import Workspace, pack_scene, render_packed
+    scene = rz.Scene(rz.Camera.look_at((0, 0, 3)), objects=[rz.Object(mesh)])
+    packed, ws = pack_scene(scene), Workspace()
+    render_packed(packed, scene.camera, 64, 64, workspace=ws)
+    try:
+        render_packed(packed, scene.camera, 16384, 16384, workspace=ws)
+        print("workspace rendered")
+    except limits.InsufficientMemoryError as exc:
+        print("workspace refused:", exc)
 """)
 
 
@@ -66,3 +76,4 @@ def test_a_render_needing_more_memory_than_the_process_can_get_fails_early(tmp_p
     assert lines[2].startswith("scene file refused: ") and "many.toml: building its " \
         "primitives (12288000 triangles): needs about 4.9 GB" in lines[2]
     assert lines[3] == "small (64, 64, 3)"
+    assert lines[4].startswith("workspace refused: render of 1 triangles at 16384x16384: ")
