@@ -97,7 +97,7 @@ def pytest_terminal_summary(terminalreporter):
     """One row per scene: colour only and all outputs side by side, ratios of medians
     measured in the same run; "budget" is colour-only + 1.5 x numpy-fill (the extra
     buffers may cost no more than their memory traffic)."""
-    rows, msaa = [], []
+    rows, msaa, extra = [], [], []
     for group, peers in sorted(_RESULTS.items()):
         if group.startswith("shadows "):
             g = peers.get
@@ -116,6 +116,12 @@ def pytest_terminal_summary(terminalreporter):
         if group.startswith("mipmaps "):
             _NOTES.append(f"{group} construction (once per texture): "
                           f"{_ms(peers.get('ours'))} ms")
+            continue
+        if group.startswith("extra outputs "):
+            c, a, fill = peers.get("colour"), peers.get("all"), peers.get("numpy-fill")
+            budget = c + 1.5 * fill
+            extra.append(f"| {group[14:]} | {_ms(c)} | {_ms(a)} | {_ms(fill)} | "
+                         f"{_ms(budget)} {'yes' if a <= budget else 'no'} | {_ratio(a, c)} |")
             continue
         if group.startswith("msaa "):
             g = peers.get
@@ -150,6 +156,14 @@ def pytest_terminal_summary(terminalreporter):
                       "reference/ours |")
         tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for row in rows:
+            tr.write_line(row)
+    if extra:
+        tr.write_sep("=", "extra outputs, interleaved (medians)")
+        met = sum(r.count(" yes |") for r in extra)
+        tr.write_line("| scene | colour ms | all ms | numpy-fill ms | budget ms, met | "
+                      f"all/colour |   ({met} of {len(extra)} within budget)")
+        tr.write_line("| --- | --- | --- | --- | --- | --- |")
+        for row in extra:
             tr.write_line(row)
     if msaa:
         tr.write_sep("=", "multisampling (medians, same run)")

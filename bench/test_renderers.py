@@ -7,7 +7,8 @@ is one full frame into new images, compared like for like:
   five buffers; llvmpipe draws colour, world normal, object id, face id and view depth into
   five render targets and reads all five back. A third peer, "numpy-fill", times NumPy
   allocating and filling the four extra buffers: the budget for the extra outputs is
-  colour-only + 1.5 x numpy-fill.
+  colour-only + 1.5 x numpy-fill (``test_extra_outputs`` times the three interleaved,
+  frame by frame, for the budget's verdict).
 """
 
 import numpy as np
@@ -76,6 +77,21 @@ def test_mesh(timed, request, peer, name, mode, size, outputs):
             timed(group, peer, gl.render, rounds=25)
         finally:
             gl.release()
+
+
+# The extra outputs' budget, interleaved frame by frame (ours colour-only, ours with all
+# outputs, NumPy filling the four extra buffers): timed one test after the other, as in
+# test_mesh, the three drift apart on this shared host by more than the budget's margin.
+@pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("name", MESHES)
+def test_extra_outputs(interleaved, name, mode, size):
+    width, height = size
+    scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
+    interleaved(f"extra outputs {name} {mode} {width}x{height}", {
+        "colour": _ours(scene, width, height, ("color",)),
+        "all": _ours(scene, width, height, ALL),
+        "numpy-fill": _numpy_fill(width, height)}, rounds=21)
 
 
 # Multisampling: ours at 1, 4 and 16 samples with the default outputs (the cost ratios

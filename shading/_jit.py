@@ -23,18 +23,21 @@ import time
 from pathlib import Path
 
 # GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning
-# after each parallel region, 300,000 spins by default. A frame launches about ten
-# regions, and on a machine with one other busy process the spinning threads took the core
-# from the thread with the work: a 1080p teapot frame went from 14 to 88 ms. Sleeping at
-# once (OMP_WAIT_POLICY=PASSIVE) costs a futex wake-up per region instead, 60-90 us for
-# an empty 2-thread region, which made 100 views at 256x256 take 234-248 ms. 10,000
-# spins (well under a millisecond) still catch the next region of the same frame and
-# sleep between frames: 166-198 ms for the 100 views, and the busy frame unchanged
-# (bench/test_workloads.py, bench/test_scaling.py "busy machine"). Read when OpenMP
-# starts, i.e. at the first parallel kernel, so setting it here is in time unless another
-# library loaded OpenMP first; a user's own setting wins.
+# after each parallel region before they sleep; a frame launches about ten regions with
+# Python in between. Spinning too long starved the working thread on a busy machine when
+# issue #15 was filed (300,000 spins, libgomp's default: a 1080p teapot frame 14 -> 88 ms;
+# not reproduced on this host since);
+# sleeping too soon makes every region of a frame wait for its worker to be woken, which
+# on a busy machine means preempting the other process: with 10,000 spins the 1080p teapot
+# took 2.05-2.59x its quiet time with one CPU-bound process beside it, with 100,000 spins
+# 1.32-1.47x (300,000: 1.32-1.38x; kernel 6.18, 2026-12-14, four alternating runs each),
+# quiet frames unchanged and 100 views at 256x256 131-135 ms vs 137-157 ms
+# (bench/test_scaling.py "busy machine", bench/test_workloads.py). Sleeping at once
+# (OMP_WAIT_POLICY=PASSIVE) costs a futex wake-up per region. Read when OpenMP starts,
+# i.e. at the first parallel kernel, so setting it here is in time unless another library
+# loaded OpenMP first; a user's own setting wins.
 if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
-    os.environ["GOMP_SPINCOUNT"] = "10000"
+    os.environ["GOMP_SPINCOUNT"] = "100000"
 
 import numba  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
