@@ -60,61 +60,85 @@ def _is_flat(array):
     return isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"
 
 
+def _stream(context, builder, array_type, pointer, n, element_at):
+    """Store ``element_at(i)`` (i an LLVM index) into ``pointer[0:n]``: plain stores up to
+    the first 64-byte boundary, streaming stores of whole lines, plain stores after."""
+    intp = context.get_value_type(types.intp)
+    size = array_type.dtype.bitwidth // 8
+    line = _line_of(context, array_type)
+    per = ir.Constant(intp, line.count)
+    address = builder.ptrtoint(pointer, intp)
+    to_line = builder.urem(builder.sub(ir.Constant(intp, LINE),
+                                       builder.urem(address, ir.Constant(intp, LINE))),
+                           ir.Constant(intp, LINE))
+    head = builder.udiv(to_line, ir.Constant(intp, size))
+    head = builder.select(builder.icmp_unsigned("<", head, n), head, n)
+    lines = builder.udiv(builder.sub(n, head), per)
+    body_end = builder.add(head, builder.mul(lines, per))
+
+    def scalar(i):
+        builder.store(element_at(i, None), builder.gep(pointer, [i]))
+
+    with cgutils.for_range(builder, head, intp=intp) as loop:
+        scalar(loop.index)
+    with cgutils.for_range(builder, lines, intp=intp) as loop:
+        i = builder.add(head, builder.mul(loop.index, per))
+        _store_streaming(builder, element_at(i, line), builder.gep(pointer, [i]))
+    with cgutils.for_range(builder, n, start=body_end, intp=intp) as loop:
+        scalar(loop.index)
+
+
 @intrinsic
-def _address(typingctx, array, index):
-    """The address of ``array[index]`` (1-D C-contiguous), as uint64."""
-    if not (_is_flat(array) and isinstance(index, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        pointer = _element_pointer(context, builder, signature.args[0], args[0], args[1],
-                                   signature.args[1])
-        return builder.ptrtoint(pointer, ir.IntType(64))
-
-    return types.uint64(array, index), codegen
-
-
-@intrinsic
-def _stream_line(typingctx, dst, i, src, j):
-    """``dst[i:i + L] = src[j:j + L]`` (L: 64 bytes of elements) as one streaming store;
-    ``dst[i]`` must be 64-byte aligned, ``src`` of the same dtype (any alignment)."""
+def _copy_row(typingctx, dst, d0, src, s0, n):
+    """``dst[d0:d0 + n] = src[s0:s0 + n]`` (1-D C-contiguous, one dtype): the whole
+    64-byte lines of dst with streaming stores, the partial ones at the ends with plain
+    stores (a neighbouring tile's thread may write the rest of such a line). One
+    intrinsic, not Numba code: its loops are written once as LLVM IR at each call site
+    (inlined Numba functions cost the compiler far more per copy)."""
     if not (_is_flat(dst) and _is_flat(src) and dst.dtype == src.dtype
-            and isinstance(i, types.Integer) and isinstance(j, types.Integer)):
+            and all(isinstance(a, types.Integer) for a in (d0, s0, n))):
         return None
 
     def codegen(context, builder, signature, args):
-        dt, it, st, jt = signature.args
-        line = _line_of(context, dt)
-        source = _element_pointer(context, builder, st, args[2], args[3], jt)
-        value = builder.load(builder.bitcast(source, line.as_pointer()),
-                             align=dt.dtype.bitwidth // 8)
-        _store_streaming(builder, value, _element_pointer(context, builder, dt, args[0],
-                                                          args[1], it))
+        dt, d0t, st, s0t, nt = signature.args
+        out = _element_pointer(context, builder, dt, args[0], args[1], d0t)
+        source = _element_pointer(context, builder, st, args[2], args[3], s0t)
+        n = context.cast(builder, args[4], nt, types.intp)
+
+        def element_at(i, line):
+            at = builder.gep(source, [i])
+            if line is None:
+                return builder.load(at)
+            return builder.load(builder.bitcast(at, line.as_pointer()),
+                                align=dt.dtype.bitwidth // 8)
+
+        _stream(context, builder, dt, out, n, element_at)
         return context.get_dummy_value()
 
-    return types.void(dst, i, src, j), codegen
+    return types.void(dst, d0, src, s0, n), codegen
 
 
 @intrinsic
-def _stream_fill_line(typingctx, dst, i, value):
-    """``dst[i:i + L] = value`` (L: 64 bytes of elements) as one streaming store;
-    ``dst[i]`` must be 64-byte aligned."""
-    if not (_is_flat(dst) and isinstance(i, types.Integer)
+def _fill_row(typingctx, dst, d0, value, n):
+    """``dst[d0:d0 + n] = value``, streamed like ``_copy_row``."""
+    if not (_is_flat(dst) and isinstance(d0, types.Integer) and isinstance(n, types.Integer)
             and isinstance(value, (types.Integer, types.Float))):
         return None
 
     def codegen(context, builder, signature, args):
-        dt, it, vt = signature.args
-        line = _line_of(context, dt)
+        dt, d0t, vt, nt = signature.args
+        out = _element_pointer(context, builder, dt, args[0], args[1], d0t)
+        n = context.cast(builder, args[3], nt, types.intp)
         v = context.cast(builder, args[2], vt, dt.dtype)
+        line = _line_of(context, dt)
         splat = ir.Constant(line, ir.Undefined)
         for lane in range(line.count):
             splat = builder.insert_element(splat, v, ir.IntType(32)(lane))
-        _store_streaming(builder, splat, _element_pointer(context, builder, dt, args[0],
-                                                          args[1], it))
+
+        _stream(context, builder, dt, out, n, lambda i, wide: v if wide is None else splat)
         return context.get_dummy_value()
 
-    return types.void(dst, i, value), codegen
+    return types.void(dst, d0, value, n), codegen
 
 
 @intrinsic
@@ -126,47 +150,6 @@ def stream_fence(typingctx):
         return context.get_dummy_value()
 
     return types.void(), codegen
-
-
-@inline_kernel
-def _head(dst, d0, n):
-    """How many of ``dst[d0:d0 + n]`` precede its first 64-byte boundary (at most n)."""
-    size = np.uint64(dst.itemsize)
-    return min((np.uint64(LINE) - _address(dst, d0) % np.uint64(LINE)) % np.uint64(LINE)
-               // size, np.uint64(n))
-
-
-@inline_kernel
-def _copy_row(dst, d0, src, s0, n):
-    """``dst[d0:d0 + n] = src[s0:s0 + n]``: the whole lines of dst streamed, the partial
-    ones at the ends stored plainly (a neighbouring tile's thread may write the rest)."""
-    d0, s0, n = np.uint64(d0), np.uint64(s0), np.uint64(n)
-    per = np.uint64(LINE // dst.itemsize)
-    head = _head(dst, d0, n)
-    for c in range(head):
-        dst[d0 + c] = src[s0 + c]
-    c = head
-    while c + per <= n:
-        _stream_line(dst, d0 + c, src, s0 + c)
-        c += per
-    for q in range(c, n):
-        dst[d0 + q] = src[s0 + q]
-
-
-@inline_kernel
-def _fill_row(dst, d0, value, n):
-    """``dst[d0:d0 + n] = value``, streamed like ``_copy_row``."""
-    d0, n = np.uint64(d0), np.uint64(n)
-    per = np.uint64(LINE // dst.itemsize)
-    head = _head(dst, d0, n)
-    for c in range(head):
-        dst[d0 + c] = value
-    c = head
-    while c + per <= n:
-        _stream_fill_line(dst, d0 + c, value)
-        c += per
-    for q in range(c, n):
-        dst[d0 + q] = value
 
 
 @kernel
