@@ -25,8 +25,8 @@ from pathlib import Path
 # GNU OpenMP (Numba's "omp" threading layer here) keeps its worker threads spinning
 # after each parallel region before they sleep; a frame launches about ten regions with
 # Python in between. Spinning too long starved the working thread on a busy machine when
-# issue #15 was filed (300,000 spins, libgomp's default: a 1080p teapot frame 14 -> 88 ms;
-# not reproduced on this host since);
+# issue #15 was filed (300,000 spins, libgomp's default: a 1080p teapot frame 14 -> 88 ms,
+# on the 2-core Intel Xeon this project then ran on; not reproduced on its AMD EPYC);
 # sleeping too soon makes every region of a frame wait for its worker to be woken, which
 # on a busy machine means preempting the other process: with 10,000 spins the 1080p teapot
 # took 2.05-2.59x its quiet time with one CPU-bound process beside it, with 100,000 spins
