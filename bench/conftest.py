@@ -95,8 +95,9 @@ def _against(group, peers, base, others):
 
 def pytest_terminal_summary(terminalreporter):
     """One row per scene: colour only and all outputs side by side, ratios of medians
-    measured in the same run; "budget" is colour-only + 1.5 x numpy-fill (the extra
-    buffers may cost no more than their memory traffic)."""
+    measured in the same run; for the extra outputs' interleaved runs, "budget" is
+    colour-only + 1.5 x numpy-fill (the extra buffers may cost no more than their memory
+    traffic)."""
     rows, msaa, extra = [], [], []
     for group, peers in sorted(_RESULTS.items()):
         if group.startswith("shadows "):
@@ -136,13 +137,9 @@ def pytest_terminal_summary(terminalreporter):
             continue
         ours, gl, ref = peers.get("ours"), peers.get("llvmpipe"), peers.get("reference")
         every = _RESULTS.get(group + " all", {})
-        ours_all, gl_all, fill = every.get("ours"), every.get("llvmpipe"), every.get("numpy-fill")
-        budget = None if fill is None else ours + 1.5 * fill
-        within = "-" if budget is None or ours_all is None else (
-            "yes" if ours_all <= budget else "no")
+        ours_all, gl_all = every.get("ours"), every.get("llvmpipe")
         rows.append(f"| {group} | {_ms(ours)} | {_ms(gl)} | {_ratio(ours, gl)} | "
                     f"{_ms(ours_all)} | {_ms(gl_all)} | {_ratio(ours_all, gl_all)} | "
-                    f"{_ms(budget)} {within} | "
                     + (f"{ref / ours:.0f}" if ref else "-") + " |")
     tr = terminalreporter
     if _NOTES:
@@ -152,9 +149,8 @@ def pytest_terminal_summary(terminalreporter):
     if rows:
         tr.write_sep("=", "ratios (medians, same run)")
         tr.write_line("| scene | ours ms | llvmpipe ms | ours/llvmpipe | ours all ms | "
-                      "llvmpipe all ms | all: ours/llvmpipe | all budget ms, met | "
-                      "reference/ours |")
-        tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+                      "llvmpipe all ms | all: ours/llvmpipe | reference/ours |")
+        tr.write_line("| --- | --- | --- | --- | --- | --- | --- | --- |")
         for row in rows:
             tr.write_line(row)
     if extra:

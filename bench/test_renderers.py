@@ -5,10 +5,10 @@ is one full frame into new images, compared like for like:
 - colour only: ours renders colour; llvmpipe does clear + draw + glReadPixels of colour;
 - all outputs (what ``rasterizer.render`` and ``Renderer`` give by default): ours fills all
   five buffers; llvmpipe draws colour, world normal, object id, face id and view depth into
-  five render targets and reads all five back. A third peer, "numpy-fill", times NumPy
-  allocating and filling the four extra buffers: the budget for the extra outputs is
-  colour-only + 1.5 x numpy-fill (``test_extra_outputs`` times the three interleaved,
-  frame by frame, for the budget's verdict).
+  five render targets and reads all five back.
+The budget for the extra outputs is colour-only + 1.5 x "numpy-fill" (NumPy allocating
+and filling the four extra buffers); ``test_extra_outputs`` times ours colour-only, ours
+with all outputs and numpy-fill interleaved, frame by frame, for its verdict.
 """
 
 import numpy as np
@@ -55,22 +55,18 @@ def _numpy_fill(width, height):
 # The peer varies fastest (the top decorator), so the two peers of a scene are timed back
 # to back and see the same machine load; 25 rounds because these frames take milliseconds
 # on a shared machine.
-@pytest.mark.parametrize("peer", ["ours", "llvmpipe", "numpy-fill"])
+@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
 @pytest.mark.parametrize("outputs", ["color", "all"])
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)
 def test_mesh(timed, request, peer, name, mode, size, outputs):
     width, height = size
-    if peer == "numpy-fill" and outputs == "color":
-        pytest.skip("numpy-fill times the extra buffers of the all-outputs case only")
     scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
     group = f"{name} {mode} {width}x{height}" + (" all" if outputs == "all" else "")
     if peer == "ours":
         timed(group, peer, _ours(scene, width, height, ALL if outputs == "all" else ("color",)),
               rounds=25)
-    elif peer == "numpy-fill":
-        timed(group, peer, _numpy_fill(width, height), rounds=25)
     else:
         gl = request.getfixturevalue("llvmpipe")(scene, width, height, outputs)
         try:
@@ -80,8 +76,8 @@ def test_mesh(timed, request, peer, name, mode, size, outputs):
 
 
 # The extra outputs' budget, interleaved frame by frame (ours colour-only, ours with all
-# outputs, NumPy filling the four extra buffers): timed one test after the other, as in
-# test_mesh, the three drift apart on this shared host by more than the budget's margin.
+# outputs, NumPy filling the four extra buffers): timed one test after the other the three
+# drift apart on this shared host by more than the budget's margin.
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)

@@ -169,19 +169,23 @@ def _weights(frag, planes, w0, w1, w2):
             np.float64(a2 * cx + b2 * cy + c2) * w2)
 
 
-@inline_kernel
-def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
+@kernel
+def _barycentrics(t, packed, r0, r1, first, want_depth):
     """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
     in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
     into the tile's depth scratch if wanted.
 
     Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
     cancels), then mapped into the source face (corners, corners with the last two
-    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s (with a
-    perspective camera; ``_barycentrics_run`` has ``_depths`` write an orthographic
-    one). One straight loop per kind of source map (LLVM vectorises each), the depth's
-    scatter into the tile after it.
+    swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s (with an
+    orthographic camera ``_depths`` writes it). One straight loop per kind of source map
+    (LLVM vectorises each), the depth's scatter into the tile after it.
+
+    A kernel (out of line, ``packed``: as ``_shade_runs``'s) like ``_depths``: their
+    vectorised loops compiled once, not again at every call site (inlined into both
+    per-run kernels they doubled the shade pass's compile time).
     """
+    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
     pinvw = pieces.invw
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
     planes = _edge_planes(t, pieces, tv)
@@ -202,18 +206,21 @@ def _barycentrics(t, pieces, tv, r0, r1, first, want_depth):
             inv_s = 1.0 / (q0 + q1 + q2)
             w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = q0 * inv_s, q1 * inv_s, q2 * inv_s
             w[INV_S + at + i] = inv_s
-    if want_depth:                  # (perspective: orthographic is _depths')
+    if want_depth and tv.ortho:
+        _depths(t, packed, r0, r1)
+    elif want_depth:
         area = np.float64(pieces.area[t])
         for i in range(n):
             tv.depth[np.uint64(np.uint32(frag[r + i]))] = area * w[INV_S + at + i]
 
 
-@inline_kernel
-def _depths(t, pieces, tv, r0, r1):
+@kernel
+def _depths(t, packed, r0, r1):
     """The depth alone of fragments r0 .. r1-1 (one sample per pixel), all in piece t:
     ``_barycentrics``'s arithmetic without the barycentrics, for pieces whose colour does
     not depend on where in the face a pixel is. Perspective: a straight loop into the
     batch scratch's INV_S row (LLVM vectorises it), then the scatter into the tile."""
+    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
     pinvw = pieces.invw
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
     planes = _edge_planes(t, pieces, tv)
@@ -306,25 +313,8 @@ def _bary(t, pieces, tv, r0, r1, first, want_depth, calls, packed):
                                                       np.int64(r1), np.int64(first),
                                                       want_depth))
     else:
-        _barycentrics_run(np.uint64(t), packed, np.int64(r0), np.int64(r1), np.int64(first),
-                          want_depth)
-
-
-# ``_barycentrics`` and ``_depths`` out of line: their vectorised loops compiled once, not
-# again at every call site (inlined into both per-run kernels they doubled the shade
-# pass's compile time). ``packed``: as ``_shade_runs``'s.
-@kernel
-def _barycentrics_run(t, packed, r0, r1, first, want_depth):
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
-    _barycentrics(t, pieces, tv, r0, r1, first, want_depth and not tv.ortho)
-    if want_depth and tv.ortho:
-        _depths_run(t, packed, r0, r1)
-
-
-@kernel
-def _depths_run(t, packed, r0, r1):
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
-    _depths(t, pieces, tv, r0, r1)
+        _barycentrics(np.uint64(t), packed, np.int64(r0), np.int64(r1), np.int64(first),
+                      want_depth)
 
 
 @inline_kernel
@@ -447,7 +437,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
             if tv.samples > 1:      # (non-literal arguments: one compiled version)
                 _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls, packed)
             else:
-                _depths_run(np.uint64(t), packed, np.int64(r), np.int64(e))
+                _depths(np.uint64(t), packed, np.int64(r), np.int64(e))
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
