@@ -333,7 +333,8 @@ def _next_run(r, i1, tv, bins, pieces):
 @kernel
 def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     """Per run of one piece in batch fragments i0 .. i1-1 of object o: barycentrics, T,
-    flat/Gouraud A and S, the interpolated surface where needed, and the ids. ``packed``:
+    flat/Gouraud A and S, the interpolated surface where needed, and the ids; then the
+    base colour texture for the whole batch (its UVs came run by run). ``packed``:
     ``scheduling.pack_local`` of (tv, bins, pieces, surface, shading, wants, calls); the
     optional bundles stay arguments (Numba prunes the code of one that is None only when
     it is an argument)."""
@@ -364,8 +365,6 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
                 face_colors_run(f, first, m, colors.face_colors, w)
             if textured or mapped:
                 uv_run(f, first, m, surface.faces, colors.uv, uv_gradients(t, pieces), w)
-            if textured:
-                texture_run(first, m, o, colors, w)
         if need_surface:
             interpolate_surface(f, first, m, surface.faces, surface.world, surface.normal,
                                 modes[o, MODE_TWO_SIDED], shading.eye, w)
@@ -395,6 +394,8 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
                             shading.shadow_depth, w))
         _store_ids(r, e, o, surface.face_local[f], tv, wants)
         r = e
+    if textured:                # one object, one texture: the whole batch at once
+        texture_run(0, i1 - i0, o, colors, w)
 
 
 @inline_kernel

@@ -9,7 +9,8 @@ barycentrics into rows B0..B2 of a scratch array, then calls, per run of fragmen
 face, the functions below that fill the other rows:
 
     UV and its screen derivatives   uv_run (textures, normal maps)
-    T (what multiplies kd and ka)   vertex_colors_run, face_colors_run, texture_run
+    T (what multiplies kd and ka)   vertex_colors_run, face_colors_run; texture_run (once
+                                    per batch, after every run has its UVs)
     A, S for flat / gouraud         flat_run, gouraud_run
     surface point, normal, view     interpolate_surface (Phong, and wherever normals are wanted)
     normal-mapped normal            normal_map_run (Phong)
@@ -19,7 +20,8 @@ selects) or :func:`unlit_batch`. The colour is then ``T*A + S``. Triangle setup 
 faces in batches of ``BATCH`` faces through the same :func:`illuminate_batch`.
 
 The scratch array is flat float64: row r starts at ``r * BATCH``, so every access is one
-base pointer plus a constant offset, which LLVM can prove does not overlap the others.
+base pointer plus a constant offset, which LLVM can prove does not overlap the others
+(the rows: ``shading.batch_rows``).
 """
 
 import math
@@ -27,6 +29,10 @@ import math
 import numpy as np
 
 from shading._calls import address_caller
+from shading.batch_rows import (AB, AG, AR, B0, B1, B2, BASE, BATCH, COS, DUDX, DUDY,
+                                 DVDX, DVDY, FALL, INV_S, LIT, NX, NY, NZ, POWER, PX, PY, PZ,
+                                 SB, SCRATCH_ROWS, SG, SR, TB, TG, TR, U, V, VIS, VX, VY, VZ,
+                                 XB, XG, XR)
 from shading._jit import inline_kernel, kernel
 from shading.illumination import BLINN_PHONG, face_toward, illuminate, light_falloff
 from shading.lights import DIRECTIONAL
@@ -41,22 +47,6 @@ __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ",
            "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
            "shadow_row", "shadowed_light_run", "call_shadow_row", "call_shadowed_light_run",
            "call_illuminate_batch"]
-
-#: Most fragments (or faces) in one batch.
-BATCH = 64
-#: Scratch rows: barycentrics and 1/s (written by the caller), surface point, normal, view
-#: vector, A and S, the specular term's working rows, and T.
-#: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
-#: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 37
-(B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
- POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB) = (
-    np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
-#: Where ``shading.textures.sample_rows`` reads a fragment's UV and derivatives, and
-#: writes the texel (RGB).
-_UV_ROWS = (U, V, DUDX, DVDX, DUDY, DVDY)
-_TEXEL_ROWS = (XR, XG, XB)
-
 
 @inline_kernel
 def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
@@ -378,7 +368,7 @@ def texture_run(first, n, o, colors, w):
     """T *= the base colour texture's RGB (shading.textures.sample_rows) at the UV
     rows written by :func:`uv_run`."""
     sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(BASE_SLOT), w,
-                _UV_ROWS, first, n, _TEXEL_ROWS)
+                first, n)
     for k in range(np.uint64(first), np.uint64(first + n)):
         w[TR + k] *= w[XR + k]
         w[TG + k] *= w[XG + k]
@@ -396,7 +386,7 @@ def normal_map_run(f, first, n, o, faces, normal, colors, w):
     scale = colors.tex_params[o, P_NORMAL_SCALE]
     tw = np.float64(tan[i0, 3])
     sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(NORMAL_SLOT), w,
-                _UV_ROWS, first, n, _TEXEL_ROWS)
+                first, n)
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
         tx = b0 * tan[i0, 0] + b1 * tan[i1, 0] + b2 * tan[i2, 0]

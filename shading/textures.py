@@ -41,9 +41,12 @@ import os
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from shading._jit import inline_kernel, kernel
+from shading.batch_rows import (BATCH, DUDX, DUDY, DVDX, DVDY, FOOTPRINT_0, FOOTPRINT_1, LEVEL, MIX,
+                                 U, V, XB, XG, XR)
 from shading._simd import data_pointers, load_four, splat
 
 __all__ = ["Texture", "FILTERS", "WRAPS", "COLOR_SPACES", "MAX_LEVELS", "build_mipmaps",
@@ -417,24 +420,304 @@ def sample_texture(texels, levels, params, o, slot, u, v, dudx, dvdx, dudy, dvdy
 
 
 @kernel
-def sample_rows(texels, levels, params, o, slot, w, src, first, n, dst):
+def sample_rows(texels, levels, params, o, slot, w, first, n):
     """:func:`_sample` for points first .. first+n-1 of a batch scratch array ``w``
-    (flat float64): u, v and the four derivatives read from the rows starting at
-    ``src`` (6 offsets), RGB written to the rows at ``dst`` (3 offsets; the shade pass
-    has no use for alpha, and leaving it out lets LLVM drop its arithmetic: 15% of an
-    anisotropic lookup). One call per run of fragments, not per fragment (an
-    out-of-line call costs reference counts on its array arguments). The sampler
-    settings and row offsets are read once: as far as LLVM knows, each store into ``w``
-    may change any array, so it read them again for every point (~0.7 ms of a textured
-    1920x1080 frame)."""
+    (``shading.batch_rows``): u, v and the four derivatives read from rows U..DVDY, RGB
+    written to rows XR..XB (the shade pass has no use for alpha). One call per batch or
+    run of fragments, not per fragment (an out-of-line call costs reference counts on its
+    array arguments). The sampler settings are read once: as far as LLVM knows, each
+    store into ``w`` may change any array, so it read them again for every point (~0.7
+    ms of a textured 1920x1080 frame)."""
     mode, wrap_s, wrap_t, n_levels, max_aniso = _sampler(params, o, slot)
-    s0, s1, s2, s3, s4, s5 = src[0], src[1], src[2], src[3], src[4], src[5]
-    d0, d1, d2 = dst[0], dst[1], dst[2]
+    if mode == BILINEAR or mode == TRILINEAR:
+        _mip_rows(texels, levels, o, slot, mode == TRILINEAR and n_levels > 1, n_levels,
+                  wrap_s, wrap_t, w, first, n)
+        return
     for k in range(np.uint64(first), np.uint64(first + n)):
         r, g, b, _ = _sample_at(texels, levels, o, slot, mode, wrap_s, wrap_t, n_levels,
-                                max_aniso, w[s0 + k], w[s1 + k], w[s2 + k], w[s3 + k],
-                                w[s4 + k], w[s5 + k])
-        w[d0 + k], w[d1 + k], w[d2 + k] = r, g, b
+                                max_aniso, w[U + k], w[V + k], w[DUDX + k], w[DVDX + k],
+                                w[DUDY + k], w[DVDY + k])
+        w[XR + k], w[XG + k], w[XB + k] = r, g, b
+
+
+# Bilinear and trilinear filtering of a run of points (the default filter, and the
+# costliest part of a textured frame) as loops over the points with the values of
+# ``_sample_at``: (1) level and mix, (2) per level used, the four texels' indices and
+# weights, both branch-free and without library calls, so that LLVM vectorises them (the
+# level table is read from the stack, which no store into the scratch can alias, and the
+# rows are constant offsets); (3) the texel loads and blends, one point at a time (a
+# vector of four channels per texel). In one loop per point, with the logarithm a library
+# call and the wrap modes branches, a trilinear lookup took ~23 ns (in cache); so, ~13.
+
+@kernel
+def _mip_rows(texels, levels, o, slot, trilinear, n_levels, wrap_s, wrap_t, w, first, n):
+    """Bilinear (level 0) or trilinear lookups of points first .. first+n-1 (see
+    ``sample_rows``). The two vectorised loops run to a multiple of 8 points (within the
+    batch): LLVM's vector body takes 8, and its scalar remainder cost as much as the rest;
+    the extra points' rows hold whatever was there, their results are never read. Each
+    loop is a kernel of its own (inlined into one function they took 7.7 s to compile
+    instead of 2), taking scalars and the scratch: an array argument costs a few
+    reference counts and a dozen words per call."""
+    top = n_levels - 1
+    padded = min((n + 7) & -8, BATCH - first)
+    w0, h0 = levels[o, slot, 0, 1], levels[o, slot, 0, 2]
+    firsts = _level_firsts(levels, o, slot)
+    pow2 = w0 & (w0 - 1) == 0 and h0 & (h0 - 1) == 0     # (then so is every level)
+    common = pow2 and wrap_s == REPEAT and wrap_t == REPEAT
+    if trilinear:
+        _lod(np.float64(w0), np.float64(h0), np.float64(top), w, first, padded)
+    else:
+        for k in range(np.uint64(first), np.uint64(first + padded)):
+            w[LEVEL + k] = 0.0
+    _footprints(firsts, w0, h0, 0, top, common, pow2, wrap_s, wrap_t, w, first, padded)
+    if trilinear:
+        _footprints(firsts, w0, h0, 1, top, common, pow2, wrap_s, wrap_t, w, first, padded)
+    _blend(texels, trilinear, w, first, n)
+
+
+@kernel
+def _footprints(firsts, w0, h0, m, top, common, pow2, wrap_s, wrap_t, w, first, n):
+    """``_corners`` on each point's level + m into rows FOOTPRINT_0 (m = 0) or
+    FOOTPRINT_1; the common case (repeat, power-of-two sizes) with its wraps folded."""
+    table = _on_stack(firsts)
+    if common:
+        _corners(table, w0, h0, m, top, True, REPEAT, REPEAT, w, first, n)
+    else:
+        _corners(table, w0, h0, m, top, pow2, wrap_s, wrap_t, w, first, n)
+
+
+@intrinsic
+def _level_firsts(typingctx, levels, o, slot):
+    """The first texel of each of the MAX_LEVELS levels of object o's texture ``slot``
+    (``levels[o, slot, :, 0]``), as a tuple (passed by value: no array argument)."""
+    if not (isinstance(levels, types.Array) and levels.ndim == 4 and levels.layout == "C"
+            and levels.dtype == types.int64):
+        return None
+    result = types.UniTuple(types.int64, MAX_LEVELS)
+
+    def codegen(context, builder, signature, args):
+        arr = context.make_array(signature.args[0])(context, builder, args[0])
+        i64 = ir.IntType(64)
+        zero = ir.Constant(i64, 0)
+        o_ = context.cast(builder, args[1], signature.args[1], types.int64)
+        s_ = context.cast(builder, args[2], signature.args[2], types.int64)
+        base = cgutils.get_item_pointer(context, builder, signature.args[0], arr,
+                                        [o_, s_, zero, zero], wraparound=False)
+        return context.make_tuple(builder, result, [
+            builder.load(builder.gep(base, [ir.Constant(i64, 3 * k)]))
+            for k in range(MAX_LEVELS)])
+    return result(levels, o, slot), codegen
+
+
+@intrinsic
+def _on_stack(typingctx, values):
+    """A pointer to a copy of the int64 tuple ``values`` in the calling function's stack
+    frame: loads from it are known not to alias any array, which lets LLVM vectorise a
+    loop that gathers from it (from an array, or from a pointer argument, it cannot)."""
+    if not (isinstance(values, types.UniTuple) and values.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        n = signature.args[0].count
+        table = cgutils.alloca_once(builder, ir.ArrayType(i64, n))
+        zero = ir.Constant(i64, 0)
+        for j in range(n):
+            builder.store(builder.extract_value(args[0], j),
+                          builder.gep(table, [zero, ir.Constant(i64, j)]))
+        return builder.bitcast(table, i64.as_pointer())
+    return types.CPointer(types.int64)(values), codegen
+
+
+@kernel
+def _lod(w0, h0, top, w, first, n):
+    """Trilinear: each point's level floor(lambda), clamped to [0, top] (as float64),
+    and the mix with the next level (rows LEVEL, MIX), lambda =
+    log2(max(rho_x, rho_y)) (``_sample_at``), for a w0 x h0 level 0."""
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        ax, ay = w[DUDX + k] * w0, w[DVDX + k] * h0
+        bx, by = w[DUDY + k] * w0, w[DVDY + k] * h0
+        q_max = max(ax * ax + ay * ay, bx * bx + by * by)
+        lam = 0.5 * _log2(q_max) if q_max > 0.0 else -math.inf
+        d = math.floor(lam) if lam > 0.0 else 0.0
+        w[LEVEL + k] = min(d, top)
+        w[MIX + k] = lam - d if lam > 0.0 and d < top else 0.0
+
+
+@inline_kernel
+def _corners(table, w0, h0, m, top, pow2, wrap_s, wrap_t, w, first, n):
+    """The bilinear footprint of each point on its level + m (m = 0 or 1, at most
+    ``top``): into ``rows`` the first texel's index, the steps to its right and lower
+    neighbours (wrapped), and the four weights (float32 values), as ``_bilinear_xy``
+    computes them. Indices are stored as the bits of int64s. Level k of a w0 x h0
+    texture is max(1, w0 >> k) x max(1, h0 >> k) (``build_mipmaps``): only its first
+    texel is gathered from ``table`` (``_on_stack``; a gather is the costliest
+    instruction here)."""
+    at = np.uint64(m) * (FOOTPRINT_1[0] - FOOTPRINT_0[0])      # (the same rows, shifted)
+    i_row, dx_row, dy_row, a_row, b_row, c_row, d_row = (
+        FOOTPRINT_0[0] + at, FOOTPRINT_0[1] + at, FOOTPRINT_0[2] + at, FOOTPRINT_0[3] + at,
+        FOOTPRINT_0[4] + at, FOOTPRINT_0[5] + at, FOOTPRINT_0[6] + at)
+    one = np.float32(1.0)
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        lv = max(min(np.int64(w[LEVEL + k]) + m, top), 0)
+        off = table[lv]
+        lw, lh = max(w0 >> lv, 1), max(h0 >> lv, 1)
+        x = w[U + k] * lw - 0.5
+        y = (1.0 - w[V + k]) * lh - 0.5
+        fx0 = math.floor(x)
+        fy0 = math.floor(y)
+        tx = np.float32(x - fx0)
+        ty = np.float32(y - fy0)
+        x0, x1 = _wrap_lanes(np.int64(fx0), lw, wrap_s, pow2)
+        y0, y1 = _wrap_lanes(np.int64(fy0), lh, wrap_t, pow2)
+        w[i_row + k] = _from_bits(off + y0 * lw + x0)
+        w[dx_row + k] = _from_bits(x1 - x0)
+        w[dy_row + k] = _from_bits((y1 - y0) * lw)
+        w[a_row + k] = (one - tx) * (one - ty)
+        w[b_row + k] = tx * (one - ty)
+        w[c_row + k] = (one - tx) * ty
+        w[d_row + k] = tx * ty
+
+
+@kernel
+def _wrap_lanes(i, n, mode, pow2):
+    """``_wrap_pair`` without a division or a branch (for a vectorised loop): repeat of
+    a power-of-two size masks; of another size, i mod n from a float64 quotient (exact
+    for |i| < 2^52 / n, corrected by one step either way), clamped into [0, n) whatever
+    i is, so that no index can leave the level."""
+    if mode == CLAMP:               # (i + 1 is never formed: no overflow at any i)
+        a = min(max(i, 0), n - 1)
+        return a, (min(a + 1, n - 1) if i >= 0 else 0)
+    period = 2 * n if mode == MIRROR else n
+    if pow2:
+        t0 = i & (period - 1)
+    else:
+        t0 = i - period * np.int64(math.floor(np.float64(i) / np.float64(period)))
+        t0 = t0 + period if t0 < 0 else t0
+        t0 = t0 - period if t0 >= period else t0
+        t0 = min(max(t0, 0), period - 1)
+    t1 = t0 + 1 if t0 + 1 < period else 0
+    if mode == MIRROR:
+        return (t0 if t0 < n else period - 1 - t0), (t1 if t1 < n else period - 1 - t1)
+    return t0, t1
+
+
+@kernel
+def _blend(texels, trilinear, w, first, n):
+    """The texel loads and blends of ``_corners``' footprints (both levels mixed by the
+    fraction for trilinear), RGB into rows XR..XB."""
+    end = np.uint64(first + n)
+    for k in range(np.uint64(first), end):
+        ahead = k + np.uint64(_AHEAD)
+        if ahead < end:
+            _prefetch_footprint(texels, w, ahead, FOOTPRINT_0)
+            if trilinear:
+                _prefetch_footprint(texels, w, ahead, FOOTPRINT_1)
+        r, g, b, _ = _footprint(texels, w, k, FOOTPRINT_0)
+        if trilinear:
+            r1, g1, b1, _ = _footprint(texels, w, k, FOOTPRINT_1)
+            f = w[MIX + k]
+            r = np.float64(r) + f * (np.float64(r1) - np.float64(r))
+            g = np.float64(g) + f * (np.float64(g1) - np.float64(g))
+            b = np.float64(b) + f * (np.float64(b1) - np.float64(b))
+        w[XR + k], w[XG + k], w[XB + k] = r, g, b
+
+
+@intrinsic
+def _prefetch(typingctx, texels, index):
+    """Ask for the cache line of texel ``index`` of ``texels`` ((N, 4) float32,
+    C-contiguous) to be loaded (``llvm.prefetch``: a hint, never a fault)."""
+    if not (isinstance(texels, types.Array) and texels.dtype == types.float32
+            and texels.ndim == 2 and texels.layout == "C" and isinstance(index, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        data, = data_pointers(context, builder, signature, args, 1)
+        at = builder.gep(data, [builder.mul(args[1], ir.Constant(args[1].type, 4))])
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(
+            ir.VoidType(), [i8p, i32, i32, i32]), "llvm.prefetch.p0")
+        builder.call(fn, [builder.bitcast(at, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                          ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.none(texels, index), codegen
+
+
+_AHEAD = 8
+
+
+@inline_kernel
+def _prefetch_footprint(texels, w, k, rows):
+    i00 = _bits(w[rows[0] + k])
+    _prefetch(texels, i00)
+    _prefetch(texels, i00 + _bits(w[rows[2] + k]))
+
+
+@inline_kernel
+def _footprint(texels, w, k, rows):
+    """Blend of one point's footprint (rows written by ``_corners``)."""
+    i00 = _bits(w[rows[0] + k])
+    dx, dy = _bits(w[rows[1] + k]), _bits(w[rows[2] + k])
+    return _blend_four(texels, np.uint64(i00), np.uint64(i00 + dx), np.uint64(i00 + dy),
+                       np.uint64(i00 + dx + dy), np.float32(w[rows[3] + k]),
+                       np.float32(w[rows[4] + k]), np.float32(w[rows[5] + k]),
+                       np.float32(w[rows[6] + k]))
+
+
+@intrinsic
+def _bits(typingctx, x):
+    """The bits of float64 ``x`` as an int64."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(x), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, i):
+    """The float64 whose bits are int64 ``i``."""
+    if i != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(i), codegen
+
+
+#: 2 / ((2k + 1) ln 2), k = 0..10: log2(m) = sum_k c_k s^(2k+1), s = (m - 1) / (m + 1).
+_LOG2_SERIES = tuple(2.0 / ((2 * k + 1) * math.log(2.0)) for k in range(11))
+_MANTISSA = (1 << 52) - 1
+_SQRT2_MANTISSA = 0x6A09E667F3BCD      # the mantissa bits of sqrt(2)
+
+
+@kernel
+def _log2(q):
+    """log2(q) for positive, normal float64 q without a library call (so that a loop of
+    them vectorises): q = m 2^e with m in [sqrt(1/2), sqrt(2)), and log2(m) from the
+    series of atanh in s = (m - 1) / (m + 1), |s| <= 0.172, to degree 21 (relative error
+    below 1e-16 of the series itself; a few ulps in all). Subnormal q give a value below
+    -1022 (only its sign matters to the level of detail)."""
+    bits = _bits(q)
+    big = (bits & _MANTISSA) > _SQRT2_MANTISSA
+    e = (bits >> 52) - 1023 + np.int64(big)
+    m = _from_bits((bits & _MANTISSA) | ((1022 if big else 1023) << 52))
+    s = (m - 1.0) / (m + 1.0)
+    z = s * s
+    c = _LOG2_SERIES
+    p = c[10]
+    p = p * z + c[9]
+    p = p * z + c[8]
+    p = p * z + c[7]
+    p = p * z + c[6]
+    p = p * z + c[5]
+    p = p * z + c[4]
+    p = p * z + c[3]
+    p = p * z + c[2]
+    p = p * z + c[1]
+    p = p * z + c[0]
+    return np.float64(e) + s * p
 
 
 @inline_kernel

@@ -1,6 +1,7 @@
 """Textures: sampling conventions, wrap modes, mipmaps, level of detail from exact
 derivatives, filters, alpha masks, normal maps, sRGB; fast against reference."""
 
+import numba
 import numpy as np
 import pytest
 
@@ -8,6 +9,7 @@ import rasterizer as rz
 from rasterizer import reference
 from rasterizer.pack import pack_scene
 from rasterizer.pipeline import render as fast_render
+from shading import textures
 from shading.normal_maps import compute_tangents
 from shading.textures import Texture, build_mipmaps, sample_bilinear, srgb_to_linear
 
@@ -164,6 +166,70 @@ def test_wrap_modes(wrap, expect):
     for frame in _both(scene, 12, 12, outputs=()):
         row = frame.color[6, 1::2]                                      # one pixel per half unit
         assert "".join("R" if p[0] else "G" for p in row) == expect
+
+
+@numba.njit
+def _log2_of(q):
+    out = np.empty_like(q)
+    for i in range(q.size):
+        out[i] = textures._log2(q[i])
+    return out
+
+
+def test_log2_without_a_library_call_is_within_a_few_ulps():
+    q = np.concatenate([np.exp2(np.random.default_rng(0).uniform(-1000, 1000, 100000)),
+                        1.0 + np.random.default_rng(1).uniform(-1e-6, 1e-6, 1000),
+                        [1.0, 2.0, 0.5, 3.0, 2.0 ** 0.5, np.nextafter(2.0 ** 0.5, 2.0),
+                         np.finfo(float).max, np.finfo(float).tiny]])
+    got, want = _log2_of(q), np.log2(q)
+    assert np.all(np.abs(got - want) <= 4 * np.spacing(np.maximum(np.abs(want), 1.0)))
+    assert _log2_of(np.array([np.inf]))[0] == 1024.0
+    assert _log2_of(np.array([5e-324]))[0] < -1022         # subnormal: only the sign counts
+
+
+@numba.njit
+def _wraps_of(i, n, mode, pow2):
+    out = np.empty((i.size, 4), np.int64)
+    for k in range(i.size):
+        out[k, 0], out[k, 1] = textures._wrap_pair(i[k], n, mode)
+        out[k, 2], out[k, 3] = textures._wrap_lanes(i[k], n, mode, pow2)
+    return out
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 6, 7, 8, 64, 1000, 1024, 16384])
+def test_branch_free_wrap_matches_the_wrap_pair(n):
+    i = np.r_[np.arange(-5 * n - 3, 5 * n + 3), np.random.default_rng(n).integers(
+        -2 ** 40, 2 ** 40, 20000)].astype(np.int64)
+    for mode in textures.WRAPS.values():
+        out = _wraps_of(i, n, mode, n & (n - 1) == 0)
+        assert np.array_equal(out[:, :2], out[:, 2:]), mode
+    # beyond exactness (|i| >= 2^52 / n) still an index of the level
+    huge = np.array([-2 ** 63, 2 ** 63 - 1, -2 ** 62 - 7, 2 ** 60 + 12345], np.int64)
+    for mode in textures.WRAPS.values():
+        out = _wraps_of(huge, n, mode, n & (n - 1) == 0)
+        assert np.all((out[:, 2:] >= 0) & (out[:, 2:] < n)), mode
+
+
+@pytest.mark.parametrize("filt", ["bilinear", "trilinear"])
+@pytest.mark.parametrize("wrap", ["repeat", "clamp", "mirror", ("mirror", "clamp")])
+@pytest.mark.parametrize("shape", [(6, 5), (16, 16), (3, 32)])
+def test_filters_and_wraps_match_the_reference_on_odd_sizes(filt, wrap, shape):
+    """The vectorised bilinear/trilinear path on sizes that are not powers of two (the
+    float modulo), non-square ones (levels of 1 texel on one side), every wrap mode, with
+    UVs from -2 to 3 in perspective (every level of detail)."""
+    img = np.random.default_rng(sum(shape)).random((*shape, 3))
+    v = np.array([[-50, 0, 0], [50, 0, 0], [50, 0, -100], [-50, 0, -100]], float)
+    uv = np.array([[-2, -2], [3, -2], [3, 3], [-2, 3]], float)
+    mesh = rz.Mesh(v, [[0, 1, 2], [0, 2, 3]], normals=np.tile([0, 1.0, 0], (4, 1)), uv=uv)
+    camera = rz.Camera.look_at((0, 3.0, 2), (0, 0.0, -10), (0, 1, 0), fov_y_deg=50, near=0.1,
+                               far=200)
+    mat = rz.Material(diffuse=1.0, texture=Texture(img), filter=filt, wrap=wrap)
+    scene = rz.Scene(camera, [], 0.0, [rz.Object(mesh, mat, shading="unlit")])
+    fast, ref = _both(scene, 64, 48)
+    assert np.array_equal(fast.object_id, ref.object_id)
+    assert (fast.object_id >= 0).sum() > 1500
+    diff = np.abs(fast.color.astype(int) - ref.color.astype(int)).max(axis=2)
+    assert diff.max() <= 1
 
 
 def _checker_plane(filter, stripes=False):
