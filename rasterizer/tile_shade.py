@@ -170,22 +170,36 @@ def _weights(frag, planes, w0, w1, w2):
 
 
 @kernel
-def _barycentrics(t, packed, r0, r1, first, want_depth):
-    """Perspective-correct barycentrics (in the source face) of fragments r0 .. r1-1, all
-    in piece t, into rows B0..B2 and INV_S of the batch scratch from ``first``; their depth
-    into the tile's depth scratch if wanted.
+def _barycentrics(packed, i0, i1, want_depth):
+    """Perspective-correct barycentrics (in the source face) of batch fragments i0 ..
+    i1-1 (one sample per pixel), run by run of one piece, into rows B0..B2 and INV_S of
+    the batch scratch (fragment i0 at 0); their depth into the tile's depth scratch if
+    wanted.
 
     Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
     cancels), then mapped into the source face (corners, corners with the last two
     swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s (with an
-    orthographic camera ``_depths`` writes it). One straight loop per kind of source map
+    orthographic camera ``_view_depth``). One straight loop per kind of source map
     (LLVM vectorises each), the depth's scatter into the tile after it.
 
     A kernel (out of line, ``packed``: as ``_shade_runs``'s) like ``_depths``: their
     vectorised loops compiled once, not again at every call site (inlined into both
-    per-run kernels they doubled the shade pass's compile time).
+    per-run kernels they doubled the shade pass's compile time); called once per batch,
+    not per run (on dense meshes a run is a few pixels, and a call per run cost more
+    than its loops).
     """
     tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    r = i0
+    while r < i1:
+        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        _run_barycentrics(t, pieces, tv, r, e, r - i0, want_depth)
+        r = e
+
+
+@inline_kernel
+def _run_barycentrics(t, pieces, tv, r0, r1, first, want_depth):
+    """``_barycentrics`` of one run: fragments r0 .. r1-1, all in piece t, from batch
+    position ``first``."""
     pinvw = pieces.invw
     w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
     planes = _edge_planes(t, pieces, tv)
@@ -206,38 +220,46 @@ def _barycentrics(t, packed, r0, r1, first, want_depth):
             inv_s = 1.0 / (q0 + q1 + q2)
             w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = q0 * inv_s, q1 * inv_s, q2 * inv_s
             w[INV_S + at + i] = inv_s
-    if want_depth and tv.ortho:
-        _depths(t, packed, r0, r1)
-    elif want_depth:
+    if want_depth:
         area = np.float64(pieces.area[t])
         for i in range(n):
-            tv.depth[np.uint64(np.uint32(frag[r + i]))] = area * w[INV_S + at + i]
+            k = np.uint64(np.uint32(frag[r + i]))
+            if tv.ortho:
+                q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
+                tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, w[INV_S + at + i], area)
+            else:
+                tv.depth[k] = area * w[INV_S + at + i]
 
 
 @kernel
-def _depths(t, packed, r0, r1):
-    """The depth alone of fragments r0 .. r1-1 (one sample per pixel), all in piece t:
-    ``_barycentrics``'s arithmetic without the barycentrics, for pieces whose colour does
-    not depend on where in the face a pixel is. Perspective: a straight loop into the
-    batch scratch's INV_S row (LLVM vectorises it), then the scatter into the tile."""
+def _depths(packed, i0, i1):
+    """The depth alone of batch fragments i0 .. i1-1 (one sample per pixel), run by run
+    of one piece: ``_barycentrics``'s arithmetic without the barycentrics, for pieces
+    whose colour does not depend on where in the face a pixel is. Perspective: a
+    straight loop per run into the batch scratch's INV_S row (LLVM vectorises it), then
+    the scatter into the tile. Once per batch (as ``_barycentrics``)."""
     tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
-    pinvw = pieces.invw
-    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    planes = _edge_planes(t, pieces, tv)
-    area = np.float64(pieces.area[t])
     w, frag = tv.batch, tv.frag
-    n, r = np.uint64(r1 - r0), np.uint64(r0)
-    if tv.ortho:
-        for i in range(n):
-            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
-            tv.depth[np.uint64(np.uint32(frag[r + i]))] = _view_depth(
-                tv, pieces, t, q0, q1, q2, 1.0 / (q0 + q1 + q2), area)
-        return
-    for i in range(n):
-        q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
-        w[INV_S + i] = area * (1.0 / (q0 + q1 + q2))
-    for i in range(n):
-        tv.depth[np.uint64(np.uint32(frag[r + i]))] = w[INV_S + i]
+    r = i0
+    while r < i1:
+        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        pinvw = pieces.invw
+        w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+        planes = _edge_planes(t, pieces, tv)
+        area = np.float64(pieces.area[t])
+        n, at = np.uint64(e - r), np.uint64(r)
+        if tv.ortho:
+            for i in range(n):
+                q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
+                tv.depth[np.uint64(np.uint32(frag[at + i]))] = _view_depth(
+                    tv, pieces, t, q0, q1, q2, 1.0 / (q0 + q1 + q2), area)
+        else:
+            for i in range(n):
+                q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
+                w[INV_S + i] = area * (1.0 / (q0 + q1 + q2))
+            for i in range(n):
+                tv.depth[np.uint64(np.uint32(frag[at + i]))] = w[INV_S + i]
+        r = e
 
 
 @inline_kernel
@@ -251,13 +273,24 @@ def _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area):
 
 
 @kernel
-def _barycentrics_ms(t, packed, r0, r1, first, want_depth):
-    """``_barycentrics`` for multisampled fragments: at the pixel centre (the same
-    arithmetic) when the piece covers it, else at the mean position of the samples it
-    covers (the centre's exact edge functions plus the mean offset's share, in float64).
-    Depth only for fragments at the centre (the pixel's depth is the centre's).
-    ``packed``: the shade pass's ``pack_local`` (see ``_shade_runs``)."""
+def _barycentrics_ms(packed, i0, i1, want_depth):
+    """``_barycentrics`` for multisampled fragments (batch fragments i0 .. i1-1, run by
+    run): at the pixel centre (the same arithmetic) when the piece covers it, else at the
+    mean position of the samples it covers (the centre's exact edge functions plus the
+    mean offset's share, in float64). Depth only for fragments at the centre (the
+    pixel's depth is the centre's). ``packed``: the shade pass's ``pack_local`` (see
+    ``_shade_runs``)."""
     tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    r = i0
+    while r < i1:
+        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        _run_barycentrics_ms(t, pieces, tv, r, e, r - i0, want_depth)
+        r = e
+
+
+@inline_kernel
+def _run_barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
+    """``_barycentrics_ms`` of one run: fragments r0 .. r1-1, all in piece t."""
     px, py, pinvw = pieces.x, pieces.y, pieces.invw
     X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
     Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
@@ -307,14 +340,14 @@ call_barycentrics_ms = address_caller(_barycentrics_ms)
 
 
 @inline_kernel
-def _bary(t, pieces, tv, r0, r1, first, want_depth, calls, packed):
+def _bary(packed, i0, i1, want_depth, tv, calls):
+    """Barycentrics (and depth if wanted) of batch fragments i0 .. i1-1: one call per
+    batch (each call unpacks the bundles: a few dozen reference counts)."""
     if tv.samples > 1:
-        call_barycentrics_ms(calls[BARYCENTRICS_MS], (np.uint64(t), packed, np.int64(r0),
-                                                      np.int64(r1), np.int64(first),
+        call_barycentrics_ms(calls[BARYCENTRICS_MS], (packed, np.int64(i0), np.int64(i1),
                                                       want_depth))
     else:
-        _barycentrics(np.uint64(t), packed, np.int64(r0), np.int64(r1), np.int64(first),
-                      want_depth)
+        _barycentrics(packed, np.int64(i0), np.int64(i1), want_depth)
 
 
 @inline_kernel
@@ -352,12 +385,12 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
         textured = colors.tex_params[o, P_LEVELS] > 0
         mapped = mode == PHONG and colors.tex_params[o, P_NORMAL_LEVELS] > 0
     w = tv.batch
+    if need_bary:
+        _bary(packed, i0, i1, wants.depth, tv, calls)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
         first, m = r - i0, e - r
-        if need_bary:
-            _bary(t, pieces, tv, r, e, first, wants.depth, calls, packed)
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
                 vertex_colors_run(f, first, m, surface.faces, colors.vertex_colors, w)
@@ -431,14 +464,14 @@ def _constant_runs(i0, i1, o, prelit, packed):
     mode = shading.modes[o, MODE_SHADING]
     materials = shading.materials
     three = np.uint64(3)
+    if wants.depth:
+        if tv.samples > 1:
+            _bary(packed, i0, i1, wants.depth, tv, calls)
+        else:
+            _depths(packed, np.int64(i0), np.int64(i1))
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
-        if wants.depth:
-            if tv.samples > 1:      # (non-literal arguments: one compiled version)
-                _bary(t, pieces, tv, r, e, np.int64(0), wants.depth, calls, packed)
-            else:
-                _depths(np.uint64(t), packed, np.int64(r), np.int64(e))
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
@@ -697,8 +730,8 @@ def call_table(bins, pieces, surface, shading, prelit, wants, offsets, row, shad
         packed = types.CPointer(types.BaseTuple.from_types(
             (tv, typeof(bins), typeof(pieces), typeof(surface), typeof(shading), typeof(wants),
              types.int64[::1])))
-        calls[BARYCENTRICS_MS] = kernel_address(_barycentrics_ms, (
-            types.uint64, packed, i64, i64, i64, boolean), hook)
+        calls[BARYCENTRICS_MS] = kernel_address(_barycentrics_ms, (packed, i64, i64, boolean),
+                                                hook)
         calls[ADD_BATCH] = kernel_address(_add_batch, (i64, i64, packed, boolean, boolean),
                                           hook)
     return calls
