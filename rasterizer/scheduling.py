@@ -22,6 +22,7 @@ waiting for the chunk a descheduled thread held). Which thread renders a tile do
 change its pixels: every pixel has one owner.
 """
 import numba
+from llvmlite import ir
 import numpy as np
 from numba import types
 from numba.core import cgutils
@@ -31,7 +32,7 @@ from shading._calls import by_argument_types, call_address, kernel_address
 from shading._jit import entry_kernel, kernel, parallel_kernel
 
 __all__ = ["fetch_add", "next_item", "call_address", "worker_address", "run_workers",
-           "pack_local",
+           "pack_local", "unpack_field",
            "pack_args", "unpack", "STATE_STRIDE"]
 
 #: int64 entries per segment in the scheduling state (``next_item``): its claim count,
@@ -165,6 +166,27 @@ def unpack(typingctx, packed):
         return model.from_data(builder, builder.load(pointer))
 
     return packed.dtype(packed), codegen
+
+
+@intrinsic
+def unpack_field(typingctx, packed, index):
+    """Field ``index`` (a literal int) of the tuple at ``packed``, loaded alone: a kernel
+    that needs a few of the bundles does not bind (and reference-count, one call per
+    array) all of them."""
+    if not (isinstance(packed, types.CPointer) and isinstance(packed.dtype, types.BaseTuple)
+            and isinstance(index, types.IntegerLiteral)):
+        return None
+    i = index.literal_value
+    field = packed.dtype.types[i]
+
+    def codegen(context, builder, signature, llargs):
+        model = context.data_model_manager[signature.args[0].dtype]
+        pointer = builder.bitcast(llargs[0], model.get_data_type().as_pointer())
+        zero = ir.Constant(ir.IntType(32), 0)
+        at = builder.gep(pointer, [zero, ir.Constant(ir.IntType(32), i)])
+        return context.data_model_manager[field].from_data(builder, builder.load(at))
+
+    return field(packed, index), codegen
 
 
 @intrinsic

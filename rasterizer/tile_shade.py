@@ -32,7 +32,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
-from rasterizer.scheduling import pack_local, unpack
+from rasterizer.scheduling import pack_local, unpack_field
 from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
@@ -188,7 +188,7 @@ def _barycentrics(packed, i0, i1, want_depth):
     not per run (on dense meshes a run is a few pixels, and a call per run cost more
     than its loops).
     """
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
@@ -238,7 +238,7 @@ def _depths(packed, i0, i1):
     whose colour does not depend on where in the face a pixel is. Perspective: a
     straight loop per run into the batch scratch's INV_S row (LLVM vectorises it), then
     the scatter into the tile. Once per batch (as ``_barycentrics``)."""
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     w, frag = tv.batch, tv.frag
     r = i0
     while r < i1:
@@ -280,7 +280,7 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
     mean offset's share, in float64). Depth only for fragments at the centre (the
     pixel's depth is the centre's). ``packed``: the shade pass's ``pack_local`` (see
     ``_shade_runs``)."""
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, tv, bins, pieces)
@@ -371,7 +371,9 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     ``scheduling.pack_local`` of (tv, bins, pieces, surface, shading, wants, calls); the
     optional bundles stay arguments (Numba prunes the code of one that is None only when
     it is an argument)."""
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
+    wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
     modes = shading.modes
     mode = modes[o, MODE_SHADING]
     # Flat and Gouraud lighting is prelit without the lights that have shadows: their
@@ -460,7 +462,9 @@ def _constant_runs(i0, i1, o, prelit, packed):
     per piece, computed once per run and stored straight into the tile scratch. The
     values are those of the general path (A + S of the face, or kd). ``packed``: as
     ``_shade_runs``'s."""
-    tv, bins, pieces, surface, shading, wants, calls = unpack(packed)
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
+    wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
     mode = shading.modes[o, MODE_SHADING]
     materials = shading.materials
     three = np.uint64(3)
@@ -522,7 +526,7 @@ def _add_constant(r0, r1, cr, cg, cb, nx, ny, nz, want_normal, tv):
 def _add_batch(i0, n, packed, has_t, want_normal):
     """Multisampled ``_store``: add each fragment's share of its clamped colour; the
     normal of the fragments at the centre. ``packed``: as ``_barycentrics_ms``'s."""
-    tv = unpack(packed)[0]
+    tv = unpack_field(packed, 0)
     w = tv.batch
     cap2 = np.uint64(2 * tv.cap)
     inv = 1.0 / tv.samples

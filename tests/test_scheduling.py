@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rasterizer.scheduling import (STATE_STRIDE, call_address, fetch_add, next_item,
-                                   pack_args, pack_local, run_workers, unpack,
+                                   pack_args, pack_local, run_workers, unpack, unpack_field,
                                    worker_address)
 
 
@@ -160,6 +160,25 @@ def test_a_tuple_packed_on_the_stack_reaches_the_kernels_called_with_it():
     _pack_and_call(a, out)
     assert out[0] == 5.0 * (1 + 2 + 3)
     assert [sys.getrefcount(x) for x in (a, out)] == refs       # not owned, not freed
+
+
+@numba.njit(nogil=True)
+def _fields_of(a, k, nested, out):
+    packed = pack_local((a, k, nested))
+    first, second, third = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    out[0] = first[1, 1]
+    out[1] = second
+    out[2] = third[0][2] + third[1]
+
+
+def test_unpack_field_loads_one_field_of_the_packed_tuple():
+    a = np.arange(6.0).reshape(2, 3)[:, ::2]            # strided: shape, strides kept
+    b = np.array([7.0, 8.0, 9.0])
+    out = np.zeros(3)
+    refs = [sys.getrefcount(x) for x in (a, b, out)]
+    _fields_of(a, np.int64(11), (b, 0.5), out)
+    assert out.tolist() == [5.0, 11.0, 9.5]
+    assert [sys.getrefcount(x) for x in (a, b, out)] == refs
 
 
 def test_call_address_refuses_other_types():
