@@ -447,7 +447,8 @@ def sample_rows(texels, levels, params, o, slot, w, first, n):
 # level table is read from the stack, which no store into the scratch can alias, and the
 # rows are constant offsets); (3) the texel loads and blends, one point at a time (a
 # vector of four channels per texel). In one loop per point, with the logarithm a library
-# call and the wrap modes branches, a trilinear lookup took ~23 ns (in cache); so, ~13.
+# call and the wrap modes branches, a trilinear lookup took ~36 ns (one thread, texels in
+# cache, batches of 64); so, ~16.
 
 @kernel
 def _mip_rows(texels, levels, o, slot, trilinear, n_levels, wrap_s, wrap_t, w, first, n):
@@ -547,8 +548,9 @@ def _lod(w0, h0, top, w, first, n):
 @inline_kernel
 def _corners(table, w0, h0, m, top, pow2, wrap_s, wrap_t, w, first, n):
     """The bilinear footprint of each point on its level + m (m = 0 or 1, at most
-    ``top``): into ``rows`` the first texel's index, the steps to its right and lower
-    neighbours (wrapped), and the four weights (float32 values), as ``_bilinear_xy``
+    ``top``): into rows FOOTPRINT_0 (m = 0) or FOOTPRINT_1 the first texel's index, the
+    steps to its right and lower neighbours (wrapped), and the four weights (float32
+    values), as ``_bilinear_xy``
     computes them. Indices are stored as the bits of int64s. Level k of a w0 x h0
     texture is max(1, w0 >> k) x max(1, h0 >> k) (``build_mipmaps``): only its first
     texel is gathered from ``table`` (``_on_stack``; a gather is the costliest
