@@ -29,7 +29,7 @@ from numba.extending import intrinsic
 
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.tile_raster import tile_bounds
-from shading._jit import inline_kernel, kernel
+from shading._jit import kernel
 
 __all__ = ["clear_tile", "write_tile", "write_background", "stream_fence"]
 
@@ -221,16 +221,12 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     coverage, out_coverage = scratch.coverage[tid], targets.coverage
     n = np.uint64(ux1 - ux0 + 1)
     three = np.uint64(3)
-    for i in range(y0, y1 + 1):
-        inside = uy0 <= i <= uy1
-        # background: the whole row outside the used rectangle, else its two sides (one
-        # call site: each inlined copy of _background_span is six loops to compile)
-        for side in range(2 if inside else 1):
-            j0 = ux1 + 1 if side == 1 else x0
-            j1 = ux0 - 1 if inside and side == 0 else x1
-            _background_span(i, j0, j1, targets, wants)
-        if not inside:
-            continue
+    # background: the rows above and below the used rectangle, and its two sides
+    _background_rows(y0, min(uy0, y1 + 1) - 1, x0, x1, targets, wants)
+    _background_rows(max(uy1 + 1, uy0), y1, x0, x1, targets, wants)
+    _background_rows(uy0, uy1, x0, ux0 - 1, targets, wants)
+    _background_rows(uy0, uy1, ux1 + 1, x1, targets, wants)
+    for i in range(uy0, uy1 + 1):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))  # tile pixel index of (i, ux0)
         out = np.uint64(i * width + ux0)                     # frame pixel index of (i, ux0)
         if targets.srgb:
@@ -252,34 +248,37 @@ def write_tile(tile, tiles_x, used, targets, wants, scratch, tid):
             _copy_row(out_coverage, out, coverage, row, n)
 
 
-@inline_kernel
-def _background_span(i, j0, j1, targets, wants):
-    """Background for pixels j0..j1 of row i (nothing if j1 < j0)."""
-    if j1 < j0:
+@kernel
+def _background_rows(i0, i1, j0, j1, targets, wants):
+    """Background for pixels j0..j1 of rows i0..i1 (nothing if the block is empty).
+    Out of line and over a block of rows: inlined per row, it reference-counted every
+    array of ``targets`` once per row (~1.7% of a bunny frame's samples)."""
+    if j1 < j0 or i1 < i0:
         return
     out_color, out_depth, out_normal = targets.color, targets.depth, targets.normal
     out_object, out_face = targets.object_id, targets.face_id
-    out = np.uint64(i * targets.width + j0)
+    out_coverage, background = targets.coverage, targets.background
     n = np.uint64(j1 - j0 + 1)
     three = np.uint64(3)
-    # one copy of a row of background bytes (a byte at a time, three per pixel, was most
-    # of an all-background frame's time)
-    _copy_row(out_color, three * out, targets.background, 0, three * n)
-    if wants.depth:
-        _fill_row(out_depth, out, np.float32(0.0), n)
-    if wants.normal:
-        _fill_row(out_normal, three * out, np.float32(0.0), three * n)
-    if wants.object_id:
-        _fill_row(out_object, out, np.int32(-1), n)
-    if wants.face_id:
-        _fill_row(out_face, out, np.int32(-1), n)
-    if wants.coverage:
-        _fill_row(targets.coverage, out, np.float32(0.0), n)
+    for i in range(i0, i1 + 1):
+        out = np.uint64(i * targets.width + j0)
+        # one copy of a row of background bytes (a byte at a time, three per pixel, was
+        # most of an all-background frame's time)
+        _copy_row(out_color, three * out, background, 0, three * n)
+        if wants.depth:
+            _fill_row(out_depth, out, np.float32(0.0), n)
+        if wants.normal:
+            _fill_row(out_normal, three * out, np.float32(0.0), three * n)
+        if wants.object_id:
+            _fill_row(out_object, out, np.int32(-1), n)
+        if wants.face_id:
+            _fill_row(out_face, out, np.int32(-1), n)
+        if wants.coverage:
+            _fill_row(out_coverage, out, np.float32(0.0), n)
 
 
 @kernel
 def write_background(tile, tiles_x, targets, wants):
     """Write tile ``tile`` as background (a tile no piece touches)."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, targets.width, targets.height)
-    for i in range(y0, y1 + 1):
-        _background_span(i, x0, x1, targets, wants)
+    _background_rows(y0, y1, x0, x1, targets, wants)

@@ -32,6 +32,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
 from rasterizer.interpolation import in_source, source_map, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from rasterizer.triangle_setup import CORNERS_SWAPPED
 from rasterizer.scheduling import pack_local, unpack_field
 from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
@@ -141,23 +142,6 @@ def _gather_samples(tv, used, want_coverage):
 
 
 @inline_kernel
-def _edge_planes(t, pieces, tv):
-    """Piece t's three edge functions as exact integer planes over the tile's pixel
-    centres: e_k = a_k * column + b_k * row + c_k (column, row within the tile), the same
-    int64 values as evaluating each edge at the pixel's subpixel position."""
-    px, py = pieces.x, pieces.y
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL     # the tile's first pixel centre
-    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
-    a0, a1, a2 = Y1 - Y2, Y2 - Y0, Y0 - Y1
-    b0, b1, b2 = X2 - X1, X0 - X2, X1 - X0
-    return (a0 * SUBPIXEL, b0 * SUBPIXEL, a0 * (ox - X1) + b0 * (oy - Y1),
-            a1 * SUBPIXEL, b1 * SUBPIXEL, a1 * (ox - X2) + b1 * (oy - Y2),
-            a2 * SUBPIXEL, b2 * SUBPIXEL, a2 * (ox - X0) + b2 * (oy - Y0))
-
-
-@inline_kernel
 def _weights(frag, planes, w0, w1, w2):
     """Perspective weights q_k = e_k / w_k at tile pixel ``frag`` (its edge functions
     exact in int64, as in the raster pass and the reference)."""
@@ -188,47 +172,79 @@ def _barycentrics(packed, i0, i1, want_depth):
     not per run (on dense meshes a run is a few pixels, and a call per run cost more
     than its loops).
     """
+    # Every array is taken out of the bundles here, once: an inlined helper given a
+    # bundle reference-counts each of its arrays per call, and runs are a few pixels.
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    w, frag, depth, slots = tv.batch, tv.frag, tv.depth, bins.bins
+    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
+    bary_index, clip_bary = pieces.bary_index, pieces.clip_bary
+    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
+    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL     # the tile's first pixel centre
+    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
+    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     r = i0
     while r < i1:
-        e, t, f = _next_run(r, i1, tv, bins, pieces)
-        _run_barycentrics(t, pieces, tv, r, e, r - i0, want_depth)
+        slot = frag[cap + np.uint64(r)]                 # the run r .. e-1 of piece t
+        e = r + 1
+        while e < i1 and frag[cap + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(slots[start + np.uint64(slot)])
+        w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+        planes = _planes(np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2]),
+                         np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2]), ox, oy)
+        bi = bary_index[t]
+        swapped, clipped = bi == CORNERS_SWAPPED, bi >= 0
+        ub = np.uint64(max(bi, 0))
+        m = ((np.float64(clip_bary[ub, 0, 0]), np.float64(clip_bary[ub, 0, 1]),
+              np.float64(clip_bary[ub, 0, 2]), np.float64(clip_bary[ub, 1, 0]),
+              np.float64(clip_bary[ub, 1, 1]), np.float64(clip_bary[ub, 1, 2]),
+              np.float64(clip_bary[ub, 2, 0]), np.float64(clip_bary[ub, 2, 1]),
+              np.float64(clip_bary[ub, 2, 2])) if clipped else _NO_CLIP)
+        n, rr, at = np.uint64(e - r), np.uint64(r), np.uint64(r - i0)
+        j1, j2 = (B2, B1) if swapped else (B1, B2)
+        if clipped:
+            for i in range(n):
+                q0, q1, q2 = _weights(frag[rr + i], planes, w0, w1, w2)
+                inv_s = 1.0 / (q0 + q1 + q2)
+                b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+                w[B0 + at + i], w[B1 + at + i], w[B2 + at + i] = b0, b1, b2
+                w[INV_S + at + i] = inv_s
+        else:
+            for i in range(n):
+                q0, q1, q2 = _weights(frag[rr + i], planes, w0, w1, w2)
+                inv_s = 1.0 / (q0 + q1 + q2)
+                w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = (q0 * inv_s, q1 * inv_s,
+                                                                  q2 * inv_s)
+                w[INV_S + at + i] = inv_s
+        if want_depth:
+            area = np.float64(parea[t])
+            z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+            for i in range(n):
+                k = np.uint64(np.uint32(frag[rr + i]))
+                if ortho:       # (``_view_depth``)
+                    q0, q1, q2 = _weights(frag[rr + i], planes, w0, w1, w2)
+                    depth[k] = depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * w[INV_S + at + i]) + depth_b
+                else:
+                    depth[k] = area * w[INV_S + at + i]
         r = e
 
 
-@inline_kernel
-def _run_barycentrics(t, pieces, tv, r0, r1, first, want_depth):
-    """``_barycentrics`` of one run: fragments r0 .. r1-1, all in piece t, from batch
-    position ``first``."""
-    pinvw = pieces.invw
-    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    planes = _edge_planes(t, pieces, tv)
-    swapped, clipped, m = source_map(t, pieces)
-    w, frag = tv.batch, tv.frag
-    n, r, at = np.uint64(r1 - r0), np.uint64(r0), np.uint64(first)
-    j1, j2 = (B2, B1) if swapped else (B1, B2)
-    if clipped:
-        for i in range(n):
-            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
-            inv_s = 1.0 / (q0 + q1 + q2)
-            b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
-            w[B0 + at + i], w[B1 + at + i], w[B2 + at + i] = b0, b1, b2
-            w[INV_S + at + i] = inv_s
-    else:
-        for i in range(n):
-            q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
-            inv_s = 1.0 / (q0 + q1 + q2)
-            w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = q0 * inv_s, q1 * inv_s, q2 * inv_s
-            w[INV_S + at + i] = inv_s
-    if want_depth:
-        area = np.float64(pieces.area[t])
-        for i in range(n):
-            k = np.uint64(np.uint32(frag[r + i]))
-            if tv.ortho:
-                q0, q1, q2 = _weights(frag[r + i], planes, w0, w1, w2)
-                tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, w[INV_S + at + i], area)
-            else:
-                tv.depth[k] = area * w[INV_S + at + i]
+#: The clip matrix of a piece that is its face's corners (``source_map``).
+_NO_CLIP = (0.0,) * 9
+
+
+@kernel
+def _planes(X0, X1, X2, Y0, Y1, Y2, ox, oy):
+    """A piece's three edge functions as exact integer planes over the tile's pixel
+    centres, from its corners (1/256 pixel) and the tile's first pixel centre (ox, oy):
+    e_k = a_k * column + b_k * row + c_k (column, row within the tile), the same int64
+    values as evaluating each edge at the pixel's subpixel position. Scalars only (see
+    ``_barycentrics``)."""
+    a0, a1, a2 = Y1 - Y2, Y2 - Y0, Y0 - Y1
+    b0, b1, b2 = X2 - X1, X0 - X2, X1 - X0
+    return (a0 * SUBPIXEL, b0 * SUBPIXEL, a0 * (ox - X1) + b0 * (oy - Y1),
+            a1 * SUBPIXEL, b1 * SUBPIXEL, a1 * (ox - X2) + b1 * (oy - Y2),
+            a2 * SUBPIXEL, b2 * SUBPIXEL, a2 * (ox - X0) + b2 * (oy - Y0))
 
 
 @kernel
@@ -237,28 +253,40 @@ def _depths(packed, i0, i1):
     of one piece: ``_barycentrics``'s arithmetic without the barycentrics, for pieces
     whose colour does not depend on where in the face a pixel is. Perspective: a
     straight loop per run into the batch scratch's INV_S row (LLVM vectorises it), then
-    the scatter into the tile. Once per batch (as ``_barycentrics``)."""
+    the scatter into the tile. Once per batch, the arrays taken out of the bundles once
+    (as ``_barycentrics``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
-    w, frag = tv.batch, tv.frag
+    w, frag, depth, slots = tv.batch, tv.frag, tv.depth, bins.bins
+    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
+    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
+    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL
+    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
+    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     r = i0
     while r < i1:
-        e, t, f = _next_run(r, i1, tv, bins, pieces)
-        pinvw = pieces.invw
+        slot = frag[cap + np.uint64(r)]
+        e = r + 1
+        while e < i1 and frag[cap + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(slots[start + np.uint64(slot)])
         w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-        planes = _edge_planes(t, pieces, tv)
-        area = np.float64(pieces.area[t])
+        planes = _planes(np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2]),
+                         np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2]), ox, oy)
+        area = np.float64(parea[t])
         n, at = np.uint64(e - r), np.uint64(r)
-        if tv.ortho:
+        if ortho:
+            z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
             for i in range(n):
                 q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
-                tv.depth[np.uint64(np.uint32(frag[at + i]))] = _view_depth(
-                    tv, pieces, t, q0, q1, q2, 1.0 / (q0 + q1 + q2), area)
+                inv_s = 1.0 / (q0 + q1 + q2)
+                depth[np.uint64(np.uint32(frag[at + i]))] = (
+                    depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * inv_s) + depth_b)
         else:
             for i in range(n):
                 q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
                 w[INV_S + i] = area * (1.0 / (q0 + q1 + q2))
             for i in range(n):
-                tv.depth[np.uint64(np.uint32(frag[at + i]))] = w[INV_S + i]
+                depth[np.uint64(np.uint32(frag[at + i]))] = w[INV_S + i]
         r = e
 
 
@@ -281,9 +309,11 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
     pixel's depth is the centre's). ``packed``: the shade pass's ``pack_local`` (see
     ``_shade_runs``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
+                                      pieces.face)
     r = i0
     while r < i1:
-        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
         _run_barycentrics_ms(t, pieces, tv, r, e, r - i0, want_depth)
         r = e
 
@@ -351,16 +381,16 @@ def _bary(packed, i0, i1, want_depth, tv, calls):
 
 
 @inline_kernel
-def _next_run(r, i1, tv, bins, pieces):
-    """The run of fragments r .. e-1 (e <= i1) of one piece: returns e, the piece and
-    its source face."""
-    cap = np.uint64(tv.cap)
-    slot = tv.frag[cap + np.uint64(r)]
+def _next_run(r, i1, frag, cap, start, slots, face):
+    """The run of fragments r .. e-1 (e <= i1) of one piece (``frag``: the tile's sorted
+    fragments, rows of ``cap``; ``slots``: the bins, the tile's from ``start``): returns e,
+    the piece and its source face."""
+    slot = frag[cap + np.uint64(r)]
     e = r + 1
-    while e < i1 and tv.frag[cap + np.uint64(e)] == slot:
+    while e < i1 and frag[cap + np.uint64(e)] == slot:
         e += 1
-    t = np.uint64(bins.bins[np.uint64(tv.start + slot)])
-    return e, t, np.uint64(pieces.face[t])
+    t = np.uint64(slots[start + np.uint64(slot)])
+    return e, t, np.uint64(face[t])
 
 
 @kernel
@@ -374,6 +404,9 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
     wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
+    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
+                                      pieces.face)
+    ids, face_local = tv.ids, surface.face_local
     modes = shading.modes
     mode = modes[o, MODE_SHADING]
     # Flat and Gouraud lighting is prelit without the lights that have shadows: their
@@ -391,7 +424,7 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
         _bary(packed, i0, i1, wants.depth, tv, calls)
     r = i0
     while r < i1:
-        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
         first, m = r - i0, e - r
         if colors is not None:
             if modes[o, MODE_COLORS] & VERTEX_COLORS:
@@ -427,33 +460,36 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
                             lights, shading.zero3, shading.materials, np.int64(o),
                             np.int32(modes[o, MODE_ILLUMINATION]), shading.shadow_maps,
                             shading.shadow_depth, w))
-        _store_ids(r, e, o, surface.face_local[f], tv, wants)
+        _store_ids(r, e, o, face_local[f], frag, ids, cap, tv.samples, wants.object_id,
+                   wants.face_id)
         r = e
     if textured:                # one object, one texture: the whole batch at once
         texture_run(0, i1 - i0, o, colors, w)
 
 
 @inline_kernel
-def _store_ids(r0, r1, o, local, tv, wants):
-    """Object and face ids of fragments r0 .. r1-1, if wanted (multisampled: of those at
-    the centre)."""
-    if tv.samples > 1:
-        if wants.object_id or wants.face_id:
-            cap2 = np.uint64(2 * tv.cap)
+def _store_ids(r0, r1, o, local, frag, ids, cap, samples, want_object, want_face):
+    """Object and face ids of fragments r0 .. r1-1 (``frag``: the tile's sorted fragments,
+    rows of ``cap``), if wanted (multisampled: of those at the centre). Arrays, not the
+    tile views: called per run, an inlined helper reference-counts every array it is
+    given."""
+    if samples > 1:
+        if want_object or want_face:
+            cap2 = np.uint64(2 * cap)
             for idx in range(np.uint64(r0), np.uint64(r1)):
-                if tv.frag[cap2 + idx] & CENTRE:
-                    k = np.uint64(tv.frag[idx])
-                    if wants.object_id:
-                        tv.ids[k] = o
-                    if wants.face_id:
-                        tv.ids[_TP + k] = local
+                if frag[cap2 + idx] & CENTRE:
+                    k = np.uint64(frag[idx])
+                    if want_object:
+                        ids[k] = o
+                    if want_face:
+                        ids[_TP + k] = local
         return
-    if wants.object_id:
+    if want_object:
         for idx in range(np.uint64(r0), np.uint64(r1)):
-            tv.ids[np.uint64(tv.frag[idx])] = o
-    if wants.face_id:
+            ids[np.uint64(frag[idx])] = o
+    if want_face:
         for idx in range(np.uint64(r0), np.uint64(r1)):
-            tv.ids[_TP + np.uint64(tv.frag[idx])] = local
+            ids[_TP + np.uint64(frag[idx])] = local
 
 
 @kernel
@@ -465,6 +501,9 @@ def _constant_runs(i0, i1, o, prelit, packed):
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
     wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
+    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
+                                      pieces.face)
+    ids, face_local = tv.ids, surface.face_local
     mode = shading.modes[o, MODE_SHADING]
     materials = shading.materials
     three = np.uint64(3)
@@ -475,7 +514,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
             _depths(packed, np.int64(i0), np.int64(i1))
     r = i0
     while r < i1:
-        e, t, f = _next_run(r, i1, tv, bins, pieces)
+        e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
         cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
         nx = ny = nz = 0.0
         if prelit is not None:
@@ -495,7 +534,8 @@ def _constant_runs(i0, i1, o, prelit, packed):
                 for idx in range(np.uint64(r), np.uint64(e)):
                     p = three * np.uint64(tv.frag[idx])
                     tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
-        _store_ids(r, e, o, surface.face_local[f], tv, wants)
+        _store_ids(r, e, o, face_local[f], frag, ids, cap, tv.samples, wants.object_id,
+                   wants.face_id)
         r = e
 
 
