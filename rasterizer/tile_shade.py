@@ -184,7 +184,9 @@ def _barycentrics(packed, i0, i1, want_depth):
     ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     r = i0
     while r < i1:
-        slot = frag[cap + np.uint64(r)]                 # the run r .. e-1 of piece t
+        # the run r .. e-1 of piece t: ``_next_run`` written out, since an inlined helper
+        # given arrays counts references on them per call (here: per run of a few pixels)
+        slot = frag[cap + np.uint64(r)]
         e = r + 1
         while e < i1 and frag[cap + np.uint64(e)] == slot:
             e += 1
@@ -223,7 +225,8 @@ def _barycentrics(packed, i0, i1, want_depth):
                 k = np.uint64(np.uint32(frag[rr + i]))
                 if ortho:       # (``_view_depth``)
                     q0, q1, q2 = _weights(frag[rr + i], planes, w0, w1, w2)
-                    depth[k] = depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * w[INV_S + at + i]) + depth_b
+                    depth[k] = _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2,
+                                            w[INV_S + at + i])
                 else:
                     depth[k] = area * w[INV_S + at + i]
         r = e
@@ -264,7 +267,7 @@ def _depths(packed, i0, i1):
     ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     r = i0
     while r < i1:
-        slot = frag[cap + np.uint64(r)]
+        slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
         e = r + 1
         while e < i1 and frag[cap + np.uint64(e)] == slot:
             e += 1
@@ -279,8 +282,8 @@ def _depths(packed, i0, i1):
             for i in range(n):
                 q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
                 inv_s = 1.0 / (q0 + q1 + q2)
-                depth[np.uint64(np.uint32(frag[at + i]))] = (
-                    depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * inv_s) + depth_b)
+                depth[np.uint64(np.uint32(frag[at + i]))] = _ortho_depth(
+                    depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s)
         else:
             for i in range(n):
                 q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
@@ -290,13 +293,21 @@ def _depths(packed, i0, i1):
         r = e
 
 
+@kernel
+def _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s):
+    """An orthographic camera's distance along the view axis: the affine z/w (w = 1, so
+    q_k = e_k) mapped back by ``depth_a``, ``depth_b``."""
+    return depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * inv_s) + depth_b
+
+
 @inline_kernel
 def _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area):
     """Distance along the view axis: clip w = area * inv_s (perspective), or for an
     orthographic camera (w = 1, so q_k = e_k) the affine z/w mapped back to the axis."""
     if tv.ortho:
         pz = pieces.z
-        return tv.depth_a * ((q0 * pz[t, 0] + q1 * pz[t, 1] + q2 * pz[t, 2]) * inv_s) + tv.depth_b
+        return _ortho_depth(tv.depth_a, tv.depth_b, pz[t, 0], pz[t, 1], pz[t, 2], q0, q1, q2,
+                            inv_s)
     return area * inv_s
 
 

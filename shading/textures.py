@@ -604,6 +604,11 @@ def _wrap_lanes(i, n, mode, pow2):
     return t0, t1
 
 
+#: How many points ahead of the one being blended its texels are prefetched (8: 16, or the
+#: whole batch up front, measured the same).
+_AHEAD = 8
+
+
 @kernel
 def _blend(texels, trilinear, w, first, n):
     """The texel loads and blends of ``_corners``' footprints (both levels mixed by the
@@ -643,9 +648,6 @@ def _prefetch(typingctx, texels, index):
                           ir.Constant(i32, 1)])
         return context.get_dummy_value()
     return types.none(texels, index), codegen
-
-
-_AHEAD = 8
 
 
 @inline_kernel
