@@ -470,6 +470,7 @@ def _mip_rows(texels, levels, o, slot, trilinear, n_levels, wrap_s, wrap_t, w, f
     else:
         for k in range(np.uint64(first), np.uint64(first + padded)):
             w[LEVEL + k] = 0.0
+            w[MIX + k] = 0.0
     _footprints(firsts, w0, h0, 0, top, common, pow2, wrap_s, wrap_t, w, first, padded)
     if trilinear:
         _footprints(firsts, w0, h0, 1, top, common, pow2, wrap_s, wrap_t, w, first, padded)
@@ -549,17 +550,17 @@ def _lod(w0, h0, top, w, first, n):
 def _corners(table, w0, h0, m, top, pow2, wrap_s, wrap_t, w, first, n):
     """The bilinear footprint of each point on its level + m (m = 0 or 1, at most
     ``top``): into rows FOOTPRINT_0 (m = 0) or FOOTPRINT_1 the first texel's index, the
-    steps to its right and lower neighbours (wrapped), and the four weights (float32
-    values), as ``_bilinear_xy``
-    computes them. Indices are stored as the bits of int64s. Level k of a w0 x h0
-    texture is max(1, w0 >> k) x max(1, h0 >> k) (``build_mipmaps``): only its first
-    texel is gathered from ``table`` (``_on_stack``; a gather is the costliest
-    instruction here)."""
+    steps to its right and lower neighbours (wrapped), and the four weights, as
+    ``_bilinear_xy`` computes them but in float64 and times the level's share of the
+    trilinear mix (1 - MIX on the point's level, MIX on the next: a bilinear lookup has
+    MIX 0, so its weights are unchanged). Indices are stored as the bits of int64s.
+    Level k of a w0 x h0 texture is max(1, w0 >> k) x max(1, h0 >> k)
+    (``build_mipmaps``): only its first texel is gathered from ``table`` (``_on_stack``;
+    a gather is the costliest instruction here)."""
     at = np.uint64(m) * (FOOTPRINT_1[0] - FOOTPRINT_0[0])      # (the same rows, shifted)
     i_row, dx_row, dy_row, a_row, b_row, c_row, d_row = (
         FOOTPRINT_0[0] + at, FOOTPRINT_0[1] + at, FOOTPRINT_0[2] + at, FOOTPRINT_0[3] + at,
         FOOTPRINT_0[4] + at, FOOTPRINT_0[5] + at, FOOTPRINT_0[6] + at)
-    one = np.float32(1.0)
     for k in range(np.uint64(first), np.uint64(first + n)):
         lv = max(min(np.int64(w[LEVEL + k]) + m, top), 0)
         off = table[lv]
@@ -568,17 +569,18 @@ def _corners(table, w0, h0, m, top, pow2, wrap_s, wrap_t, w, first, n):
         y = (1.0 - w[V + k]) * lh - 0.5
         fx0 = math.floor(x)
         fy0 = math.floor(y)
-        tx = np.float32(x - fx0)
-        ty = np.float32(y - fy0)
+        tx = x - fx0
+        ty = y - fy0
+        share = w[MIX + k] if m == 1 else 1.0 - w[MIX + k]
         x0, x1 = _wrap_lanes(np.int64(fx0), lw, wrap_s, pow2)
         y0, y1 = _wrap_lanes(np.int64(fy0), lh, wrap_t, pow2)
         w[i_row + k] = _from_bits(off + y0 * lw + x0)
         w[dx_row + k] = _from_bits(x1 - x0)
         w[dy_row + k] = _from_bits((y1 - y0) * lw)
-        w[a_row + k] = (one - tx) * (one - ty)
-        w[b_row + k] = tx * (one - ty)
-        w[c_row + k] = (one - tx) * ty
-        w[d_row + k] = tx * ty
+        w[a_row + k] = (1.0 - tx) * (1.0 - ty) * share
+        w[b_row + k] = tx * (1.0 - ty) * share
+        w[c_row + k] = (1.0 - tx) * ty * share
+        w[d_row + k] = tx * ty * share
 
 
 @kernel
@@ -611,8 +613,13 @@ _AHEAD = 8
 
 @kernel
 def _blend(texels, trilinear, w, first, n):
-    """The texel loads and blends of ``_corners``' footprints (both levels mixed by the
-    fraction for trilinear), RGB into rows XR..XB."""
+    """The texel loads and blends of ``_corners``' footprints (both levels for
+    trilinear: the weights carry the mix), RGB into rows XR..XB. One weighted sum of
+    four or eight texels per point (``_weighted_sum``: a vector of four channels per
+    texel, in float64): half the instructions of a float32 sum per level mixed in
+    float64 afterwards (the conversions of weights and sums, the mix's scalar steps),
+    but in a frame mostly a wait for the texels: textured head 1920x1080, trilinear /
+    plain 1.53 -> 1.49."""
     end = np.uint64(first + n)
     for k in range(np.uint64(first), end):
         ahead = k + np.uint64(_AHEAD)
@@ -620,13 +627,12 @@ def _blend(texels, trilinear, w, first, n):
             _prefetch_footprint(texels, w, ahead, FOOTPRINT_0)
             if trilinear:
                 _prefetch_footprint(texels, w, ahead, FOOTPRINT_1)
-        r, g, b, _ = _footprint(texels, w, k, FOOTPRINT_0)
+        i0, w0 = _footprint(w, k, FOOTPRINT_0)
         if trilinear:
-            r1, g1, b1, _ = _footprint(texels, w, k, FOOTPRINT_1)
-            f = w[MIX + k]
-            r = np.float64(r) + f * (np.float64(r1) - np.float64(r))
-            g = np.float64(g) + f * (np.float64(g1) - np.float64(g))
-            b = np.float64(b) + f * (np.float64(b1) - np.float64(b))
+            i1, w1 = _footprint(w, k, FOOTPRINT_1)
+            r, g, b, _ = _weighted_sum(texels, i0 + i1, w0 + w1)
+        else:
+            r, g, b, _ = _weighted_sum(texels, i0, w0)
         w[XR + k], w[XG + k], w[XB + k] = r, g, b
 
 
@@ -658,14 +664,53 @@ def _prefetch_footprint(texels, w, k, rows):
 
 
 @inline_kernel
-def _footprint(texels, w, k, rows):
-    """Blend of one point's footprint (rows written by ``_corners``)."""
+def _footprint(w, k, rows):
+    """One point's footprint (rows written by ``_corners``): its four texel indices and
+    their weights, as two tuples."""
     i00 = _bits(w[rows[0] + k])
     dx, dy = _bits(w[rows[1] + k]), _bits(w[rows[2] + k])
-    return _blend_four(texels, np.uint64(i00), np.uint64(i00 + dx), np.uint64(i00 + dy),
-                       np.uint64(i00 + dx + dy), np.float32(w[rows[3] + k]),
-                       np.float32(w[rows[4] + k]), np.float32(w[rows[5] + k]),
-                       np.float32(w[rows[6] + k]))
+    return ((np.uint64(i00), np.uint64(i00 + dx), np.uint64(i00 + dy),
+             np.uint64(i00 + dx + dy)),
+            (w[rows[3] + k], w[rows[4] + k], w[rows[5] + k], w[rows[6] + k]))
+
+
+@intrinsic
+def _weighted_sum(typingctx, texels, indices, weights):
+    """``sum_k weights[k] * texels[indices[k]]`` (RGBA, float64): each texel's four
+    float32 channels loaded as one LLVM vector, widened to float64; pairs of terms by a
+    fused multiply-add, the pairs summed as a tree (in one chain the latencies of eight
+    FMAs would add up per point). ``texels``: (N, 4) float32, C-contiguous; ``indices``:
+    a tuple of uint64, ``weights`` one of float64, as long."""
+    if not (isinstance(texels, types.Array) and texels.dtype == types.float32
+            and texels.ndim == 2 and texels.layout == "C"
+            and isinstance(indices, types.UniTuple) and indices.dtype == types.uint64
+            and isinstance(weights, types.UniTuple) and weights.dtype == types.float64
+            and indices.count == weights.count):
+        return None
+    result = types.UniTuple(types.float64, 4)
+
+    def codegen(context, builder, signature, args):
+        data, = data_pointers(context, builder, signature, args, 1)
+        wide = ir.VectorType(ir.DoubleType(), 4)
+        fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(
+            wide, [wide, wide, wide]), "llvm.fma.v4f64")
+        terms = []
+        for k in range(indices.count):
+            index = builder.extract_value(args[1], k)
+            _, texel = load_four(builder, data, builder.mul(index, ir.Constant(index.type, 4)),
+                                 ir.FloatType())
+            weight = splat(builder, builder.extract_value(args[2], k))
+            texel = builder.fpext(texel, wide)
+            if k % 2 == 0:
+                terms.append(builder.fmul(weight, texel))
+            else:
+                terms.append(builder.call(fma, [weight, texel, terms.pop()]))
+        while len(terms) > 1:               # a tree: the sum's latency, not the count's
+            terms = [builder.fadd(x, y) for x, y in zip(terms[::2], terms[1::2])]
+        total = terms[0]
+        return context.make_tuple(builder, result, [
+            builder.extract_element(total, ir.Constant(ir.IntType(32), j)) for j in range(4)])
+    return result(texels, indices, weights), codegen
 
 
 @intrinsic
