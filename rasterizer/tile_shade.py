@@ -39,7 +39,7 @@ from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
                            TG, TR, call_illuminate_batch, call_shadowed_light_run,
                            face_colors_run, flat_run, gouraud_run, illuminate_batch,
-                           interpolate_surface, normal_map_run, reset_t, shadow_row,
+                           interpolate_normal, interpolate_surface, normal_map_run, reset_t, shadow_row,
                            shadowed_light_run, texture_run, unlit_batch, uv_run,
                            vertex_colors_run)
 from shading.textures import P_LEVELS, P_NORMAL_LEVELS
@@ -423,9 +423,12 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     # Flat and Gouraud lighting is prelit without the lights that have shadows: their
     # terms are added per run, times the visibility at each fragment.
     shadowed = shading.shadow_maps.shape[0] > 0 and (mode == FLAT or mode == GOURAUD)
-    need_surface = mode == PHONG or (wants.normal and mode != FLAT) or shadowed
+    # Gouraud and unlit colours need no surface point; their normal buffer needs the
+    # normal (and, two-sided, the point: the flip toward the eye).
+    need_normal = wants.normal and mode != FLAT
+    need_surface = mode == PHONG or shadowed or (need_normal and modes[o, MODE_TWO_SIDED])
     # Flat and unlit colours without T do not depend on where in the face a pixel is.
-    need_bary = need_surface or has_t or wants.depth or mode == GOURAUD
+    need_bary = need_surface or need_normal or has_t or wants.depth or mode == GOURAUD
     textured = mapped = False
     if colors is not None:
         textured = colors.tex_params[o, P_LEVELS] > 0
@@ -450,6 +453,8 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
             if colors is not None:
                 if mapped:
                     normal_map_run(f, first, m, o, surface.faces, surface.normal, colors, w)
+        elif need_normal:
+            interpolate_normal(f, first, m, surface.faces, surface.normal, w)
         if prelit is not None:
             if mode == FLAT:
                 flat_run(f, first, m, prelit.face_a, prelit.face_s, w)

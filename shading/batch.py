@@ -13,6 +13,7 @@ face, the functions below that fill the other rows:
                                     per batch, after every run has its UVs)
     A, S for flat / gouraud         flat_run, gouraud_run
     surface point, normal, view     interpolate_surface (Phong, and wherever normals are wanted)
+    normal alone                    interpolate_normal (the normal buffer of Gouraud, unlit)
     normal-mapped normal            normal_map_run (Phong)
 
 and per batch :func:`illuminate_batch` (Phong: lights outside, fragments inside, ``if``s as
@@ -43,7 +44,7 @@ from shading.textures import BASE_SLOT, NORMAL_SLOT, P_NORMAL_SCALE, face_uv, sa
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
            "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "TR", "TG", "TB", "U", "V",
            "DUDX", "DVDX", "DUDY", "DVDY", "uv_run", "normal_map_run",
-           "interpolate_surface", "illuminate_batch", "unlit_batch", "flat_run",
+           "interpolate_surface", "interpolate_normal", "illuminate_batch", "unlit_batch", "flat_run",
            "gouraud_run", "vertex_colors_run", "face_colors_run", "texture_run", "reset_t",
            "shadow_row", "shadowed_light_run", "call_shadow_row", "call_shadowed_light_run",
            "call_illuminate_batch"]
@@ -89,6 +90,28 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
         w[PX + k], w[PY + k], w[PZ + k] = px, py, pz
         w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
         w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv
+
+
+@inline_kernel
+def interpolate_normal(f, first, n, faces, normal, w):
+    """:func:`interpolate_surface`'s unit normal alone (rows NX..NZ), not flipped, for
+    the normal buffer of a one-sided object whose colour needs no surface point
+    (Gouraud, unlit): the same arithmetic, so the same bits."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    nx0, ny0, nz0 = (np.float64(normal[i0, 0]), np.float64(normal[i0, 1]),
+                     np.float64(normal[i0, 2]))
+    nx1, ny1, nz1 = (np.float64(normal[i1, 0]), np.float64(normal[i1, 1]),
+                     np.float64(normal[i1, 2]))
+    nx2, ny2, nz2 = (np.float64(normal[i2, 0]), np.float64(normal[i2, 1]),
+                     np.float64(normal[i2, 2]))
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
+        nx = b0 * nx0 + b1 * nx1 + b2 * nx2
+        ny = b0 * ny0 + b1 * ny1 + b2 * ny2
+        nz = b0 * nz0 + b1 * nz1 + b2 * nz2
+        length2 = nx * nx + ny * ny + nz * nz
+        inv = 1.0 / math.sqrt(length2) if length2 > 0.0 else 1.0
+        w[NX + k], w[NY + k], w[NZ + k] = nx * inv, ny * inv, nz * inv
 
 
 @kernel
