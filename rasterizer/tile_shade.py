@@ -166,8 +166,8 @@ def _barycentrics(packed, i0, i1, want_depth):
     orthographic camera ``_view_depth``). One straight loop per kind of source map
     (LLVM vectorises each), the depth's scatter into the tile after it.
 
-    A kernel (out of line, ``packed``: as ``_shade_runs``'s) like ``_depths``: their
-    vectorised loops compiled once, not again at every call site (inlined into both
+    A kernel (out of line, ``packed``: as ``_shade_runs``'s): its vectorised loops
+    compiled once, not again at every call site (inlined into both
     per-run kernels they doubled the shade pass's compile time); called once per batch,
     not per run (on dense meshes a run is a few pixels, and a call per run cost more
     than its loops).
@@ -248,49 +248,6 @@ def _planes(X0, X1, X2, Y0, Y1, Y2, ox, oy):
     return (a0 * SUBPIXEL, b0 * SUBPIXEL, a0 * (ox - X1) + b0 * (oy - Y1),
             a1 * SUBPIXEL, b1 * SUBPIXEL, a1 * (ox - X2) + b1 * (oy - Y2),
             a2 * SUBPIXEL, b2 * SUBPIXEL, a2 * (ox - X0) + b2 * (oy - Y0))
-
-
-@kernel
-def _depths(packed, i0, i1):
-    """The depth alone of batch fragments i0 .. i1-1 (one sample per pixel), run by run
-    of one piece: ``_barycentrics``'s arithmetic without the barycentrics, for pieces
-    whose colour does not depend on where in the face a pixel is. Perspective: a
-    straight loop per run into the batch scratch's INV_S row (LLVM vectorises it), then
-    the scatter into the tile. Once per batch, the arrays taken out of the bundles once
-    (as ``_barycentrics``)."""
-    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
-    w, frag, depth, slots = tv.batch, tv.frag, tv.depth, bins.bins
-    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
-    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
-    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL
-    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
-    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
-    r = i0
-    while r < i1:
-        slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
-        e = r + 1
-        while e < i1 and frag[cap + np.uint64(e)] == slot:
-            e += 1
-        t = np.uint64(slots[start + np.uint64(slot)])
-        w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-        planes = _planes(np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2]),
-                         np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2]), ox, oy)
-        area = np.float64(parea[t])
-        n, at = np.uint64(e - r), np.uint64(r)
-        if ortho:
-            z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
-            for i in range(n):
-                q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
-                inv_s = 1.0 / (q0 + q1 + q2)
-                depth[np.uint64(np.uint32(frag[at + i]))] = _ortho_depth(
-                    depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s)
-        else:
-            for i in range(n):
-                q0, q1, q2 = _weights(frag[at + i], planes, w0, w1, w2)
-                w[INV_S + i] = area * (1.0 / (q0 + q1 + q2))
-            for i in range(n):
-                depth[np.uint64(np.uint32(frag[at + i]))] = w[INV_S + i]
-        r = e
 
 
 @kernel
@@ -513,7 +470,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
     """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
     per piece, computed once per run and stored straight into the tile scratch. The
     values are those of the general path (A + S of the face, or kd). ``packed``: as
-    ``_shade_runs``'s."""
+    ``_shade_runs``'s. Multisampled (one sample: ``_constant_runs_1x``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
     wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
@@ -521,37 +478,93 @@ def _constant_runs(i0, i1, o, prelit, packed):
                                       pieces.face)
     ids, face_local = tv.ids, surface.face_local
     mode = shading.modes[o, MODE_SHADING]
-    materials = shading.materials
-    three = np.uint64(3)
     if wants.depth:
-        if tv.samples > 1:
-            _bary(packed, i0, i1, wants.depth, tv, calls)
-        else:
-            _depths(packed, np.int64(i0), np.int64(i1))
+        _bary(packed, i0, i1, wants.depth, tv, calls)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
-        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
-        nx = ny = nz = 0.0
-        if prelit is not None:
-            if mode == FLAT:
-                cr = np.float64(prelit.face_a[f, 0]) + np.float64(prelit.face_s[f, 0])
-                cg = np.float64(prelit.face_a[f, 1]) + np.float64(prelit.face_s[f, 1])
-                cb = np.float64(prelit.face_a[f, 2]) + np.float64(prelit.face_s[f, 2])
-                nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
-        if tv.samples > 1:
-            _add_constant(r, e, cr, cg, cb, nx, ny, nz, wants.normal and mode == FLAT, tv)
-        else:
-            r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
-            for idx in range(np.uint64(r), np.uint64(e)):
-                p = three * np.uint64(tv.frag[idx])
-                tv.color[p], tv.color[p + 1], tv.color[p + 2] = r32, g32, b32
-            if wants.normal and mode == FLAT:
-                for idx in range(np.uint64(r), np.uint64(e)):
-                    p = three * np.uint64(tv.frag[idx])
-                    tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
+        cr, cg, cb, nx, ny, nz = _constant_colour(o, f, mode, shading.materials, prelit)
+        _add_constant(r, e, cr, cg, cb, nx, ny, nz, wants.normal and mode == FLAT, tv)
         _store_ids(r, e, o, face_local[f], frag, ids, cap, tv.samples, wants.object_id,
                    wants.face_id)
+        r = e
+
+
+@inline_kernel
+def _constant_colour(o, f, mode, materials, prelit):
+    """The colour and normal of face f of a flat or unlit object o: A + S of the face
+    and its normal (flat), or kd and 0."""
+    cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
+    nx = ny = nz = 0.0
+    if prelit is not None:
+        if mode == FLAT:
+            cr = np.float64(prelit.face_a[f, 0]) + np.float64(prelit.face_s[f, 0])
+            cg = np.float64(prelit.face_a[f, 1]) + np.float64(prelit.face_s[f, 1])
+            cb = np.float64(prelit.face_a[f, 2]) + np.float64(prelit.face_s[f, 2])
+            nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
+    return cr, cg, cb, nx, ny, nz
+
+
+@kernel
+def _constant_runs_1x(i0, i1, o, prelit, packed):
+    """``_constant_runs`` with one sample per pixel: per run its colour, normal, ids and
+    depth (``_barycentrics``' depth arithmetic), each if wanted, in one walk over the
+    runs (on dense meshes a run is a pixel or two: a walk of its own for the depths cost
+    more in run scans and piece look-ups than the depths themselves). Every array is
+    taken out of the bundles once (as ``_barycentrics``)."""
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    surface, shading, wants = unpack_field(packed, 3), unpack_field(packed, 4), unpack_field(
+        packed, 5)
+    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
+                                      pieces.face)
+    color, normal, depth, ids, face_local = tv.color, tv.normal, tv.depth, tv.ids, \
+        surface.face_local
+    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
+    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL
+    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
+    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
+    mode, materials = shading.modes[o, MODE_SHADING], shading.materials
+    want_normal = wants.normal and mode == FLAT
+    want_depth, want_object, want_face = wants.depth, wants.object_id, wants.face_id
+    three = np.uint64(3)
+    r = i0
+    while r < i1:
+        slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
+        e = r + 1
+        while e < i1 and frag[cap + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(slots[start + np.uint64(slot)])
+        f = np.uint64(face[t])
+        cr, cg, cb, nx, ny, nz = _constant_colour(o, f, mode, materials, prelit)
+        r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
+        for idx in range(np.uint64(r), np.uint64(e)):
+            p = three * np.uint64(frag[idx])
+            color[p], color[p + 1], color[p + 2] = r32, g32, b32
+        if want_normal:
+            for idx in range(np.uint64(r), np.uint64(e)):
+                p = three * np.uint64(frag[idx])
+                normal[p], normal[p + 1], normal[p + 2] = nx, ny, nz
+        if want_object:
+            for idx in range(np.uint64(r), np.uint64(e)):
+                ids[np.uint64(frag[idx])] = o
+        if want_face:
+            local = face_local[f]
+            for idx in range(np.uint64(r), np.uint64(e)):
+                ids[_TP + np.uint64(frag[idx])] = local
+        if want_depth:
+            w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+            planes = _planes(np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2]),
+                             np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2]), ox, oy)
+            area = np.float64(parea[t])
+            for idx in range(np.uint64(r), np.uint64(e)):
+                q0, q1, q2 = _weights(frag[idx], planes, w0, w1, w2)
+                inv_s = 1.0 / (q0 + q1 + q2)
+                k = np.uint64(np.uint32(frag[idx]))
+                if ortho:
+                    depth[k] = _ortho_depth(depth_a, depth_b, pz[t, 0], pz[t, 1], pz[t, 2], q0,
+                                            q1, q2, inv_s)
+                else:
+                    depth[k] = area * inv_s
         r = e
 
 
@@ -728,7 +741,10 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         constant = not has_t and ((mode == FLAT and shading.shadow_maps.shape[0] == 0)
                                   or (mode == UNLIT and not wants.normal))
         if constant:
-            _constant_runs(np.int64(i), np.int64(j), o, prelit, packed)
+            if tv.samples == 1:
+                _constant_runs_1x(np.int64(i), np.int64(j), o, prelit, packed)
+            else:
+                _constant_runs(np.int64(i), np.int64(j), o, prelit, packed)
             i = j
             continue
         if has_t:
