@@ -215,10 +215,11 @@ def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, 
 
     # 2 + 3. clipping and triangle setup (with several samples a pixel is touched by a
     # triangle that misses its centre)
-    pieces = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws, clock)
+    pieces, counts = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws,
+                            clock)
     if flat:
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, plain_lights,
-                    p.ambient, eye, maps, map_depth, prelit.face_a, prelit.face_s,
+                    p.ambient, eye, maps, map_depth, counts, prelit.face_a, prelit.face_s,
                     prelit.face_n)
     clock.lap("setup")
 
@@ -371,7 +372,7 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         clip = _transform_clip(packed, view_proj, ws)
         # With several samples a pixel is touched by a triangle that misses its centre.
         margin = 0 if samples == 1 else HALF_SUBPIXEL
-        pieces = _setup(packed, clip, width, height, margin, ws, _Clock(None))
+        pieces, _ = _setup(packed, clip, width, height, margin, ws, _Clock(None))
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         workers = numba.get_num_threads()
@@ -396,7 +397,7 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
     if modes is None:
         modes = packed.modes.copy()
         modes[:, MODE_CULL] = 0
-    pieces = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
+    pieces, _ = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
     filled = np.flatnonzero(np.diff(bins.tile_start))
     if not len(filled):
@@ -437,7 +438,8 @@ def _transform_clip(p, view_proj, ws):
 
 
 def _setup(p, clip, width, height, margin, ws, clock, modes=None):
-    """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle.
+    """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle and
+    the number of pieces of each face ((F,) int64).
     ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples);
     ``modes`` replaces the packed per-object codes (a shadow map's culling)."""
     modes = p.modes if modes is None else modes
@@ -466,7 +468,7 @@ def _setup(p, clip, width, height, margin, ws, clock, modes=None):
                      clip_offsets, pieces.x, pieces.y, pieces.z, pieces.invw,
                      pieces.bary_index, pieces.clip_bary, pieces.area, pieces.bbox,
                      pieces.face, gx, gy, width, height, margin)
-    return pieces
+    return pieces, counts
 
 
 def _piece_buffers(ws, n_pieces, n_clipped):

@@ -273,9 +273,11 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
 
 
 def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye, maps,
-                depth, out_a, out_s, out_normal):
+                depth, counts, out_a, out_s, out_normal):
     """Flat shading: the geometric normal (world space, winding order) and A, S at the
-    centroid of every face of a flat-shaded object; other faces are left untouched.
+    centroid of every face of a flat-shaded object that has a screen triangle; other
+    faces are left untouched (what they hold is never read: the shade pass reads the
+    faces of pieces).
 
     Parameters
     ----------
@@ -288,6 +290,9 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     lights, ambient, eye : packed lights (none with shadows), ambient intensity, eye
     maps, depth : shadow maps (``shading.shadowing``; unused: no light here has one, but
         the same arrays as the tile stage's, so ``illuminate_batch`` compiles once)
+    counts : (F,) int64
+        Screen triangles per face (:func:`count_pieces`): back faces, faces outside the
+        view and degenerate ones have none, and are not lit (half a closed mesh's faces).
     out_a, out_s, out_normal : (F, 3) float32
     """
     # Batches of up to BATCH consecutive faces of one flat object, lit by
@@ -295,18 +300,21 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     # every thread (a worker run by address, rasterizer.scheduling.run_workers: the
     # lighting code is compiled once, not again inside a prange's wrappers).
     args = (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth,
-            out_a, out_s, out_normal)
+            counts, out_a, out_s, out_normal)
     run_workers(_light_worker, (args,), numba.get_num_threads())
 
 
 @kernel
 def _light_worker(state, worker, workers, tid, packed):
-    """One thread's batches of ``light_faces`` (``rasterizer.scheduling.next_item``)."""
-    (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, out_a,
-     out_s, out_normal) = unpack(unpack(packed)[0])
+    """One thread's batches of ``light_faces`` (``rasterizer.scheduling.next_item``):
+    per run of one flat object in a chunk of BATCH faces, the faces with a screen
+    triangle, gathered into ``live``."""
+    (faces, world, face_object, modes, materials, lights, ambient, eye, maps, depth, counts,
+     out_a, out_s, out_normal) = unpack(unpack(packed)[0])
     n_faces = faces.shape[0]
     n_chunks = (n_faces + BATCH - 1) // BATCH
     w = np.empty(SCRATCH_ROWS * BATCH)
+    live = np.empty(BATCH, np.int64)
     chunk, seg = next_item(state, worker, worker, n_chunks, workers)
     while chunk >= 0:
         start = chunk * BATCH
@@ -317,13 +325,17 @@ def _light_worker(state, worker, workers, tid, packed):
             while end < stop and face_object[end] == o:
                 end += 1
             if modes[o, MODE_SHADING] == FLAT:
-                _face_geometry(start, end, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
+                n = 0
+                for f in range(start, end):
+                    live[n] = f
+                    n += counts[f] > 0
+                _face_geometry(live, n, faces, world, modes[o, MODE_TWO_SIDED], eye, w,
                                out_normal)
-                illuminate_batch(np.int64(end - start), np.int64(o), lights, ambient, materials,
+                illuminate_batch(np.int64(n), np.int64(o), lights, ambient, materials,
                                  np.int32(modes[o, MODE_ILLUMINATION]), w, maps, depth,
                                  np.int64(0))     # (the shade pass's types: one compile)
-                for k in range(np.uint64(end - start)):
-                    f = np.uint64(start) + k
+                for k in range(np.uint64(n)):
+                    f = np.uint64(live[k])
                     out_a[f, 0], out_a[f, 1], out_a[f, 2] = w[AR + k], w[AG + k], w[AB + k]
                     out_s[f, 0], out_s[f, 1], out_s[f, 2] = w[SR + k], w[SG + k], w[SB + k]
             start = end
@@ -331,14 +343,14 @@ def _light_worker(state, worker, workers, tid, packed):
 
 
 @inline_kernel
-def _face_geometry(start, end, faces, world, two_sided, eye, w, out_normal):
+def _face_geometry(live, n, faces, world, two_sided, eye, w, out_normal):
     """Centroid, unit geometric normal (winding order, flipped toward the eye if
-    ``two_sided``) and unit view vector of faces start..end-1, into the surface rows of
+    ``two_sided``) and unit view vector of faces live[0..n-1], into the surface rows of
     the ``shading.batch`` scratch array ``w`` from position 0; the normals also into
     ``out_normal``."""
     ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
-    for k in range(np.uint64(end - start)):
-        f = np.uint64(start) + k
+    for k in range(np.uint64(n)):
+        f = np.uint64(live[k])
         a, b, c = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
         ux = np.float64(world[b, 0]) - world[a, 0]
         uy = np.float64(world[b, 1]) - world[a, 1]
