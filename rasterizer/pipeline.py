@@ -165,8 +165,8 @@ def _render_packed(packed, camera, width, height, outputs, timings, workspace, s
 
 
 class _Uses(NamedTuple):
-    """What the objects (and lights) of a packed scene use: each is a NumPy reduction, so
-    they are found once per frame (``_uses``) and handed to every stage."""
+    """What the objects (and lights) of a packed scene use, found once per frame
+    (``_uses``) and handed to every stage."""
     flat: bool
     gouraud: bool
     colors: bool            # vertex or face colours, or textures
@@ -176,9 +176,16 @@ class _Uses(NamedTuple):
 
 
 def _uses(p):
-    return _Uses(p.uses("flat"), p.uses("gouraud"), p.has_colors or p.has_textures,
-                 p.has_alpha_masks, p.has_normal_maps,
-                 any(light.shadows for light in p.light_objects))
+    # The object flags are seven NumPy reductions (~25 us, a tenth of a small frame's
+    # fixed cost): kept on the packed scene with the bytes they came from, which
+    # refresh_packed may rewrite in place. The lights' flag is read every frame.
+    key = (p.modes.tobytes(), p.tex_params.tobytes())
+    kept = p.__dict__.get("_object_uses")
+    if kept is None or kept[0] != key:
+        kept = (key, (p.uses("flat"), p.uses("gouraud"), p.has_colors or p.has_textures,
+                      p.has_alpha_masks, p.has_normal_maps))
+        p._object_uses = kept
+    return _Uses(*kept[1], any(light.shadows for light in p.light_objects))
 
 
 def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, samples, srgb,

@@ -65,6 +65,27 @@ def test_an_accepted_refresh_renders_like_a_fresh_pack():
                                   render_packed(pack_scene(moved), cam, 32, 32).color)
 
 
+def test_a_refresh_after_a_render_takes_the_new_modes():
+    """What a packed scene's objects use (flat, Gouraud, ...) is kept between frames with
+    the modes it came from: a refresh that rewrites the modes in place must not render
+    with the old ones (flat needs the faces lit in setup, which phong skips)."""
+    mesh = quad().mesh
+
+    def lit(shading):
+        obj = rz.Object(mesh, rz.Material((0.2, 0.9, 0.4), specular=0.5), shading=shading)
+        return rz.Scene(rz.Camera.look_at((0, 0, 3)), [rz.PointLight((0.5, 0.5, 1.0))], 0.1,
+                        [obj])
+    packed = pack_scene(lit("phong"))
+    cam = lit("phong").camera
+    images = {"phong": render_packed(packed, cam, 32, 32).color}
+    for shading in ("flat", "gouraud", "unlit", "phong"):
+        assert refresh_packed(packed, lit(shading))
+        images[shading] = render_packed(packed, cam, 32, 32).color
+        np.testing.assert_array_equal(images[shading],
+                                      render_packed(pack_scene(lit(shading)), cam, 32, 32).color)
+    assert len({image.tobytes() for image in images.values()}) == 4     # all four differ
+
+
 def test_a_renderer_shows_a_swapped_texture():
     black, white = (rz.Texture(np.full((2, 2, 3), v, np.uint8)) for v in (0, 255))
     obj = quad(black)
