@@ -50,6 +50,15 @@ __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ",
            "call_illuminate_batch"]
 
 @inline_kernel
+def _corner_normals(f, faces, normal):
+    """The vertex normals of face f's three corners, as nine float64s."""
+    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
+    return (np.float64(normal[i0, 0]), np.float64(normal[i0, 1]), np.float64(normal[i0, 2]),
+            np.float64(normal[i1, 0]), np.float64(normal[i1, 1]), np.float64(normal[i1, 2]),
+            np.float64(normal[i2, 0]), np.float64(normal[i2, 1]), np.float64(normal[i2, 2]))
+
+
+@inline_kernel
 def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
     """Position, unit normal (flipped toward the eye if ``two_sided``) and unit view
     vector of batch pixels ``first .. first + n - 1``, all in face f, from their
@@ -59,12 +68,7 @@ def interpolate_surface(f, first, n, faces, world, normal, two_sided, eye, w):
     wx0, wy0, wz0 = np.float64(world[i0, 0]), np.float64(world[i0, 1]), np.float64(world[i0, 2])
     wx1, wy1, wz1 = np.float64(world[i1, 0]), np.float64(world[i1, 1]), np.float64(world[i1, 2])
     wx2, wy2, wz2 = np.float64(world[i2, 0]), np.float64(world[i2, 1]), np.float64(world[i2, 2])
-    nx0, ny0, nz0 = (np.float64(normal[i0, 0]), np.float64(normal[i0, 1]),
-                     np.float64(normal[i0, 2]))
-    nx1, ny1, nz1 = (np.float64(normal[i1, 0]), np.float64(normal[i1, 1]),
-                     np.float64(normal[i1, 2]))
-    nx2, ny2, nz2 = (np.float64(normal[i2, 0]), np.float64(normal[i2, 1]),
-                     np.float64(normal[i2, 2]))
+    nx0, ny0, nz0, nx1, ny1, nz1, nx2, ny2, nz2 = _corner_normals(f, faces, normal)
     ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
@@ -97,13 +101,7 @@ def interpolate_normal(f, first, n, faces, normal, w):
     """:func:`interpolate_surface`'s unit normal alone (rows NX..NZ), not flipped, for
     the normal buffer of a one-sided object whose colour needs no surface point
     (Gouraud, unlit): the same arithmetic, so the same bits."""
-    i0, i1, i2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
-    nx0, ny0, nz0 = (np.float64(normal[i0, 0]), np.float64(normal[i0, 1]),
-                     np.float64(normal[i0, 2]))
-    nx1, ny1, nz1 = (np.float64(normal[i1, 0]), np.float64(normal[i1, 1]),
-                     np.float64(normal[i1, 2]))
-    nx2, ny2, nz2 = (np.float64(normal[i2, 0]), np.float64(normal[i2, 1]),
-                     np.float64(normal[i2, 2]))
+    nx0, ny0, nz0, nx1, ny1, nz1, nx2, ny2, nz2 = _corner_normals(f, faces, normal)
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
         nx = b0 * nx0 + b1 * nx1 + b2 * nx2
