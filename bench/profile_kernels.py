@@ -5,7 +5,7 @@ has no symbols perf can read, so this maps the sampled addresses to the kernels 
     perf record -o /tmp/prof/perf.data python -m bench.profile_kernels run bunny phong \\
         1920x1080 all 1 300 --out /tmp/prof
     perf report -i /tmp/prof/perf.data --no-children --sort sym > /tmp/prof/report.txt
-    python -m bench.profile_kernels report /tmp/prof
+    python -m bench.profile_kernels report /tmp/prof [--relative raster_tile#0]
 
 ``run`` renders a scene (a mesh of ../shared/meshes, or ``head`` for the textured head;
 ``color`` or ``all`` outputs; samples; frames) in a loop after a warm-up, and writes each
@@ -13,7 +13,10 @@ compiled kernel's address (``addresses.json``) and machine code (``<kernel>.bin`
 ``objdump -D -b binary -mi386:x86-64 --start-address=0x...``) to ``--out``. Addresses
 change between processes, so run it under perf and read the files that run wrote (the
 first command only compiles). ``report`` sums the samples per kernel, with the hottest
-64-byte blocks of each (offsets into its ``.bin``).
+64-byte blocks of each (offsets into its ``.bin``); ``--relative KERNEL`` adds each share
+over that kernel's, which the machine's swings between two runs cancel out of (compare two
+trees by a kernel both leave alone: wall times on the shared machine swing 1.5x within
+minutes, these ratios by about 5%).
 """
 
 import argparse
@@ -77,7 +80,11 @@ def run(mesh, shading, size, outputs, samples, frames, out):
     print(f"{(time.perf_counter() - start) / frames * 1e3:.2f} ms/frame", file=sys.stderr)
 
 
-def report(folder, top=18):
+def report(folder, top=18, relative=None):
+    """Print each kernel's share of the samples, and its hottest 64-byte blocks; with
+    ``relative`` (a kernel, e.g. ``raster_tile#0``), also each share divided by that
+    kernel's: a ratio that the machine's swings between runs cancel out of, for comparing
+    two trees when the kernel named does not change between them."""
     addresses = json.loads((folder / "addresses.json").read_text())
     starts = sorted((a, k) for k, a in addresses.items())
     keys = [a for a, _ in starts]
@@ -97,9 +104,13 @@ def report(folder, top=18):
                 continue
             symbol = "(other compiled code)"
         total[symbol] += share
+    base = total.get(relative) if relative else None
+    if relative and not base:
+        raise SystemExit(f"--relative: no samples in {relative!r}")
     for name, share in total.most_common(top):
         blocks = ", ".join(f"{hex(o)} {s:.1f}%" for o, s in hot[name].most_common(4))
-        print(f"{share:6.2f}%  {name:36s} {blocks}")
+        ratio = f"{share / base:6.3f}x  " if base else ""
+        print(f"{share:6.2f}%  {ratio}{name:36s} {blocks}")
 
 
 def main(argv=None):
@@ -113,12 +124,14 @@ def main(argv=None):
     r.add_argument("--out", type=Path, default=Path("/tmp/profile_kernels"))
     p = sub.add_parser("report")
     p.add_argument("folder", type=Path)
+    p.add_argument("--relative", metavar="KERNEL",
+                   help="also print each share over this kernel's (e.g. raster_tile#0)")
     args = parser.parse_args(argv)
     if args.command == "run":
         run(args.mesh, args.shading, args.size, args.outputs, args.samples, args.frames,
             args.out)
     else:
-        report(args.folder)
+        report(args.folder, relative=args.relative)
 
 
 if __name__ == "__main__":
