@@ -433,6 +433,9 @@ def sample_rows(texels, levels, params, o, slot, w, first, n):
         _mip_rows(texels, levels, o, slot, mode == TRILINEAR and n_levels > 1, n_levels,
                   wrap_s, wrap_t, w, first, n)
         return
+    if mode == NEAREST:
+        _nearest_rows(texels, levels, o, slot, wrap_s, wrap_t, w, first, n)
+        return
     for k in range(np.uint64(first), np.uint64(first + n)):
         r, g, b, _ = _sample_at(texels, levels, o, slot, mode, wrap_s, wrap_t, n_levels,
                                 max_aniso, w[U + k], w[V + k], w[DUDX + k], w[DVDX + k],
@@ -475,6 +478,37 @@ def _mip_rows(texels, levels, o, slot, trilinear, n_levels, wrap_s, wrap_t, w, f
     if trilinear:
         _footprints(firsts, w0, h0, 1, top, common, pow2, wrap_s, wrap_t, w, first, padded)
     _blend(texels, trilinear, w, first, n)
+
+
+#: How many points ahead of the one being blended its texels are prefetched (8: 16, or the
+#: whole batch up front, measured the same).
+_AHEAD = 8
+
+
+@kernel
+def _nearest_rows(texels, levels, o, slot, wrap_s, wrap_t, w, first, n):
+    """Nearest lookups of points first .. first+n-1 (see ``sample_rows``), as
+    ``_nearest``: each point's texel index in a vectorised loop (``_wrap_lanes``; into
+    row FOOTPRINT_0[0], as bits), then the loads, prefetching ahead as ``_blend``. (Per
+    point with ``_wrap``'s division and branches, a nearest frame cost as much as a
+    trilinear one: 1.59x plain on the textured head.)"""
+    padded = min((n + 7) & -8, BATCH - first)
+    off, lw, lh = levels[o, slot, 0, 0], levels[o, slot, 0, 1], levels[o, slot, 0, 2]
+    pow2 = lw & (lw - 1) == 0 and lh & (lh - 1) == 0
+    row = FOOTPRINT_0[0]
+    for k in range(np.uint64(first), np.uint64(first + padded)):
+        x, _ = _wrap_lanes(np.int64(math.floor(w[U + k] * lw)), lw, wrap_s, pow2)
+        y, _ = _wrap_lanes(np.int64(math.floor((1.0 - w[V + k]) * lh)), lh, wrap_t, pow2)
+        w[row + k] = _from_bits(off + y * lw + x)
+    end = np.uint64(first + n)
+    for k in range(np.uint64(first), end):
+        ahead = k + np.uint64(_AHEAD)
+        if ahead < end:
+            _prefetch(texels, _bits(w[row + ahead]))
+        i = np.uint64(_bits(w[row + k]))
+        w[XR + k] = np.float64(texels[i, 0])
+        w[XG + k] = np.float64(texels[i, 1])
+        w[XB + k] = np.float64(texels[i, 2])
 
 
 @kernel
@@ -604,11 +638,6 @@ def _wrap_lanes(i, n, mode, pow2):
     if mode == MIRROR:
         return (t0 if t0 < n else period - 1 - t0), (t1 if t1 < n else period - 1 - t1)
     return t0, t1
-
-
-#: How many points ahead of the one being blended its texels are prefetched (8: 16, or the
-#: whole batch up front, measured the same).
-_AHEAD = 8
 
 
 @kernel

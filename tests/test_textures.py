@@ -210,12 +210,12 @@ def test_branch_free_wrap_matches_the_wrap_pair(n):
         assert np.all((out[:, 2:] >= 0) & (out[:, 2:] < n)), mode
 
 
-@pytest.mark.parametrize("filt", ["bilinear", "trilinear"])
+@pytest.mark.parametrize("filt", ["nearest", "bilinear", "trilinear"])
 @pytest.mark.parametrize("wrap", ["repeat", "clamp", "mirror", ("mirror", "clamp")])
 @pytest.mark.parametrize("shape", [(6, 5), (16, 16), (3, 32)])
 def test_filters_and_wraps_match_the_reference_on_odd_sizes(filt, wrap, shape):
-    """The vectorised bilinear/trilinear path on sizes that are not powers of two (the
-    float modulo), non-square ones (levels of 1 texel on one side), every wrap mode, with
+    """The vectorised nearest/bilinear/trilinear paths on sizes that are not powers of two
+    (the float modulo), non-square ones (levels of 1 texel on one side), every wrap mode, with
     UVs from -2 to 3 in perspective (every level of detail)."""
     img = np.random.default_rng(sum(shape)).random((*shape, 3))
     v = np.array([[-50, 0, 0], [50, 0, 0], [50, 0, -100], [-50, 0, -100]], float)
