@@ -29,7 +29,7 @@ from numba import types
 
 from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLUMINATE,
                                 N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
-from rasterizer.interpolation import in_source, source_map, uv_gradients
+from rasterizer.interpolation import in_source, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.triangle_setup import CORNERS_SWAPPED
@@ -163,7 +163,7 @@ def _barycentrics(packed, i0, i1, want_depth):
     Screen weights e_k / area, each divided by its vertex's w, renormalised (1/area
     cancels), then mapped into the source face (corners, corners with the last two
     swapped, or the clip matrix). Depth w = 1 / sum(l_k / w_k) = area * inv_s (with an
-    orthographic camera ``_view_depth``). One straight loop per kind of source map
+    orthographic camera ``_ortho_depth``). One straight loop per kind of source map
     (LLVM vectorises each), the depth's scatter into the tile after it.
 
     A kernel (out of line, ``packed``: as ``_shade_runs``'s): its vectorised loops
@@ -223,7 +223,7 @@ def _barycentrics(packed, i0, i1, want_depth):
             z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
             for i in range(n):
                 k = np.uint64(np.uint32(frag[rr + i]))
-                if ortho:       # (``_view_depth``)
+                if ortho:
                     q0, q1, q2 = _weights(frag[rr + i], planes, w0, w1, w2)
                     depth[k] = _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2,
                                             w[INV_S + at + i])
@@ -257,17 +257,6 @@ def _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s):
     return depth_a * ((q0 * z0 + q1 * z1 + q2 * z2) * inv_s) + depth_b
 
 
-@inline_kernel
-def _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area):
-    """Distance along the view axis: clip w = area * inv_s (perspective), or for an
-    orthographic camera (w = 1, so q_k = e_k) the affine z/w mapped back to the axis."""
-    if tv.ortho:
-        pz = pieces.z
-        return _ortho_depth(tv.depth_a, tv.depth_b, pz[t, 0], pz[t, 1], pz[t, 2], q0, q1, q2,
-                            inv_s)
-    return area * inv_s
-
-
 @kernel
 def _barycentrics_ms(packed, i0, i1, want_depth):
     """``_barycentrics`` for multisampled fragments (batch fragments i0 .. i1-1, run by
@@ -275,60 +264,72 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
     mean position of the samples it covers (the centre's exact edge functions plus the
     mean offset's share, in float64). Depth only for fragments at the centre (the
     pixel's depth is the centre's). ``packed``: the shade pass's ``pack_local`` (see
-    ``_shade_runs``)."""
+    ``_shade_runs``). Every array is taken out of the bundles once and the runs walked
+    here, as in ``_barycentrics`` (a run body given the bundles counted references on
+    each of their arrays per run: 1.5% of a teapot 4x frame's samples)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
-    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
-                                      pieces.face)
-    r = i0
-    while r < i1:
-        e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
-        _run_barycentrics_ms(t, pieces, tv, r, e, r - i0, want_depth)
-        r = e
-
-
-@inline_kernel
-def _run_barycentrics_ms(t, pieces, tv, r0, r1, first, want_depth):
-    """``_barycentrics_ms`` of one run: fragments r0 .. r1-1, all in piece t."""
-    px, py, pinvw = pieces.x, pieces.y, pieces.invw
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    a0, a1, a2 = np.float64(Y1 - Y2), np.float64(Y2 - Y0), np.float64(Y0 - Y1)
-    c0, c1, c2 = np.float64(X2 - X1), np.float64(X0 - X2), np.float64(X1 - X0)
-    w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-    swapped, clipped, m = source_map(t, pieces)
-    area = np.float64(pieces.area[t])
-    w = tv.batch
-    cap = np.uint64(tv.cap)
+    frag, vis, offsets, w, depth = tv.frag, tv.vis, tv.offsets, tv.batch, tv.depth
+    slots = bins.bins
+    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
+    bary_index, clip_bary = pieces.bary_index, pieces.clip_bary
+    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
+    x0, y0 = np.int64(tv.x0), np.int64(tv.y0)
+    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     samples = np.uint64(tv.samples)
     stride = samples + np.uint64(1)
-    at = np.uint64(first)
-    for idx in range(np.uint64(r0), np.uint64(r1)):
-        k = np.uint64(tv.frag[idx])
-        info = tv.frag[2 * cap + idx]
-        sx = np.int64(tv.x0 + k % TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
-        sy = np.int64(tv.y0 + k // TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
-        f0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1))
-        f1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2))
-        f2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0))
-        if not info & CENTRE:
-            slot = tv.frag[cap + idx]
-            sum_x = sum_y = 0
-            for s in range(samples):
-                if tv.vis[k * stride + s] == slot:
-                    sum_x += tv.offsets[s, 0]
-                    sum_y += tv.offsets[s, 1]
-            count = np.float64(info & _COUNT)
-            dx, dy = np.float64(sum_x) / count, np.float64(sum_y) / count
-            f0 = f0 + a0 * dx + c0 * dy
-            f1 = f1 + a1 * dx + c1 * dy
-            f2 = f2 + a2 * dx + c2 * dy
-        q0, q1, q2 = f0 * w0, f1 * w1, f2 * w2
-        inv_s = 1.0 / (q0 + q1 + q2)
-        b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
-        w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
-        if want_depth and info & CENTRE:
-            tv.depth[k] = _view_depth(tv, pieces, t, q0, q1, q2, inv_s, area)
-        at += np.uint64(1)
+    r = i0
+    while r < i1:
+        slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
+        e = r + 1
+        while e < i1 and frag[cap + np.uint64(e)] == slot:
+            e += 1
+        t = np.uint64(slots[start + np.uint64(slot)])
+        X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+        Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+        a0, a1, a2 = np.float64(Y1 - Y2), np.float64(Y2 - Y0), np.float64(Y0 - Y1)
+        c0, c1, c2 = np.float64(X2 - X1), np.float64(X0 - X2), np.float64(X1 - X0)
+        w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
+        bi = bary_index[t]                              # (``source_map``)
+        swapped, clipped = bi == CORNERS_SWAPPED, bi >= 0
+        ub = np.uint64(max(bi, 0))
+        m = ((np.float64(clip_bary[ub, 0, 0]), np.float64(clip_bary[ub, 0, 1]),
+              np.float64(clip_bary[ub, 0, 2]), np.float64(clip_bary[ub, 1, 0]),
+              np.float64(clip_bary[ub, 1, 1]), np.float64(clip_bary[ub, 1, 2]),
+              np.float64(clip_bary[ub, 2, 0]), np.float64(clip_bary[ub, 2, 1]),
+              np.float64(clip_bary[ub, 2, 2])) if clipped else _NO_CLIP)
+        area = np.float64(parea[t])
+        at = np.uint64(r - i0)
+        for idx in range(np.uint64(r), np.uint64(e)):
+            k = np.uint64(frag[idx])
+            info = frag[2 * cap + idx]
+            sx = np.int64(x0 + k % TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+            sy = np.int64(y0 + k // TILE_SIZE) * SUBPIXEL + HALF_SUBPIXEL
+            f0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1))
+            f1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2))
+            f2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0))
+            if not info & CENTRE:
+                sum_x = sum_y = 0
+                for s_ in range(samples):
+                    if vis[k * stride + s_] == slot:
+                        sum_x += offsets[s_, 0]
+                        sum_y += offsets[s_, 1]
+                count = np.float64(info & _COUNT)
+                dx, dy = np.float64(sum_x) / count, np.float64(sum_y) / count
+                f0 = f0 + a0 * dx + c0 * dy
+                f1 = f1 + a1 * dx + c1 * dy
+                f2 = f2 + a2 * dx + c2 * dy
+            q0, q1, q2 = f0 * w0, f1 * w1, f2 * w2
+            inv_s = 1.0 / (q0 + q1 + q2)
+            b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
+            w[B0 + at], w[B1 + at], w[B2 + at], w[INV_S + at] = b0, b1, b2, inv_s
+            if want_depth and info & CENTRE:
+                if ortho:
+                    depth[k] = _ortho_depth(depth_a, depth_b, pz[t, 0], pz[t, 1], pz[t, 2],
+                                            q0, q1, q2, inv_s)
+                else:
+                    depth[k] = area * inv_s
+            at += np.uint64(1)
+        r = e
 
 
 #: Multisampling's kernels, called by address (``call_table``): compiled only for

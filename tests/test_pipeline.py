@@ -288,6 +288,25 @@ def test_multisampled_textures_and_colours_match_reference(samples):
         samples)
 
 
+@pytest.mark.parametrize("samples", [4, 8])
+def test_multisampled_orthographic_depth_is_the_centres(samples):
+    """An orthographic camera's depth (the affine z mapped back to the view axis) in the
+    multisampled barycentrics and the flat runs: identical to the one-sample frame's,
+    within 1e-5 of the reference's, for Phong, Gouraud and flat objects."""
+    objs = []
+    for k, shading in enumerate(["phong", "gouraud", "flat"]):
+        obj = rz.Object(trimesh.creation.icosphere(2, 0.8), shading=shading)
+        obj.transform[:3, 3] = (k * 1.8 - 1.8, 0.3 * k, -0.7 * k)
+        objs.append(obj)
+    cam = rz.Camera.orthographic((0.5, 2, 6), (0, 0, 0), height=3.5, near=1.0, far=12.0)
+    scene = rz.Scene(cam, two_lights(), 0.1, objs, (0.2, 0.3, 0.4))
+    fast = assert_multisampled_matches_reference(scene, 72, 48, samples)
+    ref = reference.render(scene, 72, 48, outputs=ALL, samples=samples)
+    covered = fast.object_id >= 0
+    assert covered.sum() > 1000 and len(np.unique(fast.object_id[covered])) == 3
+    np.testing.assert_allclose(fast.depth[covered], ref.depth[covered], rtol=1e-5)
+
+
 def test_multisampled_clipped_geometry_matches_reference():
     box = rz.Object(trimesh.creation.box((4, 4, 4)), shading="phong", two_sided=True)
     floor = rz.Object(rz.Mesh([(-1e3, -1, 1e3), (1e3, -1, 1e3), (1e3, -1, -1e3), (-1e3, -1, -1e3)],
