@@ -8,12 +8,39 @@ identity, the last two swapped, or a clipped piece's matrix).
 https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
 """
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from rasterizer.conventions import SUBPIXEL
 from rasterizer.triangle_setup import CORNERS_SWAPPED
 from shading._jit import inline_kernel, kernel
 
-__all__ = ["source_map", "in_source", "uv_gradients"]
+__all__ = ["source_map", "clip_matrix", "in_source", "uv_gradients"]
+
+
+@intrinsic
+def clip_matrix(typingctx, clip_bary, row):
+    """The nine entries of ``clip_bary[row]`` ((N, 3, 3) float64, C-contiguous; ``row``
+    in range), row-major, as a tuple. (Loaded in place: an inlined helper given the
+    array would count references on it at every call, here once per run of pixels.)"""
+    if not (isinstance(clip_bary, types.Array) and clip_bary.ndim == 3
+            and clip_bary.dtype == types.float64 and clip_bary.layout == "C"
+            and isinstance(row, types.Integer)):
+        return None
+    result = types.UniTuple(types.float64, 9)
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        i64 = ir.IntType(64)
+        zero = ir.Constant(i64, 0)
+        r = context.cast(builder, args[1], signature.args[1], types.int64)
+        base = cgutils.get_item_pointer(context, builder, signature.args[0], array,
+                                        [r, zero, zero], wraparound=False)
+        return context.make_tuple(builder, result, [
+            builder.load(builder.gep(base, [ir.Constant(i64, k)])) for k in range(9)])
+    return result(clip_bary, row), codegen
 
 
 @inline_kernel
@@ -23,14 +50,10 @@ def source_map(t, pieces):
     bi = pieces.bary_index[t]
     swapped = bi == CORNERS_SWAPPED
     clipped = bi >= 0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    m = (0.0,) * 9
     if clipped:
-        cb = pieces.clip_bary
-        ub = np.uint64(bi)
-        m00, m01, m02 = np.float64(cb[ub, 0, 0]), np.float64(cb[ub, 0, 1]), np.float64(cb[ub, 0, 2])
-        m10, m11, m12 = np.float64(cb[ub, 1, 0]), np.float64(cb[ub, 1, 1]), np.float64(cb[ub, 1, 2])
-        m20, m21, m22 = np.float64(cb[ub, 2, 0]), np.float64(cb[ub, 2, 1]), np.float64(cb[ub, 2, 2])
-    return swapped, clipped, (m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        m = clip_matrix(pieces.clip_bary, np.uint64(bi))
+    return swapped, clipped, m
 
 
 @kernel

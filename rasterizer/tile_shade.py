@@ -29,7 +29,7 @@ from numba import types
 
 from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLUMINATE,
                                 N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
-from rasterizer.interpolation import in_source, uv_gradients
+from rasterizer.interpolation import clip_matrix, in_source, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SIZE
 from rasterizer.triangle_setup import CORNERS_SWAPPED
@@ -197,11 +197,7 @@ def _barycentrics(packed, i0, i1, want_depth):
         bi = bary_index[t]
         swapped, clipped = bi == CORNERS_SWAPPED, bi >= 0
         ub = np.uint64(max(bi, 0))
-        m = ((np.float64(clip_bary[ub, 0, 0]), np.float64(clip_bary[ub, 0, 1]),
-              np.float64(clip_bary[ub, 0, 2]), np.float64(clip_bary[ub, 1, 0]),
-              np.float64(clip_bary[ub, 1, 1]), np.float64(clip_bary[ub, 1, 2]),
-              np.float64(clip_bary[ub, 2, 0]), np.float64(clip_bary[ub, 2, 1]),
-              np.float64(clip_bary[ub, 2, 2])) if clipped else _NO_CLIP)
+        m = clip_matrix(clip_bary, ub) if clipped else _NO_CLIP
         n, rr, at = np.uint64(e - r), np.uint64(r), np.uint64(r - i0)
         j1, j2 = (B2, B1) if swapped else (B1, B2)
         if clipped:
@@ -292,11 +288,7 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
         bi = bary_index[t]                              # (``source_map``)
         swapped, clipped = bi == CORNERS_SWAPPED, bi >= 0
         ub = np.uint64(max(bi, 0))
-        m = ((np.float64(clip_bary[ub, 0, 0]), np.float64(clip_bary[ub, 0, 1]),
-              np.float64(clip_bary[ub, 0, 2]), np.float64(clip_bary[ub, 1, 0]),
-              np.float64(clip_bary[ub, 1, 1]), np.float64(clip_bary[ub, 1, 2]),
-              np.float64(clip_bary[ub, 2, 0]), np.float64(clip_bary[ub, 2, 1]),
-              np.float64(clip_bary[ub, 2, 2])) if clipped else _NO_CLIP)
+        m = clip_matrix(clip_bary, ub) if clipped else _NO_CLIP
         area = np.float64(parea[t])
         at = np.uint64(r - i0)
         for idx in range(np.uint64(r), np.uint64(e)):
