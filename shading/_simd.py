@@ -1,7 +1,7 @@
 """Building blocks of the ``numba.extending.intrinsic`` functions that write the hottest
 loops as LLVM vectors of four: the raster pass's innermost tests
-(``rasterizer.tile_raster._test_row_four``, ``_test_four``) and a bilinear texture
-lookup's blend of four RGBA texels (``shading.textures._blend_four``).
+(``rasterizer.tile_raster._test_row_four``, ``_test_four``) and the blends of RGBA texels
+(``shading.textures._blend_four``, ``_weighted_sum``).
 
 LLVM does not vectorise a loop over a pixel's few samples (a run-time count of 4 or 5 is
 below its vector body's length), and it turns per-pixel selects into branches, which
