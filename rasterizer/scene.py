@@ -105,9 +105,10 @@ class Mesh:
     def closed_orientation(self):
         """Whether the faces bound a solid: +1 when they form a closed surface (every edge
         shared by exactly two faces, in opposite directions: trimesh's watertight and
-        winding tests on the faces as indexed, vertices not merged) enclosing a positive
-        volume (counter-clockwise seen from outside), -1 when wound inward, 0 when open
-        or flat. Computed once per content of ``vertices`` and ``faces``."""
+        winding tests, on the faces with vertices at the same position merged, so that a
+        mesh split along its UV or normal seams still counts) enclosing a positive volume
+        (counter-clockwise seen from outside), -1 when wound inward, 0 when open or flat.
+        Computed once per content of ``vertices`` and ``faces``."""
         h = hashlib.blake2b(digest_size=16)
         h.update(memoryview(np.ascontiguousarray(self.faces)).cast("B"))
         h.update(memoryview(np.ascontiguousarray(self.vertices)).cast("B"))
@@ -121,6 +122,15 @@ class Mesh:
             import trimesh
             watertight, consistent = trimesh.graph.is_watertight(
                 f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
+            if not (watertight and consistent):
+                # Seam vertices share a position exactly: rasterized, their edges snap to
+                # the same points, so the surface is as closed as if they were one vertex.
+                # (Merged only when the faces as indexed are open: np.unique costs ~100 ms
+                # on 50k vertices, the test as indexed a few.)
+                _, same = np.unique(self.vertices, axis=0, return_inverse=True)
+                merged = same.reshape(-1)[f]
+                watertight, consistent = trimesh.graph.is_watertight(
+                    merged[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
             if watertight and consistent:
                 v = self.vertices.astype(np.float64)
                 a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]

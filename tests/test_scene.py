@@ -180,17 +180,23 @@ def test_reference_is_exported():
 
 
 def test_closed_orientation_tells_solids_from_sheets_and_follows_the_arrays():
-    """+1 for a closed, outward-wound surface, -1 wound inward, 0 with a hole, with a
-    duplicated face, or with unmerged seam vertices (faces as indexed); recomputed when
-    the arrays change in place."""
+    """+1 for a closed, outward-wound surface (also split at seams: vertices at one
+    position count as one), -1 wound inward, 0 with a hole or a duplicated face;
+    recomputed when the arrays change in place."""
     box = trimesh.creation.box()
     assert rz.Mesh(box.vertices, box.faces).closed_orientation() == 1
     assert rz.Mesh(box.vertices, box.faces[:, ::-1]).closed_orientation() == -1
     assert rz.Mesh(box.vertices, box.faces[1:]).closed_orientation() == 0
     assert rz.Mesh(box.vertices, np.vstack([box.faces, box.faces[:1]])).closed_orientation() == 0
     split = box.copy()
-    split.unmerge_vertices()                     # a face's own corners: no shared edges
-    assert rz.Mesh(split.vertices, split.faces).closed_orientation() == 0
+    split.unmerge_vertices()                     # a face's own corners: shared positions
+    assert len(split.vertices) == 36
+    assert rz.Mesh(split.vertices, split.faces).closed_orientation() == 1
+    assert rz.Mesh(split.vertices, split.faces[1:]).closed_orientation() == 0
+    assert rz.Mesh(split.vertices, split.faces[:, ::-1]).closed_orientation() == -1
+    moved = split.vertices.copy()
+    moved[0] += 1e-3                             # one corner off its neighbours': a crack
+    assert rz.Mesh(moved, split.faces).closed_orientation() == 0
     mesh = rz.Mesh(box.vertices, box.faces)
     assert mesh.closed_orientation() == 1
     mesh.faces[:] = mesh.faces[:, ::-1]          # in place

@@ -222,19 +222,23 @@ def test_maps_rebuilt_in_the_workspace_equal_fresh_ones():
     assert len({f.color.tobytes() for f in frames}) == 4       # the shadows did move
 
 
-@pytest.mark.parametrize("winding", ["open", "outward", "inward"])
+@pytest.mark.parametrize("winding", ["open", "outward", "inward", "split"])
 @pytest.mark.parametrize("ortho", [True, False])
 def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho, winding):
     """A shadow map's depth-only raster (``tile_raster.raster_depth_tile``) draws what
     the full raster pass draws: at every texel the nearest z/w of the reference's depth
     test of every face, as linear depth (float32), inf where nothing; overlapping,
     clipped geometry and a map whose edge (150) is not a whole number of tiles. Closed
-    meshes, wound either way, draw their front faces alone (``shadow_modes``) and the
-    map is the same; open ones (a face removed) draw both sides."""
+    meshes, wound either way or split at seams (every face its own corners), draw their
+    front faces alone (``shadow_modes``) and the map is the same; open ones (a face
+    removed) draw both sides."""
     from rasterizer.pipeline import _shadow_map
     from rasterizer.shadow_pass import shadow_modes
     from shading.materials import MODE_CULL
     meshes = [trimesh.creation.icosphere(3, 1.0), trimesh.creation.box((3, 0.2, 3))]
+    if winding == "split":
+        for m in meshes:
+            m.unmerge_vertices()
     meshes = [rz.Mesh(m.vertices, m.faces[1:] if winding == "open"
                       else m.faces[:, ::-1] if winding == "inward" else m.faces)
               for m in meshes]
@@ -258,7 +262,8 @@ def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho, winding):
     ws, packed = Workspace(), pack_scene(scene)
     world = np.vstack([m.vertices for m in meshes])
     modes = shadow_modes(packed, world, rz.DirectionalLight((0, -1, 0)), near)
-    assert list(modes[:, MODE_CULL]) == 2 * [{"open": 0, "outward": 1, "inward": 2}[winding]]
+    assert list(modes[:, MODE_CULL]) == 2 * [{"open": 0, "outward": 1, "inward": 2,
+                                               "split": 1}[winding]]
     out = np.full(size * size, -1.0, np.float32)
     r0, c0, r1, c1 = _shadow_map(packed, view_proj, size, ortho, near, far, ws, out, modes)
     # written: the tiles spanned by those with pieces; nothing drawn outside
