@@ -180,7 +180,7 @@ def _uses(p):
     # fixed cost): kept on the packed scene with the bytes they came from, which
     # refresh_packed may rewrite in place. The lights' flag is read every frame.
     key = (p.modes.tobytes(), p.tex_params.tobytes())
-    kept = p.__dict__.get("_object_uses")
+    kept = getattr(p, "_object_uses", None)
     if kept is None or kept[0] != key:
         kept = (key, (p.uses("flat"), p.uses("gouraud"), p.has_colors or p.has_textures,
                       p.has_alpha_masks, p.has_normal_maps))

@@ -39,8 +39,8 @@ from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
                            TG, TR, call_illuminate_batch, call_shadowed_light_run,
                            face_colors_run, flat_run, gouraud_run, illuminate_batch,
-                           interpolate_normal, interpolate_surface, normal_map_run, reset_t, shadow_row,
-                           shadowed_light_run, texture_run, unlit_batch, uv_run,
+                           interpolate_normal, interpolate_surface, normal_map_run, reset_t,
+                           shadow_row, shadowed_light_run, texture_run, unlit_batch, uv_run,
                            vertex_colors_run)
 from shading.textures import P_LEVELS, P_NORMAL_LEVELS
 from shading.materials import (FACE_COLORS, MODE_COLORS, MODE_ILLUMINATION, MODE_SHADING,

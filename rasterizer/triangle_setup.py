@@ -291,8 +291,8 @@ def light_faces(faces, world, face_object, modes, materials, lights, ambient, ey
     maps, depth : shadow maps (``shading.shadowing``; unused: no light here has one, but
         the same arrays as the tile stage's, so ``illuminate_batch`` compiles once)
     counts : (F,) int64
-        Screen triangles per face (:func:`count_pieces`): back faces, faces outside the
-        view and degenerate ones have none, and are not lit (half a closed mesh's faces).
+        Screen triangles per face (:func:`count_pieces`): faces culled (back faces under
+        ``cull="back"``), outside the view or degenerate have none, and are not lit.
     out_a, out_s, out_normal : (F, 3) float32
     """
     # Batches of up to BATCH consecutive faces of one flat object, lit by

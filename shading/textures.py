@@ -735,7 +735,8 @@ def _weighted_sum(typingctx, texels, indices, weights):
             else:
                 terms.append(builder.call(fma, [weight, texel, terms.pop()]))
         while len(terms) > 1:               # a tree: the sum's latency, not the count's
-            terms = [builder.fadd(x, y) for x, y in zip(terms[::2], terms[1::2])]
+            pairs = [builder.fadd(x, y) for x, y in zip(terms[::2], terms[1::2])]
+            terms = pairs + terms[2 * len(pairs):]          # (an odd one out carried up)
         total = terms[0]
         return context.make_tuple(builder, result, [
             builder.extract_element(total, ir.Constant(ir.IntType(32), j)) for j in range(4)])
