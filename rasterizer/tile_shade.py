@@ -87,7 +87,12 @@ def _gather_samples(tv, used, want_coverage):
     scan order, a pixel's pieces in the order of their first sample (the centre last):
     pixel, slot and info into ``frag`` (rows of ``tv.cap``). Scales the background
     already in the colour scratch by the share of samples nothing covers, and writes
-    the coverage if wanted. Returns the number of fragments."""
+    the coverage if wanted. Returns the number of fragments.
+
+    A pixel whose samples all belong to its centre's piece is one fragment. Any other
+    lists its distinct pieces as it meets them: each sample is compared with the few
+    found so far, not with every earlier sample (at 16 samples the pairwise search was
+    most of this kernel)."""
     ux0, uy0, ux1, uy1 = used
     vis, frag, color = tv.vis, tv.frag, tv.color
     samples = np.uint64(tv.samples)
@@ -115,26 +120,26 @@ def _gather_samples(tv, used, want_coverage):
                     cov = np.float32(1.0)
             else:
                 covered = 0
-                for s in range(samples):
-                    covered += vis[base + s] >= 0
-                share = np.float32(tv.samples - covered) * inv
-                for q in range(three):
-                    color[three * k + q] *= share
-                for s in range(stride):
+                found = np.uint64(0)        # this pixel's pieces so far: frag[n .. n + found)
+                for s in range(stride):     # the centre last
                     slot = vis[base + s]
                     if slot < 0:
                         continue
-                    seen = False
-                    for r in range(s):
-                        seen |= vis[base + r] == slot
-                    if seen:
-                        continue
-                    count = 0
-                    for r in range(s, samples):
-                        count += vis[base + r] == slot
-                    frag[n], frag[cap + n] = k, slot
-                    frag[2 * cap + n] = count | (CENTRE if centre == slot else 0)
-                    n += np.uint64(1)
+                    j = np.uint64(0)
+                    while j < found and frag[cap + n + j] != slot:
+                        j += np.uint64(1)
+                    if j == found:
+                        frag[n + j], frag[cap + n + j], frag[2 * cap + n + j] = k, slot, 0
+                        found += np.uint64(1)
+                    if s < samples:
+                        covered += 1
+                        frag[2 * cap + n + j] += 1
+                    else:
+                        frag[2 * cap + n + j] |= CENTRE
+                n += found
+                share = np.float32(tv.samples - covered) * inv
+                for q in range(three):
+                    color[three * k + q] *= share
                 cov = np.float32(covered) * inv
             if want_coverage:
                 tv.coverage[k] = cov
@@ -520,6 +525,11 @@ def _constant_runs_1x(i0, i1, o, prelit, packed):
     want_normal = wants.normal and mode == FLAT
     want_depth, want_object, want_face = wants.depth, wants.object_id, wants.face_id
     three = np.uint64(3)
+    # ``_constant_colour`` written out: given ``prelit`` per run it counted references on
+    # its five arrays each time (a third of this kernel on the bunny, flat, 512x512)
+    lit = mode == FLAT
+    if prelit is not None:
+        face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
     r = i0
     while r < i1:
         slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
@@ -528,7 +538,14 @@ def _constant_runs_1x(i0, i1, o, prelit, packed):
             e += 1
         t = np.uint64(slots[start + np.uint64(slot)])
         f = np.uint64(face[t])
-        cr, cg, cb, nx, ny, nz = _constant_colour(o, f, mode, materials, prelit)
+        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
+        nx = ny = nz = 0.0
+        if prelit is not None:
+            if lit:
+                cr = np.float64(face_a[f, 0]) + np.float64(face_s[f, 0])
+                cg = np.float64(face_a[f, 1]) + np.float64(face_s[f, 1])
+                cb = np.float64(face_a[f, 2]) + np.float64(face_s[f, 2])
+                nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
         r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
         for idx in range(np.uint64(r), np.uint64(e)):
             p = three * np.uint64(frag[idx])
