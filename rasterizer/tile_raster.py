@@ -55,88 +55,136 @@ def _top_left_bias(dx, dy):
 
 
 @inline_kernel
-def _raster_piece(t, slot, pieces, x0, y0, x1, y1, offsets, zbuf, vis, edge_table,
-                  depth_table):
-    """Depth-test piece t (bin slot ``slot``) at every sample of its bounding box within
-    the tile [x0, x1] x [y0, y1]."""
-    bbox = pieces.bbox
-    cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
-    ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
-    if cj0 > cj1 or ci0 > ci1:
-        return
-    px, py, pz = pieces.x, pieces.y, pieces.z
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
-    inv_area = 1.0 / np.float64(pieces.area[t])
-    # e_k = A_k * (x - Xa) + B_k * (y - Ya) for edge k (opposite vertex k), exact in int64.
+def _edges(X, Y, cj0, ci0):
+    """A piece's edge functions from its corners (``X``, ``Y``: 1/SUBPIXEL pixel): e_k =
+    A_k * (x - Xa) + B_k * (y - Ya) for edge k (opposite vertex k), exact in int64.
+    Returns ((A_k), (B_k), (top-left biases), (e_k at the centre of pixel (cj0, ci0))).
+    Scalars only: an inlined helper given arrays counts references on them per call."""
+    X0, X1, X2 = X
+    Y0, Y1, Y2 = Y
     a0, b0 = Y1 - Y2, X2 - X1
     a1, b1 = Y2 - Y0, X0 - X2
     a2, b2 = Y0 - Y1, X1 - X0
-    bias0, bias1, bias2 = _top_left_bias(b0, -a0), _top_left_bias(b1, -a1), _top_left_bias(b2, -a2)
     sx = np.int64(cj0) * SUBPIXEL + HALF_SUBPIXEL
     sy = np.int64(ci0) * SUBPIXEL + HALF_SUBPIXEL
-    r0 = a0 * (sx - X1) + b0 * (sy - Y1)
-    r1 = a1 * (sx - X2) + b1 * (sy - Y2)
-    r2 = a2 * (sx - X0) + b2 * (sy - Y0)
-    step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
-    step_y0, step_y1, step_y2 = b0 * SUBPIXEL, b1 * SUBPIXEL, b2 * SUBPIXEL
-    if offsets.shape[0] == 1:       # the pixel centre: a row four pixels at a time
+    return ((a0, a1, a2), (b0, b1, b2),
+            (_top_left_bias(b0, -a0), _top_left_bias(b1, -a1), _top_left_bias(b2, -a2)),
+            (a0 * (sx - X1) + b0 * (sy - Y1), a1 * (sx - X2) + b1 * (sy - Y2),
+             a2 * (sx - X0) + b2 * (sy - Y0)))
+
+
+@kernel
+def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
+    """One sample per pixel: depth-test bin entries start .. start + n - 1 (bin slots 0 ..
+    n - 1) in order at the pixel centres of their bounding boxes within the tile ``box``
+    (x0, y0, x1, y1), a row four pixels at a time.
+
+    One call per tile, the per-piece code written out in its loop: as an inlined helper
+    called per piece, its array arguments were reference-counted at every call (twelve
+    atomic updates per piece; the raster pass of the bunny at 1920x1080 on one thread
+    4.5-5.4 -> 3.7-4.1 ms without them)."""
+    x0, y0, x1, y1 = box
+    slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
+        pieces.area
+    for slot in range(n):
+        t = np.uint64(slots[np.uint64(start + slot)])
+        if masks is not None and _masked(t, pieces, masks):
+            _raster_masked(t, np.int32(slot), pieces, masks, box, offsets, zbuf, vis)
+            continue
+        cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
+        ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
+        if cj0 > cj1 or ci0 > ci1:
+            continue
+        a, b, biases, (r0, r1, r2) = _edges((np.int64(px[t, 0]), np.int64(px[t, 1]),
+                                             np.int64(px[t, 2])),
+                                            (np.int64(py[t, 0]), np.int64(py[t, 1]),
+                                             np.int64(py[t, 2])), cj0, ci0)
+        steps = (a[0] * SUBPIXEL, a[1] * SUBPIXEL, a[2] * SUBPIXEL)
+        plane = (np.float64(pz[t, 0]), np.float64(pz[t, 1]), np.float64(pz[t, 2]),
+                 1.0 / np.float64(parea[t]))
         base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
         w = np.uint64(cj1 - cj0 + 1)
-        plane = (np.float64(z0), np.float64(z1), np.float64(z2), inv_area)
         for i in range(ci1 - ci0 + 1):
             e0, e1, e2 = r0, r1, r2
             for j in range(np.uint64(0), w, np.uint64(4)):
-                _test_row_four(zbuf, vis, base + j, w - j, (e0, e1, e2), (bias0, bias1, bias2),
-                               (step_x0, step_x1, step_x2), plane, slot)
-                e0 += 4 * step_x0
-                e1 += 4 * step_x1
-                e2 += 4 * step_x2
+                _test_row_four(zbuf, vis, base + j, w - j, (e0, e1, e2), biases, steps, plane,
+                               np.int32(slot))
+                e0 += 4 * steps[0]
+                e1 += 4 * steps[1]
+                e2 += 4 * steps[2]
             base += np.uint64(TILE_SIZE)
-            r0 += step_y0
-            r1 += step_y1
-            r2 += step_y2
-        return
-    # Several samples: per piece, each sample's share of the edge functions (the top-left
-    # bias folded in; three rows of S, so a group of samples is one vector load) and of z.
-    # A pixel where no sample can be inside is skipped, and one where every sample is
-    # inside needs no coverage test.
+            r0 += b[0] * SUBPIXEL
+            r1 += b[1] * SUBPIXEL
+            r2 += b[2] * SUBPIXEL
+
+
+@kernel
+def _raster_samples(start, n, bins, pieces, masks, box, offsets, zbuf, vis, edge_table,
+                    depth_table):
+    """``_raster_centres`` with several samples (``offsets``) and the centre per pixel.
+
+    Per piece, each sample's share of the edge functions (the top-left bias folded in;
+    three rows of S, so a group of samples is one vector load) and of z/w first. A pixel
+    where no sample can be inside is skipped, and one where every sample is inside needs
+    no coverage test; the rest is branch-free (edge pixels have unpredictable coverage):
+    every entry is rewritten, with its old value where the piece loses."""
+    x0, y0, x1, y1 = box
+    slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
+        pieces.area
     samples = np.uint64(offsets.shape[0])
-    emin0 = emin1 = emin2 = np.int64(2 ** 62)
-    emax0 = emax1 = emax2 = -np.int64(2 ** 62)
-    for s in range(samples):
-        dx, dy = offsets[s, 0], offsets[s, 1]
-        o0 = a0 * dx + b0 * dy + bias0
-        o1 = a1 * dx + b1 * dy + bias1
-        o2 = a2 * dx + b2 * dy + bias2
-        edge_table[s], edge_table[samples + s], edge_table[np.uint64(2) * samples + s] = o0, o1, o2
-        emin0, emin1, emin2 = min(emin0, o0), min(emin1, o1), min(emin2, o2)
-        emax0, emax1, emax2 = max(emax0, o0), max(emax1, o1), max(emax2, o2)
-        depth_table[s] = (np.float64(a0 * dx + b0 * dy) * z0 + np.float64(a1 * dx + b1 * dy) * z1
-                          + np.float64(a2 * dx + b2 * dy) * z2) * inv_area
-    for i in range(ci0, ci1 + 1):
-        e0, e1, e2 = r0, r1, r2
-        row = np.uint64((i - y0) * TILE_SIZE - x0)
-        for j in range(cj0, cj1 + 1):
-            if ((e0 + emax0) | (e1 + emax1) | (e2 + emax2)) >= 0:
-                # z/w at the centre, then at each sample along the plane
-                zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
-                base = (row + np.uint64(j)) * samples
-                # Branch-free per sample (edge pixels have unpredictable coverage):
-                # every entry is rewritten, with its old value where the piece loses.
-                full = ((e0 + emin0) | (e1 + emin1) | (e2 + emin2)) >= 0
-                # Entries four at a time, as vectors (``_test_four``; the last group
-                # has spare lanes: S + 1 entries with the centre).
-                for g in range(np.uint64(0), samples, np.uint64(4)):
-                    _test_four(edge_table, depth_table, zbuf, vis, g, samples, base,
-                               (e0, e1, e2), zc, full, slot)
-            e0 += step_x0
-            e1 += step_x1
-            e2 += step_x2
-        r0 += step_y0
-        r1 += step_y1
-        r2 += step_y2
+    for slot in range(n):
+        t = np.uint64(slots[np.uint64(start + slot)])
+        if masks is not None and _masked(t, pieces, masks):
+            _raster_masked(t, np.int32(slot), pieces, masks, box, offsets, zbuf, vis)
+            continue
+        cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
+        ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
+        if cj0 > cj1 or ci0 > ci1:
+            continue
+        a, b, biases, (r0, r1, r2) = _edges((np.int64(px[t, 0]), np.int64(px[t, 1]),
+                                             np.int64(px[t, 2])),
+                                            (np.int64(py[t, 0]), np.int64(py[t, 1]),
+                                             np.int64(py[t, 2])), cj0, ci0)
+        z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+        inv_area = 1.0 / np.float64(parea[t])
+        emin0 = emin1 = emin2 = np.int64(2 ** 62)
+        emax0 = emax1 = emax2 = -np.int64(2 ** 62)
+        for s in range(samples):
+            dx, dy = offsets[s, 0], offsets[s, 1]
+            d0, d1, d2 = a[0] * dx + b[0] * dy, a[1] * dx + b[1] * dy, a[2] * dx + b[2] * dy
+            o0, o1, o2 = d0 + biases[0], d1 + biases[1], d2 + biases[2]
+            edge_table[s], edge_table[samples + s], edge_table[np.uint64(2) * samples + s] = o0, o1, o2
+            emin0, emin1, emin2 = min(emin0, o0), min(emin1, o1), min(emin2, o2)
+            emax0, emax1, emax2 = max(emax0, o0), max(emax1, o1), max(emax2, o2)
+            depth_table[s] = (np.float64(d0) * z0 + np.float64(d1) * z1
+                              + np.float64(d2) * z2) * inv_area
+        for i in range(ci0, ci1 + 1):
+            e0, e1, e2 = r0, r1, r2
+            row = np.uint64((i - y0) * TILE_SIZE - x0)
+            for j in range(cj0, cj1 + 1):
+                if ((e0 + emax0) | (e1 + emax1) | (e2 + emax2)) >= 0:
+                    # z/w at the centre, then at each sample along the plane
+                    zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
+                    full = ((e0 + emin0) | (e1 + emin1) | (e2 + emin2)) >= 0
+                    # Entries four at a time, as vectors (``_test_four``; the last group
+                    # has spare lanes: S + 1 entries with the centre).
+                    for g in range(np.uint64(0), samples, np.uint64(4)):
+                        _test_four(edge_table, depth_table, zbuf, vis, g, samples,
+                                   (row + np.uint64(j)) * samples, (e0, e1, e2), zc, full,
+                                   np.int32(slot))
+                e0 += a[0] * SUBPIXEL
+                e1 += a[1] * SUBPIXEL
+                e2 += a[2] * SUBPIXEL
+            r0 += b[0] * SUBPIXEL
+            r1 += b[1] * SUBPIXEL
+            r2 += b[2] * SUBPIXEL
+
+
+@inline_kernel
+def _masked(t, pieces, masks):
+    """Whether piece t belongs to an alpha-masked object with a texture."""
+    o = masks.face_object[np.uint64(pieces.face[t])]
+    return masks.tex_params[o, P_ALPHA_MASK] != 0.0 and masks.tex_params[o, P_LEVELS] > 0
 
 
 def _depth_test_four(builder, zbuf, vis, at, count, inside, z, slot):
@@ -239,10 +287,12 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
 
 
 @kernel
-def _raster_masked(t, slot, o, pieces, masks, x0, y0, x1, y1, offsets, zbuf, vis):
-    """``_raster_piece`` for a piece of an alpha-masked object (object o): the same
-    coverage and depth arithmetic per entry, then the alpha test at the entry's position
-    (perspective-correct UV and its exact derivatives, the material's filter)."""
+def _raster_masked(t, slot, pieces, masks, box, offsets, zbuf, vis):
+    """``_raster_centres`` and ``_raster_samples`` for a piece of an alpha-masked object:
+    the same coverage and depth arithmetic per entry, then the alpha test at the entry's
+    position (perspective-correct UV and its exact derivatives, the material's filter)."""
+    x0, y0, x1, y1 = box
+    o = masks.face_object[np.uint64(pieces.face[t])]
     bbox = pieces.bbox
     cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
     ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
@@ -278,7 +328,7 @@ def _raster_masked(t, slot, o, pieces, masks, x0, y0, x1, y1, offsets, zbuf, vis
                 if ((e0 + o0 + bias0) | (e1 + o1 + bias1) | (e2 + o2 + bias2)) < 0:
                     continue
                 z = zc
-                if entries > 1:     # as the depth table of _raster_piece
+                if entries > 1:     # as the depth table of _raster_samples
                     z = zc + (np.float64(o0) * z0 + np.float64(o1) * z1
                               + np.float64(o2) * z2) * inv_area
                 if not z < zbuf[base + s]:
@@ -356,16 +406,11 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
         for k in range(np.uint64(ux1 - ux0 + 1) * samples):
             zbuf[row + k] = np.inf
             vis[row + k] = -1
-    for slot in range(n):
-        t = np.uint64(bins.bins[np.uint64(start + slot)])
-        if masks is not None:
-            o = masks.face_object[np.uint64(pieces.face[t])]
-            if masks.tex_params[o, P_ALPHA_MASK] != 0.0 and masks.tex_params[o, P_LEVELS] > 0:
-                _raster_masked(t, np.int32(slot), o, pieces, masks, x0, y0, x1, y1, offsets,
-                               zbuf, vis)
-                continue
-        _raster_piece(t, np.int32(slot), pieces, x0, y0, x1, y1, offsets, zbuf, vis,
-                      edge_table, depth_table)
+    if samples == 1:
+        _raster_centres(start, n, bins, pieces, masks, (x0, y0, x1, y1), offsets, zbuf, vis)
+    else:
+        _raster_samples(start, n, bins, pieces, masks, (x0, y0, x1, y1), offsets, zbuf, vis,
+                        edge_table, depth_table)
     return ux0, uy0, ux1, uy1
 
 
@@ -396,53 +441,47 @@ def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
         for k in range(np.uint64(ux1 - ux0 + 1)):
             zbuf[row + k] = np.inf
-    for slot in range(n):
-        _raster_depth_piece(np.uint64(bins.bins[np.uint64(start + slot)]), pieces,
-                            x0, y0, x1, y1, zbuf)
+    _raster_depths(start, n, bins, pieces, (x0, y0, x1, y1), zbuf)
     return ux0, uy0, ux1, uy1
 
 
-@inline_kernel
-def _raster_depth_piece(t, pieces, x0, y0, x1, y1, zbuf):
-    """``_raster_piece`` at the pixel centre, depth only."""
-    bbox = pieces.bbox
-    cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
-    ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
-    if cj0 > cj1 or ci0 > ci1:
-        return
-    px, py, pz = pieces.x, pieces.y, pieces.z
-    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
-    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
-    z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
-    inv_area = 1.0 / np.float64(pieces.area[t])
-    a0, b0 = Y1 - Y2, X2 - X1
-    a1, b1 = Y2 - Y0, X0 - X2
-    a2, b2 = Y0 - Y1, X1 - X0
-    bias0, bias1, bias2 = _top_left_bias(b0, -a0), _top_left_bias(b1, -a1), _top_left_bias(b2, -a2)
-    sx = np.int64(cj0) * SUBPIXEL + HALF_SUBPIXEL
-    sy = np.int64(ci0) * SUBPIXEL + HALF_SUBPIXEL
-    # the bias folded in: inside where all three are >= 0; a select, not a branch, and
-    # the edges stepped by addition, so LLVM vectorises the row (4 pixels per step).
-    # Rows run in whole steps of ROW_PAD (most are under 16 pixels wide, and the scalar
-    # remainder loop cost 15% of the pass): the overhang (j >= w) writes back what it
-    # read, within the tile row or the next one (or zbuf's spare entries).
-    r0 = a0 * (sx - X1) + b0 * (sy - Y1) + bias0
-    r1 = a1 * (sx - X2) + b1 * (sy - Y2) + bias1
-    r2 = a2 * (sx - X0) + b2 * (sy - Y0) + bias2
-    step_x0, step_x1, step_x2 = a0 * SUBPIXEL, a1 * SUBPIXEL, a2 * SUBPIXEL
-    w = np.uint64(cj1 - cj0 + 1)
-    steps = (w + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
-    for i in range(ci0, ci1 + 1):
-        row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
-        e0, e1, e2 = r0, r1, r2
-        for j in range(steps):
-            z = (np.float64(e0 - bias0) * z0 + np.float64(e1 - bias1) * z1
-                 + np.float64(e2 - bias2) * z2) * inv_area
-            old = zbuf[row + j]
-            zbuf[row + j] = z if ((e0 | e1 | e2) >= 0 and j < w and z < old) else old
-            e0 += step_x0
-            e1 += step_x1
-            e2 += step_x2
-        r0 += b0 * SUBPIXEL
-        r1 += b1 * SUBPIXEL
-        r2 += b2 * SUBPIXEL
+@kernel
+def _raster_depths(start, n, bins, pieces, box, zbuf):
+    """``_raster_centres`` for depth alone: bin entries start .. start + n - 1 in order
+    (one call per tile, the per-piece code written out, as there)."""
+    x0, y0, x1, y1 = box
+    slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
+        pieces.area
+    for slot in range(n):
+        t = np.uint64(slots[np.uint64(start + slot)])
+        cj0, cj1 = max(bbox[t, 0], x0), min(bbox[t, 1], x1)
+        ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
+        if cj0 > cj1 or ci0 > ci1:
+            continue
+        a, b, (bias0, bias1, bias2), first = _edges(
+            (np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])),
+            (np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])), cj0, ci0)
+        z0, z1, z2 = pz[t, 0], pz[t, 1], pz[t, 2]
+        inv_area = 1.0 / np.float64(parea[t])
+        # the bias folded in: inside where all three are >= 0; a select, not a branch, and
+        # the edges stepped by addition, so LLVM vectorises the row (4 pixels per step).
+        # Rows run in whole steps of ROW_PAD (most are under 16 pixels wide, and the
+        # scalar remainder loop cost 15% of the pass): the overhang (j >= w) writes back
+        # what it read, within the tile row or the next one (or zbuf's spare entries).
+        r0, r1, r2 = first[0] + bias0, first[1] + bias1, first[2] + bias2
+        w = np.uint64(cj1 - cj0 + 1)
+        steps = (w + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
+        for i in range(ci0, ci1 + 1):
+            row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
+            e0, e1, e2 = r0, r1, r2
+            for j in range(steps):
+                z = (np.float64(e0 - bias0) * z0 + np.float64(e1 - bias1) * z1
+                     + np.float64(e2 - bias2) * z2) * inv_area
+                old = zbuf[row + j]
+                zbuf[row + j] = z if ((e0 | e1 | e2) >= 0 and j < w and z < old) else old
+                e0 += a[0] * SUBPIXEL
+                e1 += a[1] * SUBPIXEL
+                e2 += a[2] * SUBPIXEL
+            r0 += b[0] * SUBPIXEL
+            r1 += b[1] * SUBPIXEL
+            r2 += b[2] * SUBPIXEL
