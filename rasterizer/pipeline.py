@@ -537,6 +537,7 @@ class Workspace:
 
     def __init__(self):
         self._buffers = {}
+        self._views = {}            # name: ((shape, dtype, align), the last view handed out)
         self._frames = []
         self.shadow_cache = ShadowCache()
         #: The largest render (estimated bytes) whose memory check passed with this
@@ -579,7 +580,12 @@ class Workspace:
     def get(self, name, shape, dtype, align=None):
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
         ``name`` and grown when too small; starting at a multiple of ``align`` bytes if
-        given."""
+        given. The same request as the last one under ``name`` gets the same view (a
+        frame asks for some 35 of them: 1.7 -> 0.3 us each)."""
+        key = (shape, dtype, align)
+        last = self._views.get(name)
+        if last is not None and last[0] == key:
+            return last[1]
         size = math.prod(shape)
         dtype = np.dtype(dtype)
         buf = self._buffers.get(name)
@@ -591,7 +597,9 @@ class Workspace:
                 skip = -raw.ctypes.data % align
                 buf = raw[skip:skip + max(size, 1) * dtype.itemsize].view(dtype)
             self._buffers[name] = buf
-        return buf[:size].reshape(shape)
+        view = buf[:size].reshape(shape)
+        self._views[name] = (key, view)
+        return view
 
 
 class _Clock:

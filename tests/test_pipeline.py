@@ -548,6 +548,24 @@ def test_packed_scene_renders_many_views():
         seen.append(fast.face_id)
 
 
+def test_workspace_scratch_views_follow_the_buffer_they_are_asked_of():
+    # The same request gets the same view; another shape or dtype under the name, or a
+    # larger size (the buffer regrown), a fresh view of the buffer as it now is.
+    from rasterizer.pipeline import Workspace
+    ws = Workspace()
+    a = ws.get("x", (4, 3), np.float32)
+    assert ws.get("x", (4, 3), np.float32) is a
+    b = ws.get("x", (12,), np.float32)
+    assert b.shape == (12,) and np.shares_memory(a, b)
+    big = ws.get("x", (100, 3), np.float32)                  # regrown: new memory
+    assert big.shape == (100, 3) and not np.shares_memory(a, big)
+    small = ws.get("x", (4, 3), np.float32)
+    assert small is not a and np.shares_memory(small, big)
+    assert ws.get("x", (4, 3), np.float64).dtype == np.float64
+    aligned = ws.get("y", (5,), np.int64, align=64)
+    assert aligned.ctypes.data % 64 == 0 and ws.get("y", (5,), np.int64, align=64) is aligned
+
+
 def test_a_workspace_reuses_only_the_memory_of_frames_nothing_refers_to():
     # A Frame the caller holds, or any view of one, keeps its memory; once every reference
     # is gone a later render of the same workspace writes into that memory again.
