@@ -148,9 +148,12 @@ class Camera:
         """(4,) float64 homogeneous point the view vectors aim at: (eye, 1), or for an
         orthographic camera the direction toward it at infinity, (backward axis, 0).
         The unit view vector at p is ``normalize(view_point[:3] - p * view_point[3])``."""
+        point = np.empty(4)
         if self.height is None:
-            return np.append(self.eye, 1.0)
-        return np.append(self.pose[:3, 2], 0.0)
+            point[:3], point[3] = self.eye, 1.0
+        else:
+            point[:3], point[3] = self.pose[:3, 2], 0.0
+        return point
 
     def depth_map(self):
         """(a, b): depth along the view axis = a * z/w + b for an orthographic camera;

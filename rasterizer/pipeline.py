@@ -288,9 +288,9 @@ def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, 
         "coverage": ((height, width) if want["coverage"] else (1, 1), np.float32),
     }
     buffers = dict(zip(specs, ws.frame_buffers(list(specs.values()))))
-    background = np.floor(p.background * 255.0 + 0.5).astype(np.uint8)
-    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS),
-                      np.tile(background, TILE_SIZE), width, height, srgb)
+    background, background_row = ws.background(p.background)
+    targets = Targets(*(buffers[k].reshape(-1) for k in OUTPUTS), background_row, width,
+                      height, srgb)
     s = stages
     surface = Surface(p.faces, p.face_object, p.face_local, s.world, s.normal)
     dm = camera.depth_map()
@@ -538,6 +538,7 @@ class Workspace:
     def __init__(self):
         self._buffers = {}
         self._views = {}            # name: ((shape, dtype, align), the last view handed out)
+        self._background = (None, None, None)
         self._frames = []
         self.shadow_cache = ShadowCache()
         #: The largest render (estimated bytes) whose memory check passed with this
@@ -576,6 +577,15 @@ class Workspace:
             arrays.append(block[at:at + count * dtype.itemsize].view(dtype).reshape(shape))
             at += size
         return arrays
+
+    def background(self, color):
+        """The background colour ((3,) float in [0, 1]) in bytes, and a tile row of it
+        ((3 * TILE_SIZE,) uint8), kept while the colour stays the same."""
+        key = color.tobytes()
+        if self._background[0] != key:
+            rgb = np.floor(color * 255.0 + 0.5).astype(np.uint8)
+            self._background = (key, rgb, np.tile(rgb, TILE_SIZE))
+        return self._background[1].copy(), self._background[2]
 
     def get(self, name, shape, dtype, align=None):
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
