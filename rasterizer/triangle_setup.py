@@ -347,34 +347,41 @@ def _face_geometry(live, n, faces, world, two_sided, eye, w, out_normal):
     """Centroid, unit geometric normal (winding order, flipped toward the eye if
     ``two_sided``) and unit view vector of faces live[0..n-1], into the surface rows of
     the ``shading.batch`` scratch array ``w`` from position 0; the normals also into
-    ``out_normal``."""
+    ``out_normal``.
+
+    Three loops: the corners' edges and sums gathered into those rows, then the
+    arithmetic on the rows (no gathers, no branches: LLVM vectorises it, so the square
+    roots and divisions, most of the time per face, run several at a time; the same
+    operations in the same order, so the same values), then the normals scattered."""
     ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
     for k in range(np.uint64(n)):
         f = np.uint64(live[k])
         a, b, c = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
-        ux = np.float64(world[b, 0]) - world[a, 0]
-        uy = np.float64(world[b, 1]) - world[a, 1]
-        uz = np.float64(world[b, 2]) - world[a, 2]
-        vx = np.float64(world[c, 0]) - world[a, 0]
-        vy = np.float64(world[c, 1]) - world[a, 1]
-        vz = np.float64(world[c, 2]) - world[a, 2]
+        for j in range(3):
+            row = np.uint64(j) * np.uint64(BATCH) + k
+            wa = np.float64(world[a, j])
+            w[NX + row] = np.float64(world[b, j]) - wa              # edge a -> b
+            w[VX + row] = np.float64(world[c, j]) - wa              # edge a -> c
+            w[PX + row] = wa + world[b, j] + world[c, j]
+    for k in range(np.uint64(n)):
+        ux, uy, uz = w[NX + k], w[NY + k], w[NZ + k]
+        vx, vy, vz = w[VX + k], w[VY + k], w[VZ + k]
         nx = uy * vz - uz * vy
         ny = uz * vx - ux * vz
         nz = ux * vy - uy * vx
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if length > 0.0:
-            nx /= length
-            ny /= length
-            nz /= length
-        px = (np.float64(world[a, 0]) + world[b, 0] + world[c, 0]) / 3.0
-        py = (np.float64(world[a, 1]) + world[b, 1] + world[c, 1]) / 3.0
-        pz = (np.float64(world[a, 2]) + world[b, 2] + world[c, 2]) / 3.0
+        nx = nx / length if length > 0.0 else nx
+        ny = ny / length if length > 0.0 else ny
+        nz = nz / length if length > 0.0 else nz
+        px, py, pz = w[PX + k] / 3.0, w[PY + k] / 3.0, w[PZ + k] / 3.0
         if two_sided:
             nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew)
-        out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = nx, ny, nz
         vx, vy, vz = ex - px * ew, ey - py * ew, ez - pz * ew
         vlen2 = vx * vx + vy * vy + vz * vz
         inv = 1.0 / math.sqrt(vlen2) if vlen2 > 0.0 else 1.0    # as illuminate
         w[PX + k], w[PY + k], w[PZ + k] = px, py, pz
         w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
         w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv
+    for k in range(np.uint64(n)):
+        f = np.uint64(live[k])
+        out_normal[f, 0], out_normal[f, 1], out_normal[f, 2] = w[NX + k], w[NY + k], w[NZ + k]
