@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from bench.scenarios import lights, pixels, shading, triangles
-from bench.stages import stage_times, tile_statistics
+from bench.stages import raster_pass_times, stage_times, tile_statistics
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,6 +60,23 @@ def test_stages_and_tiles(benchmark, note):
          f"{tiles['pieces_per_tile_mean']:.0f} max {tiles['pieces_per_tile_max']}; "
          f"{tiles['empty_tiles']} empty, {tiles['partial_tiles']} partly and "
          f"{tiles['full_tiles']} fully covered")
+
+
+@pytest.mark.parametrize("name", ["bunny", "teapot"])
+def test_raster_pass_alone(benchmark, note, name):
+    """The raster pass over every tile of a 1920x1080 frame on one thread, at 1, 4 and 16
+    samples: what a change to the raster code is worth, without the host's noise."""
+    from bench.scenes import load_mesh, mesh_scene
+    mesh = load_mesh(name)
+    if mesh is None:
+        pytest.skip(f"../shared/meshes/{name} not available")
+    scene = mesh_scene(mesh, "phong", 1920, 1080)
+    times = benchmark.pedantic(raster_pass_times, args=(scene, 1920, 1080), rounds=1,
+                               iterations=1)
+    benchmark.extra_info["raster_pass"] = times
+    note(f"{name} phong 1920x1080 raster pass alone, one thread: "
+         + ", ".join(f"{s}x {t * 1e3:.2f} ms" for s, t in times.items())
+         + f" (4x/1x {times[4] / times[1]:.2f}, 16x/1x {times[16] / times[1]:.2f})")
 
 
 def test_cli_batch_as_a_process(benchmark, note):

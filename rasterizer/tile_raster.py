@@ -81,8 +81,8 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
 
     One call per tile, the per-piece code written out in its loop: as an inlined helper
     called per piece, its array arguments were reference-counted at every call (twelve
-    atomic updates per piece; the raster pass of the bunny at 1920x1080 on one thread
-    4.5-5.4 -> 3.7-4.1 ms without them)."""
+    atomic updates per piece; the raster pass of the bunny at 1920x1080, every tile on
+    one thread, 4.6-4.75 -> 3.6 ms without them)."""
     x0, y0, x1, y1 = box
     slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
         pieces.area

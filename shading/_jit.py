@@ -127,6 +127,10 @@ entry_kernel = _jit(**_OPTIONS)
 #: Decorator for per-pixel helpers with many array arguments (the same options, inlined
 #: into the caller at Numba IR level): an out-of-line call would pay a reference-count
 #: increment and decrement per array per call, which costs more than the shading itself.
+#: Inlined, a helper with loops and several exits still pays them at every call (Numba's
+#: refcount pruning leaves those pairs; ``inspect_llvm`` shows the NRT_incref calls): the
+#: code run per piece or per run of pixels is written out in its loop instead
+#: (``rasterizer.tile_raster._raster_centres``, ``tile_shade._constant_runs_1x``).
 #: Helpers of scalars only are plain ``kernel``s: LLVM inlines them just the same, while
 #: Numba's IR inlining copies the callee's whole variable scope once per block, at each
 #: call site, again inside every inlined caller (three inlined bilinear lookups with two
