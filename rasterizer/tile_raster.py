@@ -127,7 +127,9 @@ def _raster_samples(start, n, bins, pieces, masks, box, offsets, zbuf, vis, edge
     three rows of S, so a group of samples is one vector load) and of z/w first. A pixel
     where no sample can be inside is skipped, and one where every sample is inside needs
     no coverage test; the rest is branch-free (edge pixels have unpredictable coverage):
-    every entry is rewritten, with its old value where the piece loses."""
+    every entry is rewritten, with its old value where the piece loses. (The per-piece
+    prologue repeats ``_raster_centres``': a shared helper would be given the arrays, and
+    per piece that is the reference counting this split removed.)"""
     x0, y0, x1, y1 = box
     slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
         pieces.area
