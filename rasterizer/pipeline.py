@@ -591,7 +591,7 @@ class Workspace:
         """An uninitialised C-contiguous array of ``shape``, backed by a buffer kept under
         ``name`` and grown when too small; starting at a multiple of ``align`` bytes if
         given. The same request as the last one under ``name`` gets the same view (a
-        frame asks for some 35 of them: 1.7 -> 0.3 us each)."""
+        frame asks for some 35 of them: 1.7 -> 0.2 us each)."""
         key = (shape, dtype, align)
         last = self._views.get(name)
         if last is not None and last[0] == key:

@@ -475,13 +475,20 @@ def _constant_runs(i0, i1, o, prelit, packed):
     frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
                                       pieces.face)
     ids, face_local = tv.ids, surface.face_local
-    mode = shading.modes[o, MODE_SHADING]
+    mode, materials = shading.modes[o, MODE_SHADING], shading.materials
+    lit = mode == FLAT
+    if prelit is not None:
+        face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
     if wants.depth:
         _bary(packed, i0, i1, wants.depth, tv, calls)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
-        cr, cg, cb, nx, ny, nz = _constant_colour(o, f, mode, shading.materials, prelit)
+        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]     # unlit: kd
+        nx = ny = nz = 0.0
+        if prelit is not None:
+            if lit:
+                cr, cg, cb, nx, ny, nz = _lit_colour(f, face_a, face_s, face_n)
         _add_constant(r, e, cr, cg, cb, nx, ny, nz, wants.normal and mode == FLAT, tv)
         _store_ids(r, e, o, face_local[f], frag, ids, cap, tv.samples, wants.object_id,
                    wants.face_id)
@@ -489,18 +496,14 @@ def _constant_runs(i0, i1, o, prelit, packed):
 
 
 @inline_kernel
-def _constant_colour(o, f, mode, materials, prelit):
-    """The colour and normal of face f of a flat or unlit object o: A + S of the face
-    and its normal (flat), or kd and 0."""
-    cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
-    nx = ny = nz = 0.0
-    if prelit is not None:
-        if mode == FLAT:
-            cr = np.float64(prelit.face_a[f, 0]) + np.float64(prelit.face_s[f, 0])
-            cg = np.float64(prelit.face_a[f, 1]) + np.float64(prelit.face_s[f, 1])
-            cb = np.float64(prelit.face_a[f, 2]) + np.float64(prelit.face_s[f, 2])
-            nx, ny, nz = prelit.face_n[f, 0], prelit.face_n[f, 1], prelit.face_n[f, 2]
-    return cr, cg, cb, nx, ny, nz
+def _lit_colour(f, face_a, face_s, face_n):
+    """A + S and the normal of face f of a flat object (``light_faces``' arrays, taken
+    out of the prelit bundle once per call of the caller: per run, a helper given the
+    bundle counted references on its arrays each time)."""
+    return (np.float64(face_a[f, 0]) + np.float64(face_s[f, 0]),
+            np.float64(face_a[f, 1]) + np.float64(face_s[f, 1]),
+            np.float64(face_a[f, 2]) + np.float64(face_s[f, 2]),
+            face_n[f, 0], face_n[f, 1], face_n[f, 2])
 
 
 @kernel
@@ -525,8 +528,8 @@ def _constant_runs_1x(i0, i1, o, prelit, packed):
     want_normal = wants.normal and mode == FLAT
     want_depth, want_object, want_face = wants.depth, wants.object_id, wants.face_id
     three = np.uint64(3)
-    # ``_constant_colour`` written out: given ``prelit`` per run it counted references on
-    # its five arrays each time (a third of this kernel on the bunny, flat, 512x512)
+    # the prelit arrays taken out once: a helper given the bundle per run counted
+    # references on its five arrays each time (a third of this kernel, bunny flat 512x512)
     lit = mode == FLAT
     if prelit is not None:
         face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
@@ -538,14 +541,11 @@ def _constant_runs_1x(i0, i1, o, prelit, packed):
             e += 1
         t = np.uint64(slots[start + np.uint64(slot)])
         f = np.uint64(face[t])
-        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]
+        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]     # unlit: kd
         nx = ny = nz = 0.0
         if prelit is not None:
             if lit:
-                cr = np.float64(face_a[f, 0]) + np.float64(face_s[f, 0])
-                cg = np.float64(face_a[f, 1]) + np.float64(face_s[f, 1])
-                cb = np.float64(face_a[f, 2]) + np.float64(face_s[f, 2])
-                nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                cr, cg, cb, nx, ny, nz = _lit_colour(f, face_a, face_s, face_n)
         r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
         for idx in range(np.uint64(r), np.uint64(e)):
             p = three * np.uint64(frag[idx])
