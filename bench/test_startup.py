@@ -85,15 +85,20 @@ def test_new_user_first_command_and_warmup(benchmark, note):
     # What a new user's first `rasterizer render --default` costs with an empty cache
     # (compiling only the variants the default scene needs), and what `rasterizer warmup`
     # costs to compile every variant; both whole processes, import included.
+    # Then the same command again with the cache filled: process start to exit, PNG written.
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
-        first = benchmark.pedantic(
-            _command_seconds, args=(["render", "--default", "-o", os.path.join(out, "d.png"),
-                                     "--quiet"], cache), rounds=1, iterations=1)
+        args = ["render", "--default", "-o", os.path.join(out, "d.png"), "--quiet"]
+        first = benchmark.pedantic(_command_seconds, args=(args, cache), rounds=1,
+                                   iterations=1)
+        again = sorted(_command_seconds(args, cache) for _ in range(5))
     with tempfile.TemporaryDirectory() as cache:
         warm_all = _command_seconds(["warmup", "--quiet"], cache)
-    benchmark.extra_info.update(first_render_default=first, warmup=warm_all)
+    benchmark.extra_info.update(first_render_default=first, warmup=warm_all,
+                                warm_render_default=again)
     note(f"empty cache: `rasterizer render --default` {first:.1f} s in all; "
-         f"`rasterizer warmup` {warm_all:.1f} s")
+         f"`rasterizer warmup` {warm_all:.1f} s; with the cache filled, `render --default` "
+         f"{again[2]:.2f} s (median of 5, {again[0]:.2f}-{again[-1]:.2f}; "
+         f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', 'unset')})")
 
 
 def test_peak_memory_dragon_1_6m_4k(benchmark, note):

@@ -18,6 +18,7 @@ atomically (see ``rasterizer.writers``).
 """
 
 import argparse
+import atexit
 import logging
 import os
 import signal
@@ -438,16 +439,25 @@ def main(argv=None):
 
 
 def console_main():
-    """The ``rasterizer`` command. After an interrupt every output is already complete or
-    removed, and the process leaves without interpreter shutdown: shutdown restores the
-    default signal handlers, and one more signal of a burst would then end the process by
-    that signal instead of exit 130."""
+    """The ``rasterizer`` command. It leaves without interpreter shutdown once everything
+    is written: after an interrupt, because shutdown restores the default signal handlers
+    and one more signal of a burst would then end the process by that signal instead of
+    exit 130; otherwise because shutdown's garbage collections and teardown of Numba's
+    loaded kernels cost ~0.15 s of a ~0.8 s warm ``render --default``. The exit handlers
+    (``atexit``: logging, Dask clients, multiprocessing children, temporary folders) still
+    run, and a process with another thread still working shuts down normally."""
     code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
     if code == 130:
-        sys.stdout.flush()
-        sys.stderr.flush()
         os._exit(130)
-    sys.exit(code)
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)   # CPython's
+    if run_exit_handlers is None or threading.active_count() > 1:
+        sys.exit(code)
+    run_exit_handlers()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":

@@ -110,6 +110,33 @@ def test_exit_codes(scenes):
     assert cli("frobnicate").returncode == 2
 
 
+
+_WITH_EXIT_HANDLER = """
+import atexit, sys, threading, time
+from rasterizer.cli import console_main
+atexit.register(print, "exit handler ran")
+if sys.argv[1] == "thread":     # a thread still working: shutdown waits for it
+    threading.Thread(target=lambda: (time.sleep(0.5), print("thread finished"))).start()
+sys.argv = ["rasterizer", *sys.argv[2:]]
+console_main()
+"""
+
+
+@pytest.mark.parametrize("thread", [False, True])
+def test_the_command_runs_exit_handlers_and_keeps_its_output_and_exit_code(scenes, thread):
+    # console_main leaves without interpreter shutdown; what shutdown would do for the user
+    # (exit handlers, flushed output, waiting for a working thread) still happens
+    proc = subprocess.run([sys.executable, "-c", _WITH_EXIT_HANDLER,
+                           "thread" if thread else "-", "validate", scenes / "good.toml",
+                           scenes / "bad.toml"], capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("ok: ") and lines[0].endswith("good.toml (1 objects, 2304 "
+                                                         "triangles, 1 frame(s))"), lines
+    assert lines[-1] == "exit handler ran", lines
+    assert ("thread finished" in lines) == thread
+    assert "torsu" in proc.stderr
+
 def test_overrides_and_outputs_from_the_command_line(scenes):
     proc = cli("render", scenes / "good.toml", "-o", scenes / "o.png", "--width", "20",
                "--height", "10", "--set", "objects[0].shading=flat", "--outputs",
