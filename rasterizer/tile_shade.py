@@ -659,20 +659,69 @@ def _store(i0, n, tv, has_t, want_normal):
 def _sort_by_slot(src, dst, n, cap, with_info, n_slots):
     """Counting sort of fragments 0 .. n-1 (rows of ``cap``: pixel, slot, info) by slot,
     stable, from ``src`` into ``dst``: a piece's fragments become one run (its face data
-    loaded once), and slots in submission order keep objects together."""
+    loaded once), and slots in submission order keep objects together.
+
+    Fragments come in scan order, so a large triangle's are runs of one slot along each
+    row. Counted and moved one fragment at a time, each step of such a run waits for the
+    previous one's store to its slot's counter (a chain through memory, ~5 cycles a
+    fragment: the sort cost as much as the barycentrics on teddy at 1920x1080); when
+    runs are long, whole runs are counted and copied instead. A vectorised count of the
+    slot changes decides."""
     first = np.zeros(n_slots + 1, np.int64)
-    cap = np.uint64(cap)
-    for i in range(np.uint64(n)):
+    cap, n = np.uint64(cap), np.uint64(n)
+    changes = 0
+    for i in range(np.uint64(1), n):
+        changes += src[cap + i] != src[cap + i - np.uint64(1)]
+    if n >= np.uint64(_LONG_RUNS * (changes + 1)):
+        _sort_runs(src, dst, n, cap, with_info, first)
+        return
+    for i in range(n):
         first[src[cap + i] + 1] += 1
     for k in range(n_slots):
         first[k + 1] += first[k]
-    for i in range(np.uint64(n)):
+    for i in range(n):
         slot = src[cap + i]
         at = np.uint64(first[slot])
         first[slot] += 1
         dst[at], dst[cap + at] = src[i], slot
         if with_info:
             dst[2 * cap + at] = src[2 * cap + i]
+
+
+#: Fragments per run (on average, in scan order) from which ``_sort_by_slot`` moves runs.
+_LONG_RUNS = 8
+
+
+@inline_kernel
+def _sort_runs(src, dst, n, cap, with_info, first):
+    """``_sort_by_slot`` run by run (``first``: zeros, one more than the slots): the runs
+    found and counted in one walk, then each copied to its slot's place. Called once
+    per tile."""
+    starts = np.empty(n + np.uint64(1), np.uint32)
+    runs = np.uint64(0)
+    i = np.uint64(0)
+    while i < n:
+        slot = src[cap + i]
+        j = i + np.uint64(1)
+        while j < n and src[cap + j] == slot:
+            j += np.uint64(1)
+        first[slot + 1] += np.int64(j - i)
+        starts[runs] = i
+        runs += np.uint64(1)
+        i = j
+    starts[runs] = n
+    for k in range(first.shape[0] - 1):
+        first[k + 1] += first[k]
+    for r in range(runs):
+        i, j = np.uint64(starts[r]), np.uint64(starts[r + np.uint64(1)])
+        slot = src[cap + i]
+        at = np.uint64(first[slot])
+        first[slot] += np.int64(j - i)
+        for q in range(j - i):
+            dst[at + q], dst[cap + at + q] = src[i + q], slot
+        if with_info:
+            for q in range(j - i):
+                dst[2 * cap + at + q] = src[2 * cap + i + q]
 
 
 @inline_kernel

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import rasterizer as rz
-from conftest import mesh_path, screen_scene
+from conftest import mesh_path, screen_camera, screen_scene
 from rasterizer import reference
 from rasterizer.pipeline import pack_scene, render_packed
 
@@ -121,6 +121,29 @@ def test_clipping_cases_match_reference():
     assert_matches_reference(rz.Scene(cam, [rz.PointLight((0, 1.5, 0), 0.9)], 0.1,
                                       [floor, box]), 80, 60)
 
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_tiles_of_long_and_short_runs_match_reference(samples):
+    # The shade pass sorts a tile's fragments by piece run by run where the runs (in scan
+    # order) are long, one fragment at a time where they are short. Of the four tiles of
+    # 128x128 (large triangles of three objects, a fine sphere in the lower right), the
+    # upper right and lower left take the first way, the others the second (runs of ~7
+    # fragments where three objects overlap; one or two on the sphere).
+    size = 128
+    big = screen_scene([[(0, 0), (127, 0), (0, 127)], [(20, 5), (60, 5), (20, 120)],
+                        [(127, 10), (40, 60), (127, 60)]], size, size).objects
+    ball = trimesh.creation.icosphere(4, radius=0.45)
+    sphere = rz.Object(ball, rz.Material(diffuse=(0.8, 0.4, 0.2), specular=0.4),
+                       np.array([[1, 0, 0, 0.45], [0, 1, 0, -0.45], [0, 0, 1, -2.0],
+                                 [0, 0, 0, 1]]), shading="gouraud")
+    scene = rz.Scene(screen_camera(size, size), [rz.PointLight((1, 1, 1))], 0.1,
+                     [*big, sphere], background=(0.1, 0.2, 0.3))
+    if samples == 1:
+        frame = assert_matches_reference(scene, size, size)
+    else:
+        frame = assert_multisampled_matches_reference(scene, size, size, samples)
+    assert set(np.unique(frame.object_id)) == {-1, 0, 1, 2, 3}
 
 def _ground_plane(size):
     return rz.Object(rz.Mesh([(-size, 0, -size), (size, 0, -size), (size, 0, size),
