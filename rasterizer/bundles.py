@@ -85,7 +85,8 @@ class Shading(NamedTuple):
     shadow_maps: np.ndarray     # (M, shading.shadowing.MAP_WIDTH) float64; M = 0: none
     shadow_depth: np.ndarray    # (N,) float32 linear depth per texel of every map
     zero3: np.ndarray           # (3,) float64 zeros (a light's own terms, no ambient)
-    depth_map: np.ndarray       # (3,) float64 orthographic?, a, b: depth = a * z/w + b
+    depth_map: np.ndarray       # (3,) float64 orthographic?, a, b: depth = a * z/w + b,
+                                # or (perspective) a / (z/w + b): P[2, 3], P[2, 2]
 
 
 class Prelit(NamedTuple):
@@ -172,11 +173,12 @@ class TileViews(NamedTuple):
     start: int                  # the tile's first entry in ``Bins.bins``
     samples: int                # S, samples per pixel
     cap: int                    # FC: fragment i's slot is frag[cap + i], its info frag[2cap + i]
-    ortho: bool                 # orthographic camera: depth = depth_a * z/w + depth_b
-    depth_a: float
+    ortho: bool                 # orthographic camera: depth = depth_a * z/w + depth_b,
+    depth_a: float              # else depth_a / (z/w + depth_b) (Shading.depth_map)
     depth_b: float
     offsets: np.ndarray         # (R, 2) int64 raster offsets
     vis: np.ndarray
+    zbuf: np.ndarray            # the raster pass's z/w (S + 1 entries a pixel, the centre last)
     frag: np.ndarray
     batch: np.ndarray
     color: np.ndarray

@@ -294,9 +294,13 @@ def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, 
     s = stages
     surface = Surface(p.faces, p.face_object, p.face_local, s.world, s.normal)
     dm = camera.depth_map()
+    if dm is None:                      # clip w from z/w: w = P23 / (z/w + P22)
+        projection = camera.projection(width, height)
+        depth_map = np.array([0.0, projection[2, 3], projection[2, 2]])
+    else:
+        depth_map = np.array([1.0, *dm])
     shading = Shading(p.modes, p.materials, s.lights, p.ambient, camera.view_point, s.maps,
-                      s.map_depth, np.zeros(3),
-                      np.array([0.0, 0.0, 0.0] if dm is None else [1.0, *dm]))
+                      s.map_depth, np.zeros(3), depth_map)
     colors = None
     if uses.colors:
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,

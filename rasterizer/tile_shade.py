@@ -259,6 +259,57 @@ def _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s):
 
 
 @kernel
+def _depths_from_z(packed, i0, i1):
+    """Depth of batch fragments i0 .. i1-1 (multisampled: those at the centre) from the
+    raster pass's z/w at the pixel centre, for flat and unlit objects (in the
+    constant-colour runs they need no barycentrics otherwise): orthographic ``depth_a * z + depth_b``, perspective clip
+    w = ``depth_a / (z + depth_b)`` (z/w = -P22 + P23 / w on every point of the view).
+    The raster's z/w is the barycentric mean of the corners' with exact integer weights,
+    so z + P22 is exact to a few units of 1e-16; where it is below 1e-6 of P22 (a point
+    some 1e5 near-distances away) the relative error could pass 1e-9 and the depth is the
+    barycentric one (``_barycentrics``' arithmetic). Per fragment, not per run: the
+    barycentric depth per run cost a quarter of the flat bunny's shade pass at 512x512."""
+    tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
+    frag, zbuf, depth, slots = tv.frag, tv.zbuf, tv.depth, bins.bins
+    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
+    samples = np.uint64(tv.samples)
+    stride = samples + np.uint64(1) if tv.samples > 1 else np.uint64(1)
+    centre = samples if tv.samples > 1 else np.uint64(0)
+    a, b = tv.depth_a, tv.depth_b
+    if tv.ortho:
+        for idx in range(np.uint64(i0), np.uint64(i1)):
+            if tv.samples == 1 or frag[2 * cap + idx] & CENTRE:
+                k = np.uint64(frag[idx])
+                depth[k] = a * zbuf[k * stride + centre] + b
+        return
+    near_enough = 1e-6 * abs(b)
+    for idx in range(np.uint64(i0), np.uint64(i1)):
+        if tv.samples == 1 or frag[2 * cap + idx] & CENTRE:
+            k = np.uint64(frag[idx])
+            d = zbuf[k * stride + centre] + b
+            if abs(d) >= near_enough:
+                depth[k] = a / d
+            else:
+                t = np.uint64(slots[start + np.uint64(frag[cap + idx])])
+                depth[k] = _exact_depth(t, k, np.int64(tv.x0), np.int64(tv.y0), pieces.x,
+                                        pieces.y, pieces.invw, pieces.area)
+
+
+@inline_kernel
+def _exact_depth(t, k, x0, y0, px, py, pinvw, parea):
+    """Clip w of piece t at the centre of tile pixel k of the tile at (x0, y0), as
+    ``_barycentrics`` (the same exact edge functions, weights and division)."""
+    sx = (x0 + np.int64(k % np.uint64(TILE_SIZE))) * SUBPIXEL + HALF_SUBPIXEL
+    sy = (y0 + np.int64(k // np.uint64(TILE_SIZE))) * SUBPIXEL + HALF_SUBPIXEL
+    X0, X1, X2 = np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])
+    Y0, Y1, Y2 = np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])
+    q0 = np.float64((Y1 - Y2) * (sx - X1) + (X2 - X1) * (sy - Y1)) * np.float64(pinvw[t, 0])
+    q1 = np.float64((Y2 - Y0) * (sx - X2) + (X0 - X2) * (sy - Y2)) * np.float64(pinvw[t, 1])
+    q2 = np.float64((Y0 - Y1) * (sx - X0) + (X1 - X0) * (sy - Y0)) * np.float64(pinvw[t, 2])
+    return np.float64(parea[t]) * (1.0 / (q0 + q1 + q2))
+
+
+@kernel
 def _barycentrics_ms(packed, i0, i1, want_depth):
     """``_barycentrics`` for multisampled fragments (batch fragments i0 .. i1-1, run by
     run): at the pixel centre (the same arithmetic) when the piece covers it, else at the
@@ -382,15 +433,21 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     # normal (and, two-sided, the point: the flip toward the eye).
     need_normal = wants.normal and mode != FLAT
     need_surface = mode == PHONG or shadowed or (need_normal and modes[o, MODE_TWO_SIDED])
-    # Flat and unlit colours without T do not depend on where in the face a pixel is.
-    need_bary = need_surface or need_normal or has_t or wants.depth or mode == GOURAUD
+    # Flat and unlit colours without T do not depend on where in the face a pixel is;
+    # their depth is the constant-colour runs' (from z/w), whichever way they are shaded
+    # (an unlit object takes those runs only when no normal is wanted).
+    z_depth = wants.depth and (mode == FLAT or mode == UNLIT)
+    need_bary = (need_surface or need_normal or has_t or (wants.depth and not z_depth)
+                 or mode == GOURAUD)
     textured = mapped = False
     if colors is not None:
         textured = colors.tex_params[o, P_LEVELS] > 0
         mapped = mode == PHONG and colors.tex_params[o, P_NORMAL_LEVELS] > 0
     w = tv.batch
     if need_bary:
-        _bary(packed, i0, i1, wants.depth, tv, calls)
+        _bary(packed, i0, i1, wants.depth and not z_depth, tv, calls)
+    if z_depth:
+        _depths_from_z(packed, i0, i1)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
@@ -470,8 +527,8 @@ def _constant_runs(i0, i1, o, prelit, packed):
     values are those of the general path (A + S of the face, or kd). ``packed``: as
     ``_shade_runs``'s. Multisampled (one sample: ``_constant_runs_1x``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
-    surface, shading = unpack_field(packed, 3), unpack_field(packed, 4)
-    wants, calls = unpack_field(packed, 5), unpack_field(packed, 6)
+    surface, shading, wants = unpack_field(packed, 3), unpack_field(packed, 4), unpack_field(
+        packed, 5)
     frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
                                       pieces.face)
     ids, face_local = tv.ids, surface.face_local
@@ -480,7 +537,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
     if prelit is not None:
         face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
     if wants.depth:
-        _bary(packed, i0, i1, wants.depth, tv, calls)
+        _depths_from_z(packed, i0, i1)
     r = i0
     while r < i1:
         e, t, f = _next_run(r, i1, frag, cap, start, slots, face)
@@ -508,22 +565,15 @@ def _lit_colour(f, face_a, face_s, face_n):
 
 @kernel
 def _constant_runs_1x(i0, i1, o, prelit, packed):
-    """``_constant_runs`` with one sample per pixel: per run its colour, normal, ids and
-    depth (``_barycentrics``' depth arithmetic), each if wanted, in one walk over the
-    runs (on dense meshes a run is a pixel or two: a walk of its own for the depths cost
-    more in run scans and piece look-ups than the depths themselves). Every array is
-    taken out of the bundles once (as ``_barycentrics``)."""
+    """``_constant_runs`` with one sample per pixel: per run its colour, normal and ids,
+    each if wanted, in one walk over the runs; then the depths (``_depths_from_z``).
+    Every array is taken out of the bundles once (as ``_barycentrics``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading, wants = unpack_field(packed, 3), unpack_field(packed, 4), unpack_field(
         packed, 5)
     frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
                                       pieces.face)
-    color, normal, depth, ids, face_local = tv.color, tv.normal, tv.depth, tv.ids, \
-        surface.face_local
-    px, py, pz, pinvw, parea = pieces.x, pieces.y, pieces.z, pieces.invw, pieces.area
-    ox = np.int64(tv.x0) * SUBPIXEL + HALF_SUBPIXEL
-    oy = np.int64(tv.y0) * SUBPIXEL + HALF_SUBPIXEL
-    ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
+    color, normal, ids, face_local = tv.color, tv.normal, tv.ids, surface.face_local
     mode, materials = shading.modes[o, MODE_SHADING], shading.materials
     want_normal = wants.normal and mode == FLAT
     want_depth, want_object, want_face = wants.depth, wants.object_id, wants.face_id
@@ -561,21 +611,9 @@ def _constant_runs_1x(i0, i1, o, prelit, packed):
             local = face_local[f]
             for idx in range(np.uint64(r), np.uint64(e)):
                 ids[_TP + np.uint64(frag[idx])] = local
-        if want_depth:
-            w0, w1, w2 = np.float64(pinvw[t, 0]), np.float64(pinvw[t, 1]), np.float64(pinvw[t, 2])
-            planes = _planes(np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2]),
-                             np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2]), ox, oy)
-            area = np.float64(parea[t])
-            for idx in range(np.uint64(r), np.uint64(e)):
-                q0, q1, q2 = _weights(frag[idx], planes, w0, w1, w2)
-                inv_s = 1.0 / (q0 + q1 + q2)
-                k = np.uint64(np.uint32(frag[idx]))
-                if ortho:
-                    depth[k] = _ortho_depth(depth_a, depth_b, pz[t, 0], pz[t, 1], pz[t, 2], q0,
-                                            q1, q2, inv_s)
-                else:
-                    depth[k] = area * inv_s
         r = e
+    if want_depth:
+        _depths_from_z(packed, i0, i1)
 
 
 @kernel
@@ -761,8 +799,8 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     cap = frag.shape[0] // 6
     dm = shading.depth_map
     gathered = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
-                         samples, cap, dm[0] != 0.0, dm[1], dm[2], offsets, scratch.vis[tid], frag[:3 * cap],
-                         scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
+                         samples, cap, dm[0] != 0.0, dm[1], dm[2], offsets, scratch.vis[tid],
+                         scratch.zbuf[tid], frag[:3 * cap], scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
                          scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
     if samples > 1:
         n_frag = call_gather_samples(calls[GATHER_SAMPLES], (gathered, used, wants.coverage))
@@ -770,7 +808,7 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         n_frag = _gather_fragments(gathered.vis, used, gathered.x0, gathered.y0,
                                    gathered.frag, gathered.coverage, wants.coverage)
     tv = TileViews(gathered.x0, gathered.y0, start, samples, cap, gathered.ortho,
-                   gathered.depth_a, gathered.depth_b, offsets, gathered.vis,
+                   gathered.depth_a, gathered.depth_b, offsets, gathered.vis, gathered.zbuf,
                    frag[3 * cap:], gathered.batch, gathered.color, gathered.normal,
                    gathered.depth, gathered.ids, gathered.coverage)
     _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1,
@@ -877,6 +915,6 @@ def _tile_views_type(bins, shading, offsets, row):
     index, flag = numba.typeof(bins.tile_start).dtype, types.boolean
     scale = numba.typeof(shading.depth_map).dtype
     fields = (types.int64, types.int64, index, types.int64, types.int64, flag, scale, scale,
-              numba.typeof(offsets), row["vis"], row["frag"], row["batch"], row["color"],
-              row["normal"], row["depth"], row["ids"], row["coverage"])
+              numba.typeof(offsets), row["vis"], row["zbuf"], row["frag"], row["batch"],
+              row["color"], row["normal"], row["depth"], row["ids"], row["coverage"])
     return types.BaseTuple.from_types(fields, TileViews)

@@ -145,6 +145,7 @@ def test_tiles_of_long_and_short_runs_match_reference(samples):
         frame = assert_multisampled_matches_reference(scene, size, size, samples)
     assert set(np.unique(frame.object_id)) == {-1, 0, 1, 2, 3}
 
+
 def _ground_plane(size):
     return rz.Object(rz.Mesh([(-size, 0, -size), (size, 0, -size), (size, 0, size),
                               (-size, 0, size)], [[0, 2, 1], [0, 3, 2]]),
@@ -159,6 +160,34 @@ def test_huge_clipped_ground_plane_matches_reference(size):
         rz.Scene(cam, [rz.PointLight((0, 3, 0), 0.8)], 0.1, [_ground_plane(size)]), 160, 120)
     # Horizon 14.04 degrees above the centre of a 45 degree view: rows below it covered.
     assert (frame.object_id >= 0).all(axis=1).sum() == round(60 + 60 * 0.25 / np.tan(np.radians(22.5)))
+
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_flat_depth_near_and_far_matches_reference(samples):
+    # Flat (and unlit) depth is clip w from the raster's z/w, w = P23 / (z/w + P22), or
+    # the barycentric w where z/w + P22 is too small for that (beyond ~2e5 near-distances,
+    # here 2e4): quads 3 away on the left, 1e10 away on the right (where the first would
+    # be ~1e-5 off), the upper ones flat, the lower ones unlit.
+    cam = rz.Camera.look_at((0, 0, 0), (0, 0, -1), near=0.1, far=1e12)
+    objects = []
+    for d in (3.0, 1e10):
+        for shading, y0, y1 in (("flat", 0, d), ("unlit", -d, 0)):
+            x0, x1 = (-d, 0) if d == 3.0 else (0, d)
+            mesh = rz.Mesh([(x0, y0, -d), (x1, y0, -d), (x1, y1, -d), (x0, y1, -d)],
+                           [[0, 1, 2], [0, 2, 3]])
+            objects.append(rz.Object(mesh, rz.Material((0.8, 0.6, 0.4)), shading=shading))
+    scene = rz.Scene(cam, [rz.PointLight((0, 1, 1), 0.8)], 0.1, objects)
+    if samples == 1:
+        frame = assert_matches_reference(scene, 96, 64)
+    else:
+        frame = assert_multisampled_matches_reference(scene, 96, 64, samples)
+    ref = reference.render(scene, 96, 64)
+    covered = frame.object_id >= 0
+    np.testing.assert_allclose(frame.depth[covered], ref.depth[covered], rtol=1e-6)
+    assert set(np.unique(frame.object_id)) == {0, 1, 2, 3}
+    assert ((frame.depth > 2.9) & (frame.depth < 3.1)).sum() > 1000
+    assert (frame.depth > 9e9).sum() > 1000
 
 
 def _limit_cameras():
