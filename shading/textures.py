@@ -470,6 +470,13 @@ def _mip_rows(texels, levels, o, slot, trilinear, n_levels, wrap_s, wrap_t, w, f
     common = pow2 and wrap_s == REPEAT and wrap_t == REPEAT
     if trilinear:
         _lod(np.float64(w0), np.float64(h0), np.float64(top), w, first, padded)
+        # Where no point of the run mixes two levels (all magnified, or all at the top
+        # level), the second level's weights are all 0: its footprints and texels are
+        # skipped, with the same sums (the four zero terms add 0.0 to the tree's last step).
+        mixes = 0.0
+        for k in range(np.uint64(first), np.uint64(first + n)):
+            mixes = max(mixes, w[MIX + k])
+        trilinear = mixes > 0.0
     else:
         for k in range(np.uint64(first), np.uint64(first + padded)):
             w[LEVEL + k] = 0.0
