@@ -80,7 +80,9 @@ def bin_pieces(area, bbox, tiles_x, tiles_y, workspace=None):
     """
     n_tiles = tiles_x * tiles_y
     n = len(area)
-    n_chunks = max(1, min(64, n // 8192))
+    # a few chunks per thread (of at least 512 pieces: the teddy's 3192 were one chunk,
+    # both passes on one thread while the others waited), at most 64
+    n_chunks = max(1, min(64, 4 * numba.get_num_threads(), n // 512))
     chunk_len = -(-n // n_chunks) if n else 1
     counts = (np.zeros((n_chunks, n_tiles), np.int64) if workspace is None
               else workspace.get("bin_counts", (n_chunks, n_tiles), np.int64))
