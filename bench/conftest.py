@@ -44,20 +44,25 @@ def timed(benchmark):
 
 @pytest.fixture
 def interleaved(benchmark):
-    """interleaved(group, {peer: fn}, rounds): every peer once per round, in turn, so all
-    see the same machine load (peers timed one after the other drift apart by 1.5x on
-    this shared host); records each peer's median."""
+    """interleaved(group, {peer: fn}, rounds, block): every peer once (or ``block`` times)
+    per round, in turn, so all see the same machine load (peers timed one after the other
+    drift apart by 1.5x on this shared host); records each peer's median."""
 
-    def run(group, fns, rounds=15):
+    def run(group, fns, rounds=15, block=1):
+        # block > 1: each peer renders ``block`` frames in turn and the first of them is
+        # not timed (a peer's idle threads spin for a while after its frames, OpenMP's
+        # workers for milliseconds: they would slow the next peer's first frame)
         for fn in fns.values():
             fn()                                # steady state
         times = {peer: [] for peer in fns}
 
         def one_round():
             for peer, fn in fns.items():
-                start = time.perf_counter()
-                fn()
-                times[peer].append(time.perf_counter() - start)
+                for k in range(block):
+                    start = time.perf_counter()
+                    fn()
+                    if k or block == 1:
+                        times[peer].append(time.perf_counter() - start)
 
         benchmark.group = group
         benchmark.pedantic(one_round, rounds=rounds, iterations=1, warmup_rounds=0)

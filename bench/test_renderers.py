@@ -52,27 +52,25 @@ def _numpy_fill(width, height):
     return fill
 
 
-# The peer varies fastest (the top decorator), so the two peers of a scene are timed back
-# to back and see the same machine load; 25 rounds because these frames take milliseconds
-# on a shared machine.
-@pytest.mark.parametrize("peer", ["ours", "llvmpipe"])
+# Ours and llvmpipe interleaved, five frames each in turn (timed one test after the other,
+# a peer's median swung 1.8x between two runs of the same case on this shared host); the
+# first frame of each five is not timed: idle worker threads spin for a while after a
+# frame (ours, OpenMP's, for milliseconds) and would slow the other peer's next one.
 @pytest.mark.parametrize("outputs", ["color", "all"])
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)
-def test_mesh(timed, request, peer, name, mode, size, outputs):
+def test_mesh(interleaved, llvmpipe, name, mode, size, outputs):
     width, height = size
     scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
     group = f"{name} {mode} {width}x{height}" + (" all" if outputs == "all" else "")
-    if peer == "ours":
-        timed(group, peer, _ours(scene, width, height, ALL if outputs == "all" else ("color",)),
-              rounds=25)
-    else:
-        gl = request.getfixturevalue("llvmpipe")(scene, width, height, outputs)
-        try:
-            timed(group, peer, gl.render, rounds=25)
-        finally:
-            gl.release()
+    gl = llvmpipe(scene, width, height, outputs)
+    try:
+        interleaved(group, {"ours": _ours(scene, width, height,
+                                          ALL if outputs == "all" else ("color",)),
+                            "llvmpipe": gl.render}, rounds=6, block=5)
+    finally:
+        gl.release()
 
 
 # The extra outputs' budget, interleaved frame by frame (ours colour-only, ours with all
