@@ -700,11 +700,11 @@ def _sort_by_slot(src, dst, n, cap, with_info, n_slots):
     loaded once), and slots in submission order keep objects together.
 
     Fragments come in scan order, so a large triangle's are runs of one slot along each
-    row. Counted and moved one fragment at a time, each step of such a run waits for the
-    previous one's store to its slot's counter (a chain through memory, ~5 cycles a
-    fragment: the sort cost as much as the barycentrics on teddy at 1920x1080); when
-    runs are long, whole runs are counted and copied instead. A vectorised count of the
-    slot changes decides."""
+    row. Counted and moved one fragment at a time, each costs a load and a store of its
+    slot's counter (~1.6 ns a fragment whatever the runs, one thread: the sort cost as
+    much as the barycentrics on teddy at 1920x1080); when runs are long, whole runs are
+    counted and copied instead (~0.8 ns at 16 or more). A vectorised count of the slot
+    changes decides."""
     first = np.zeros(n_slots + 1, np.int64)
     cap, n = np.uint64(cap), np.uint64(n)
     changes = 0
