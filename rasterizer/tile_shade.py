@@ -262,13 +262,14 @@ def _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s):
 def _depths_from_z(packed, i0, i1):
     """Depth of batch fragments i0 .. i1-1 (multisampled: those at the centre) from the
     raster pass's z/w at the pixel centre, for flat and unlit objects (in the
-    constant-colour runs they need no barycentrics otherwise): orthographic ``depth_a * z + depth_b``, perspective clip
-    w = ``depth_a / (z + depth_b)`` (z/w = -P22 + P23 / w on every point of the view).
-    The raster's z/w is the barycentric mean of the corners' with exact integer weights,
-    so z + P22 is exact to a few units of 1e-16; where it is below 1e-6 of P22 (a point
-    some 1e5 near-distances away) the relative error could pass 1e-9 and the depth is the
-    barycentric one (``_barycentrics``' arithmetic). Per fragment, not per run: the
-    barycentric depth per run cost a quarter of the flat bunny's shade pass at 512x512."""
+    constant-colour runs they need no barycentrics otherwise): orthographic
+    ``depth_a * z + depth_b``; perspective clip w = ``depth_a / (z + depth_b)``, as
+    z/w = -P22 + P23 / w at every point in view. The raster's z/w is the barycentric mean
+    of the corners' with exact integer weights, so z + P22 is exact to a few 1e-16; where
+    it is below 1e-6 of P22 (beyond ~2e5 near-distances) the relative error could pass
+    1e-9, and the depth is the barycentric one (``_barycentrics``' arithmetic). Per
+    fragment, not per run: the barycentric depth per run cost a quarter of the flat
+    bunny's shade pass at 512x512."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     frag, zbuf, depth, slots = tv.frag, tv.zbuf, tv.depth, bins.bins
     cap, start = np.uint64(tv.cap), np.uint64(tv.start)
@@ -800,8 +801,9 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
     dm = shading.depth_map
     gathered = TileViews((tile % tiles_x) * TILE_SIZE, (tile // tiles_x) * TILE_SIZE, start,
                          samples, cap, dm[0] != 0.0, dm[1], dm[2], offsets, scratch.vis[tid],
-                         scratch.zbuf[tid], frag[:3 * cap], scratch.batch[tid], scratch.color[tid], scratch.normal[tid],
-                         scratch.depth[tid], scratch.ids[tid], scratch.coverage[tid])
+                         scratch.zbuf[tid], frag[:3 * cap], scratch.batch[tid],
+                         scratch.color[tid], scratch.normal[tid], scratch.depth[tid],
+                         scratch.ids[tid], scratch.coverage[tid])
     if samples > 1:
         n_frag = call_gather_samples(calls[GATHER_SAMPLES], (gathered, used, wants.coverage))
     else:
