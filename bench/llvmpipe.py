@@ -217,7 +217,12 @@ class LlvmpipeRenderer:
 
     def render(self):
         """Clear, draw, read back: (H, W, 3) uint8 with row 0 at the top (and the other
-        buffers with outputs="all")."""
+        buffers with outputs="all"), in this renderer's own GL context (made current: with
+        two renderers alive, the other's was, and this one's frames drew nothing)."""
+        with self.ctx:
+            return self._render()
+
+    def _render(self):
         self.fbo.use()          # a resolve blit may have left another framebuffer bound
         self.fbo.clear(*self.background, depth=1.0)
         self.vao.render()

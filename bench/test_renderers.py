@@ -91,27 +91,22 @@ def test_extra_outputs(interleaved, name, mode, size):
 # Multisampling: ours at 1, 4 and 16 samples with the default outputs (the cost ratios
 # the MSAA issue bounds), ours colour-only at 4x against llvmpipe's 4x MSAA (a multisampled
 # framebuffer resolved by a blit, then read back; llvmpipe supports at most 4 samples).
-# Ours at 1, 4 and 16 samples (default outputs; colour only at 4) interleaved, four frames
-# each in turn, the first of each four untimed (one after the other, the 4x/1x ratio of
-# one case read 1.47 and 3.04 within an hour); llvmpipe at 1 and 4 samples after them (two
-# of its renderers alive at once, the 1x one's frames read a tenth of their time).
-@pytest.mark.parametrize("peer", ["ours", "llvmpipe 1x", "llvmpipe 4x"])
+# Ours at 1, 4 and 16 samples (default outputs; colour only at 4) and llvmpipe at 1 and 4,
+# interleaved as test_mesh: four frames each in turn, the first of each four untimed (one
+# after the other, the 4x/1x ratio of one case read 1.47 and 3.04 within an hour).
 @pytest.mark.parametrize("name", ["bunny", "teapot", "dragon"])
-def test_multisampling(interleaved, timed, request, name, peer):
+def test_multisampling(interleaved, llvmpipe, name):
     width, height = 1920, 1080
     scene = mesh_scene(_mesh_or_skip(name), "phong", width, height)
-    group = f"msaa {name} phong {width}x{height}"
-    if peer == "ours":
-        fns = {f"ours {s}x": _ours(scene, width, height, ALL, s) for s in (1, 4, 16)}
-        fns["ours colour 4x"] = _ours(scene, width, height, ("color",), 4)
-        interleaved(group, fns, rounds=4, block=4)
-        return
-    gl = request.getfixturevalue("llvmpipe")(scene, width, height,
-                                             samples=int(peer.split()[-1][:-1]))
+    fns = {f"ours {s}x": _ours(scene, width, height, ALL, s) for s in (1, 4, 16)}
+    fns["ours colour 4x"] = _ours(scene, width, height, ("color",), 4)
+    gls = [llvmpipe(scene, width, height, samples=s) for s in (1, 4)]
     try:
-        timed(group, peer, gl.render, rounds=15)
+        fns["llvmpipe 1x"], fns["llvmpipe 4x"] = gls[0].render, gls[1].render
+        interleaved(f"msaa {name} phong {width}x{height}", fns, rounds=4, block=4)
     finally:
-        gl.release()
+        for gl in gls:
+            gl.release()
 
 
 # Texture filters against bilinear (the issue's bounds: trilinear at most 1.5x, anisotropic
