@@ -24,6 +24,14 @@ RESOLUTIONS = [(512, 512), (1920, 1080)]
 MODES = ["flat", "gouraud", "phong"]
 
 
+def _llvmpipe_or_none(request):
+    """The llvmpipe peer class, or None where it is unavailable (ours is timed anyway)."""
+    try:
+        return request.getfixturevalue("llvmpipe")
+    except pytest.skip.Exception:
+        return None
+
+
 def _mesh_or_skip(name, subdivisions=0):
     mesh = load_mesh(name, subdivisions)
     if mesh is None:
@@ -60,17 +68,20 @@ def _numpy_fill(width, height):
 @pytest.mark.parametrize("size", RESOLUTIONS, ids=lambda s: f"{s[0]}x{s[1]}")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("name", MESHES)
-def test_mesh(interleaved, llvmpipe, name, mode, size, outputs):
+def test_mesh(interleaved, request, name, mode, size, outputs):
     width, height = size
     scene = mesh_scene(_mesh_or_skip(name), mode, width, height)
     group = f"{name} {mode} {width}x{height}" + (" all" if outputs == "all" else "")
-    gl = llvmpipe(scene, width, height, outputs)
+    fns = {"ours": _ours(scene, width, height, ALL if outputs == "all" else ("color",))}
+    peer = _llvmpipe_or_none(request)
+    gls = [] if peer is None else [peer(scene, width, height, outputs)]
     try:
-        interleaved(group, {"ours": _ours(scene, width, height,
-                                          ALL if outputs == "all" else ("color",)),
-                            "llvmpipe": gl.render}, rounds=6, block=5)
+        if gls:
+            fns["llvmpipe"] = gls[0].render
+        interleaved(group, fns, rounds=6, block=5)
     finally:
-        gl.release()
+        for gl in gls:
+            gl.release()
 
 
 # The extra outputs' budget, interleaved frame by frame (ours colour-only, ours with all
@@ -95,14 +106,16 @@ def test_extra_outputs(interleaved, name, mode, size):
 # interleaved as test_mesh: four frames each in turn, the first of each four untimed (one
 # after the other, the 4x/1x ratio of one case read 1.47 and 3.04 within an hour).
 @pytest.mark.parametrize("name", ["bunny", "teapot", "dragon"])
-def test_multisampling(interleaved, llvmpipe, name):
+def test_multisampling(interleaved, request, name):
     width, height = 1920, 1080
     scene = mesh_scene(_mesh_or_skip(name), "phong", width, height)
     fns = {f"ours {s}x": _ours(scene, width, height, ALL, s) for s in (1, 4, 16)}
     fns["ours colour 4x"] = _ours(scene, width, height, ("color",), 4)
-    gls = [llvmpipe(scene, width, height, samples=s) for s in (1, 4)]
+    peer = _llvmpipe_or_none(request)
+    gls = [] if peer is None else [peer(scene, width, height, samples=s) for s in (1, 4)]
     try:
-        fns["llvmpipe 1x"], fns["llvmpipe 4x"] = gls[0].render, gls[1].render
+        for s, gl in zip((1, 4), gls):
+            fns[f"llvmpipe {s}x"] = gl.render
         interleaved(f"msaa {name} phong {width}x{height}", fns, rounds=4, block=4)
     finally:
         for gl in gls:
