@@ -131,8 +131,10 @@ def test_the_command_runs_exit_handlers_and_keeps_its_output_and_exit_code(scene
                            scenes / "bad.toml"], capture_output=True, text=True)
     assert proc.returncode == 1, proc.stderr
     lines = proc.stdout.splitlines()
-    assert lines[0].startswith("ok: ") and lines[0].endswith("good.toml (1 objects, 2304 "
-                                                         "triangles, 1 frame(s))"), lines
+    # (the thread's line may come before or after validate's: only the handler's is last)
+    ok = [line for line in lines if line.startswith("ok: ")]
+    assert len(ok) == 1 and ok[0].endswith("good.toml (1 objects, 2304 triangles, "
+                                           "1 frame(s))"), lines
     assert lines[-1] == "exit handler ran", lines
     assert ("thread finished" in lines) == thread
     assert "torsu" in proc.stderr
