@@ -87,6 +87,8 @@ class Shading(NamedTuple):
     zero3: np.ndarray           # (3,) float64 zeros (a light's own terms, no ambient)
     depth_map: np.ndarray       # (3,) float64 orthographic?, a, b: depth = a * z/w + b,
                                 # or (perspective) a / (z/w + b): P[2, 3], P[2, 2]
+    constant: np.ndarray        # (O,) uint8 1: the object's pieces are each one colour
+                                # (PackedScene.constant_objects); (0,): no object's are
 
 
 class Prelit(NamedTuple):

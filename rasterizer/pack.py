@@ -78,6 +78,17 @@ class PackedScene:
         return bool(np.any(self.tex_params[:, P_LEVELS] > 0)
                     or np.any(self.tex_params[:, P_NORMAL_LEVELS] > 0))
 
+    def constant_objects(self, want_normal, shadows):
+        """(O,) uint8: 1 for each object whose pieces are each one colour, the shade
+        pass's constant-colour path (``rasterizer.bundles.Shading.constant``): flat
+        (without shadow maps in the scene) or unlit (when no normal is wanted), with
+        neither vertex or face colours nor a texture. (0,) when no object is."""
+        plain = (self.modes[:, MODE_COLORS] == 0) & ~(self.tex_params[:, P_LEVELS] > 0)
+        mode = self.modes[:, MODE_SHADING]
+        one = (((mode == SHADING_MODES["flat"]) & (not shadows))
+               | ((mode == SHADING_MODES["unlit"]) & (not want_normal))) & plain
+        return one.astype(np.uint8) if one.any() else np.zeros(0, np.uint8)
+
     @property
     def has_alpha_masks(self):
         """Whether any object is alpha-masked and textured."""

@@ -188,6 +188,18 @@ def _uses(p):
     return _Uses(*kept[1], any(light.shadows for light in p.light_objects))
 
 
+def _constant_objects(p, want_normal, shadows):
+    """``p.constant_objects``, kept on the packed scene as ``_uses`` keeps its flags."""
+    key = (p.modes.tobytes(), p.tex_params.tobytes())
+    kept = getattr(p, "_constant", None)
+    if kept is None or kept[0] != key:
+        kept = p._constant = (key, {})
+    flags = (bool(want_normal), bool(shadows))
+    if flags not in kept[1]:
+        kept[1][flags] = p.constant_objects(*flags)
+    return kept[1][flags]
+
+
 def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, samples, srgb,
                    cold):
     clock = _Clock(timings)
@@ -300,7 +312,8 @@ def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, 
     else:
         depth_map = np.array([1.0, *dm])
     shading = Shading(p.modes, p.materials, s.lights, p.ambient, camera.view_point, s.maps,
-                      s.map_depth, np.zeros(3), depth_map)
+                      s.map_depth, np.zeros(3), depth_map,
+                      _constant_objects(p, want["normal"], s.maps.shape[0] > 0))
     colors = None
     if uses.colors:
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,

@@ -2,8 +2,10 @@
 through the batched shading of ``shading.batch``; colours, normals, depth and ids stay in
 tile scratch (float, unclamped) for the write-out pass.
 
-1. Fragments: the tile's covered pixels with their bin slots, sorted by slot (a piece's
-   fragments are one run). With several
+1. Fragments: the tile's covered pixels with their bin slots. At one sample per pixel,
+   those of objects whose pieces are each one colour (``Shading.constant``: flat, or
+   unlit) are written at once from a table per slot (``_constant_pixels``); the rest are
+   sorted by slot (a piece's fragments are one run). With several
    samples per pixel, a fragment is a (pixel, piece) pair for each piece covering any of
    the pixel's samples or its centre, with the number of samples it covers; it is shaded
    at the centre if it covers it, else at the mean of its samples, and its clamped colour
@@ -276,24 +278,27 @@ def _depths_from_z(packed, i0, i1):
     samples = np.uint64(tv.samples)
     stride = samples + np.uint64(1) if tv.samples > 1 else np.uint64(1)
     centre = samples if tv.samples > 1 else np.uint64(0)
-    a, b = tv.depth_a, tv.depth_b
-    if tv.ortho:
-        for idx in range(np.uint64(i0), np.uint64(i1)):
-            if tv.samples == 1 or frag[2 * cap + idx] & CENTRE:
-                k = np.uint64(frag[idx])
-                depth[k] = a * zbuf[k * stride + centre] + b
-        return
+    a, b, ortho = tv.depth_a, tv.depth_b, tv.ortho
     near_enough = 1e-6 * abs(b)
     for idx in range(np.uint64(i0), np.uint64(i1)):
         if tv.samples == 1 or frag[2 * cap + idx] & CENTRE:
             k = np.uint64(frag[idx])
-            d = zbuf[k * stride + centre] + b
-            if abs(d) >= near_enough:
-                depth[k] = a / d
-            else:
+            d, exact = _depth_from_z(zbuf[k * stride + centre], ortho, a, b, near_enough)
+            if not exact:
                 t = np.uint64(slots[start + np.uint64(frag[cap + idx])])
-                depth[k] = _exact_depth(t, k, np.int64(tv.x0), np.int64(tv.y0), pieces.x,
-                                        pieces.y, pieces.invw, pieces.area)
+                d = _exact_depth(t, k, np.int64(tv.x0), np.int64(tv.y0), pieces.x,
+                                 pieces.y, pieces.invw, pieces.area)
+            depth[k] = d
+
+
+@inline_kernel
+def _depth_from_z(z, ortho, a, b, near_enough):
+    """(depth, whether it is exact enough) from the raster's z/w at a pixel centre (see
+    ``_depths_from_z``); when not, the caller takes ``_exact_depth``."""
+    if ortho:
+        return a * z + b, True
+    d = z + b
+    return a / d, abs(d) >= near_enough
 
 
 @inline_kernel
@@ -526,7 +531,7 @@ def _constant_runs(i0, i1, o, prelit, packed):
     """Flat or unlit fragments i0 .. i1-1 of object o without T: one colour (and normal)
     per piece, computed once per run and stored straight into the tile scratch. The
     values are those of the general path (A + S of the face, or kd). ``packed``: as
-    ``_shade_runs``'s. Multisampled (one sample: ``_constant_runs_1x``)."""
+    ``_shade_runs``'s. Multisampled (one sample: ``_constant_pixels``)."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading, wants = unpack_field(packed, 3), unpack_field(packed, 4), unpack_field(
         packed, 5)
@@ -565,56 +570,90 @@ def _lit_colour(f, face_a, face_s, face_n):
 
 
 @kernel
-def _constant_runs_1x(i0, i1, o, prelit, packed):
-    """``_constant_runs`` with one sample per pixel: per run its colour, normal and ids,
-    each if wanted, in one walk over the runs; then the depths (``_depths_from_z``).
-    Every array is taken out of the bundles once (as ``_barycentrics``)."""
+def _constant_pixels(src, n, n_slots, prelit, packed):
+    """One sample per pixel, before the sort: the gathered fragments 0 .. n-1 of ``src``
+    (pixels and slots, scan order) of objects whose pieces are each one colour
+    (``Shading.constant``) get their colour, normal, ids and depth here, the values of
+    ``_constant_runs`` (A + S of the face, or kd); the others move to the front of
+    ``src``, in order, for the sort and the batches. Returns how many are left.
+
+    Each slot's values are found at its first fragment and kept in a table, so every
+    fragment is a copy, in scan order: sorted and walked run by run, these fragments
+    cost about three times as much (teddy, flat, 1920x1080: the sort and the runs were
+    two thirds of the shade pass). ``packed``: as ``_shade_runs``'s."""
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     surface, shading, wants = unpack_field(packed, 3), unpack_field(packed, 4), unpack_field(
         packed, 5)
-    frag, cap, start, slots, face = (tv.frag, np.uint64(tv.cap), np.uint64(tv.start), bins.bins,
-                                      pieces.face)
-    color, normal, ids, face_local = tv.color, tv.normal, tv.ids, surface.face_local
-    mode, materials = shading.modes[o, MODE_SHADING], shading.materials
-    want_normal = wants.normal and mode == FLAT
-    want_depth, want_object, want_face = wants.depth, wants.object_id, wants.face_id
-    three = np.uint64(3)
-    # the prelit arrays taken out once: a helper given the bundle per run counted
-    # references on its five arrays each time (a third of this kernel, bunny flat 512x512)
-    lit = mode == FLAT
+    constant = shading.constant
+    if constant.shape[0] == 0:
+        return n
+    cap, start = np.uint64(tv.cap), np.uint64(tv.start)
+    slots, face, face_object, face_local = bins.bins, pieces.face, surface.face_object, \
+        surface.face_local
+    modes, materials = shading.modes, shading.materials
+    color, normal, ids, depth, zbuf = tv.color, tv.normal, tv.ids, tv.depth, tv.zbuf
+    want_normal, want_depth = wants.normal, wants.depth
+    want_object, want_face = wants.object_id, wants.face_id
     if prelit is not None:
         face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
-    r = i0
-    while r < i1:
-        slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)
-        e = r + 1
-        while e < i1 and frag[cap + np.uint64(e)] == slot:
-            e += 1
-        t = np.uint64(slots[start + np.uint64(slot)])
-        f = np.uint64(face[t])
-        cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]     # unlit: kd
-        nx = ny = nz = 0.0
-        if prelit is not None:
-            if lit:
-                cr, cg, cb, nx, ny, nz = _lit_colour(f, face_a, face_s, face_n)
-        r32, g32, b32 = np.float32(cr), np.float32(cg), np.float32(cb)
-        for idx in range(np.uint64(r), np.uint64(e)):
-            p = three * np.uint64(frag[idx])
-            color[p], color[p + 1], color[p + 2] = r32, g32, b32
+    ortho, a, b = tv.ortho, tv.depth_a, tv.depth_b
+    near_enough = 1e-6 * abs(b)
+    # per slot, 9 words: state (0 not yet seen, 1 constant, -1 not), object, face id,
+    # colour and normal (float32)
+    nine, three = np.uint64(9), np.uint64(3)
+    table = np.empty(9 * n_slots, np.int32)
+    values = table.view(np.float32)
+    for slot in range(np.uint64(n_slots)):
+        table[nine * slot] = 0
+    left = np.uint64(0)
+    for i in range(np.uint64(n)):
+        k, slot = np.uint64(src[i]), src[cap + i]
+        row = nine * np.uint64(slot)
+        state = table[row]
+        if state == 0:
+            f = np.uint64(face[np.uint64(slots[start + np.uint64(slot)])])
+            o = face_object[f]
+            state = -1
+            if constant[o] != 0:
+                state = 1
+                cr, cg, cb = materials[o, 0], materials[o, 1], materials[o, 2]  # unlit: kd
+                nx = ny = nz = np.float32(0.0)
+                if prelit is not None:
+                    if modes[o, MODE_SHADING] == FLAT:
+                        cr, cg, cb, nx, ny, nz = _lit_colour(f, face_a, face_s, face_n)
+                table[row + np.uint64(1)] = o
+                table[row + np.uint64(2)] = face_local[f]
+                values[row + np.uint64(3)] = np.float32(cr)
+                values[row + np.uint64(4)] = np.float32(cg)
+                values[row + np.uint64(5)] = np.float32(cb)
+                values[row + np.uint64(6)] = nx
+                values[row + np.uint64(7)] = ny
+                values[row + np.uint64(8)] = nz
+            table[row] = state
+        if state < 0:
+            src[left], src[cap + left] = src[i], slot
+            left += np.uint64(1)
+            continue
+        p = three * k
+        color[p] = values[row + np.uint64(3)]
+        color[p + np.uint64(1)] = values[row + np.uint64(4)]
+        color[p + np.uint64(2)] = values[row + np.uint64(5)]
         if want_normal:
-            for idx in range(np.uint64(r), np.uint64(e)):
-                p = three * np.uint64(frag[idx])
-                normal[p], normal[p + 1], normal[p + 2] = nx, ny, nz
+            normal[p] = values[row + np.uint64(6)]
+            normal[p + np.uint64(1)] = values[row + np.uint64(7)]
+            normal[p + np.uint64(2)] = values[row + np.uint64(8)]
         if want_object:
-            for idx in range(np.uint64(r), np.uint64(e)):
-                ids[np.uint64(frag[idx])] = o
+            ids[k] = table[row + np.uint64(1)]
         if want_face:
-            local = face_local[f]
-            for idx in range(np.uint64(r), np.uint64(e)):
-                ids[_TP + np.uint64(frag[idx])] = local
-        r = e
-    if want_depth:
-        _depths_from_z(packed, i0, i1)
+            ids[_TP + k] = table[row + np.uint64(2)]
+        if want_depth:
+            d, exact = _depth_from_z(zbuf[k], ortho, a, b, near_enough)
+            if not exact:
+                t = np.uint64(slots[start + np.uint64(slot)])
+                d = _exact_depth(t, k, np.int64(tv.x0), np.int64(tv.y0), pieces.x, pieces.y,
+                                 pieces.invw, pieces.area)
+            depth[k] = d
+    return np.int64(left)
 
 
 @kernel
@@ -813,11 +852,13 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
                    gathered.depth_a, gathered.depth_b, offsets, gathered.vis, gathered.zbuf,
                    frag[3 * cap:], gathered.batch, gathered.color, gathered.normal,
                    gathered.depth, gathered.ids, gathered.coverage)
-    _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1,
-                  bins.tile_start[tile + 1] - start)
-    cap = np.uint64(tv.cap)
     # what the per-batch kernels take, stored once (not written out again per call)
     packed = pack_local((tv, bins, pieces, surface, shading, wants, calls))
+    n_slots = bins.tile_start[tile + 1] - start
+    if samples == 1:                    # one colour per piece: no sort, no batches
+        n_frag = _constant_pixels(gathered.frag, n_frag, n_slots, prelit, packed)
+    _sort_by_slot(gathered.frag, tv.frag, n_frag, cap, samples > 1, n_slots)
+    cap = np.uint64(tv.cap)
     i = np.uint64(0)
     while i < n_frag:
         slot = tv.frag[cap + i]
@@ -835,15 +876,9 @@ def shade_tile(tile, tiles_x, used, bins, pieces, surface, shading, prelit, colo
         if colors is not None:
             has_t = shading.modes[o, MODE_COLORS] != 0 or colors.tex_params[o, P_LEVELS] > 0
         mode = shading.modes[o, MODE_SHADING]
-        # Flat (its normal is the face's), or unlit when no normal is wanted: one colour
-        # per piece, the constant-colour runs.
-        constant = not has_t and ((mode == FLAT and shading.shadow_maps.shape[0] == 0)
-                                  or (mode == UNLIT and not wants.normal))
-        if constant:
-            if tv.samples == 1:
-                _constant_runs_1x(np.int64(i), np.int64(j), o, prelit, packed)
-            else:
-                _constant_runs(np.int64(i), np.int64(j), o, prelit, packed)
+        # one colour per piece (multisampled: at one sample _constant_pixels took them)
+        if shading.constant.shape[0] > 0 and shading.constant[o] != 0:
+            _constant_runs(np.int64(i), np.int64(j), o, prelit, packed)
             i = j
             continue
         if has_t:

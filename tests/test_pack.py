@@ -94,3 +94,22 @@ def test_a_renderer_shows_a_swapped_texture():
     assert renderer.render(s).color[8, 8].tolist() == [0, 0, 0]
     obj.material.texture = white
     assert renderer.render(s).color[8, 8].tolist() == [204, 204, 204]      # 0.8 * 255
+
+
+def test_constant_objects_are_flat_or_unlit_without_colour_sources():
+    """The shade pass writes these objects' pixels from one colour per piece: flat ones
+    unless a light has shadow maps, unlit ones unless the normal is wanted, neither
+    with vertex colours or a texture."""
+    mesh = rz.Mesh(QUAD_V, QUAD_F, uv=QUAD_UV)
+    coloured = rz.Mesh(QUAD_V, QUAD_F, vertex_colors=np.ones((4, 3)))
+    texture = rz.Texture(np.zeros((2, 2, 3), np.uint8))
+    objects = [rz.Object(mesh, shading="flat"), rz.Object(mesh, shading="unlit"),
+               rz.Object(mesh, shading="phong"), rz.Object(mesh, shading="gouraud"),
+               rz.Object(coloured, shading="flat"),
+               rz.Object(mesh, rz.Material(texture=texture), shading="unlit")]
+    packed = pack_scene(scene(*objects))
+    assert packed.constant_objects(False, False).tolist() == [1, 1, 0, 0, 0, 0]
+    assert packed.constant_objects(True, False).tolist() == [1, 0, 0, 0, 0, 0]
+    assert packed.constant_objects(False, True).tolist() == [0, 1, 0, 0, 0, 0]
+    assert packed.constant_objects(True, True).shape == (0,)        # none
+    assert pack_scene(scene(objects[2])).constant_objects(False, False).shape == (0,)

@@ -146,6 +146,37 @@ def test_tiles_of_long_and_short_runs_match_reference(samples):
     assert set(np.unique(frame.object_id)) == {-1, 0, 1, 2, 3}
 
 
+@pytest.mark.parametrize("ortho", [False, True])
+def test_constant_colour_pieces_among_shaded_ones_match_reference(ortho):
+    # At one sample, the pixels of flat and unlit objects (one colour per piece) are
+    # written from a table per slot before the others are sorted and shaded in batches.
+    # Here the four modes cross one another within each tile (tilted planes through a
+    # fine flat sphere), so a tile's fragments alternate between the two ways; with the
+    # normal asked for, unlit pixels take the batches instead (assert_matches_reference
+    # renders all outputs, then fewer).
+    objects = []
+    for k, shading in enumerate(("flat", "unlit", "phong", "gouraud")):
+        a = k * np.pi / 4
+        c, s_ = np.cos(a), np.sin(a)
+        plane = trimesh.creation.box((2.4, 2.4, 0.01))
+        m = np.eye(4)
+        m[:3, :3] = [[c, 0, s_], [0, 1, 0], [-s_, 0, c]]
+        objects.append(rz.Object(plane, rz.Material((0.3 + 0.2 * k, 0.6, 0.4), 0.5, 20), m,
+                                 shading=shading))
+    objects.append(rz.Object(trimesh.creation.icosphere(4, radius=0.7),
+                             rz.Material((0.9, 0.5, 0.2), 0.3, 10), shading="flat"))
+    if ortho:
+        cam = rz.Camera.orthographic((1.5, 1.0, 4.0), (0, 0, 0), height=3.0, near=0.5, far=20)
+    else:
+        cam = rz.Camera.look_at((1.5, 1.0, 4.0), (0, 0, 0), near=0.5, far=20)
+    scene = rz.Scene(cam, two_lights(), 0.1, objects, (0.2, 0.3, 0.4))
+    frame = assert_matches_reference(scene, 100, 80)
+    ids = frame.object_id
+    assert set(np.unique(ids)) == {-1, 0, 1, 2, 3, 4}
+    # every mode owns pixels in the tile at the origin (the flat sphere, 4, for flat)
+    assert set(np.unique(ids[:64, :64])) >= {1, 2, 3, 4}
+
+
 def _ground_plane(size):
     return rz.Object(rz.Mesh([(-size, 0, -size), (size, 0, -size), (size, 0, size),
                               (-size, 0, size)], [[0, 2, 1], [0, 3, 2]]),
