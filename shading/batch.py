@@ -31,7 +31,8 @@ import numpy as np
 
 from shading._calls import address_caller
 from shading.batch_rows import (AB, AG, AR, B0, B1, B2, BASE, BATCH, COS, DUDX, DUDY,
-                                 DVDX, DVDY, FALL, INV_S, LIT, NX, NY, NZ, POWER, PX, PY, PZ,
+                                 DVDX, DVDY, FALL, INV_S, LIT, LX, LY, LZ, NX, NY, NZ, POWER,
+                                 PX, PY, PZ,
                                  SB, SCRATCH_ROWS, SG, SR, TB, TG, TR, U, V, VIS, VX, VY, VZ,
                                  XB, XG, XR)
 from shading._jit import inline_kernel, kernel
@@ -140,42 +141,54 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth, sh
         dr = materials[uo, 0] * lights[li, 4]
         dg = materials[uo, 1] * lights[li, 5]
         db = materials[uo, 2] * lights[li, 6]
-        for k in range(un):
-            px, py, pz = w[PX + k], w[PY + k], w[PZ + k]
-            nx, ny, nz = w[NX + k], w[NY + k], w[NZ + k]
-            f = 1.0
-            if positional:
-                sx, sy, sz = lx - px, ly - py, lz - pz
+        # One straight loop per step, the light's kind and the model decided outside
+        # them, so that LLVM vectorises each (with those branches inside, the loop over
+        # the batch stayed scalar): the unit direction to the light (rows LX..LZ; LIT
+        # where it has one), its falloff and visibility (row FALL), then the diffuse
+        # term and the specular cosine.
+        if positional:
+            for k in range(un):
+                sx, sy, sz = lx - w[PX + k], ly - w[PY + k], lz - w[PZ + k]
                 slen2 = sx * sx + sy * sy + sz * sz
                 inv = 1.0 / math.sqrt(slen2) if slen2 != 0.0 else 1.0
-                sx *= inv
-                sy *= inv
-                sz *= inv
-                lit = slen2 != 0.0
-                if falloff:         # attenuation and spot cone (shading.illumination)
-                    f = light_falloff(lights, li, sx, sy, sz, math.sqrt(slen2))
-            else:
-                sx, sy, sz = lx, ly, lz
-                lit = True
-            sn = sx * nx + sy * ny + sz * nz
-            lit = lit & (sn > 0.0)
-            f = f * w[VIS + k] if shadowed else f
-            snf = sn * f
+                w[LX + k], w[LY + k], w[LZ + k] = sx * inv, sy * inv, sz * inv
+                w[LIT + k] = 1.0 if slen2 != 0.0 else 0.0
+                w[FALL + k] = 1.0
+            if falloff:             # attenuation and spot cone (shading.illumination)
+                for k in range(un):
+                    sx, sy, sz = lx - w[PX + k], ly - w[PY + k], lz - w[PZ + k]
+                    w[FALL + k] = light_falloff(lights, li, w[LX + k], w[LY + k], w[LZ + k],
+                                                math.sqrt(sx * sx + sy * sy + sz * sz))
+        else:
+            for k in range(un):
+                w[LX + k], w[LY + k], w[LZ + k] = lx, ly, lz
+                w[LIT + k] = 1.0
+                w[FALL + k] = 1.0
+        if shadowed:
+            for k in range(un):
+                w[FALL + k] = w[FALL + k] * w[VIS + k]
+        for k in range(un):         # Lambert: n . l into COS for the next loop
+            sn = w[LX + k] * w[NX + k] + w[LY + k] * w[NY + k] + w[LZ + k] * w[NZ + k]
+            lit = (w[LIT + k] != 0.0) & (sn > 0.0)
+            snf = sn * w[FALL + k]
             w[AR + k] = w[AR + k] + dr * snf if lit else w[AR + k]
             w[AG + k] = w[AG + k] + dg * snf if lit else w[AG + k]
             w[AB + k] = w[AB + k] + db * snf if lit else w[AB + k]
-            w[FALL + k] = f
-            if model == BLINN_PHONG:
-                hx, hy, hz = sx + w[VX + k], sy + w[VY + k], sz + w[VZ + k]
-                hlen2 = hx * hx + hy * hy + hz * hz
-                c = (nx * hx + ny * hy + nz * hz) / math.sqrt(hlen2)
-                lit = lit & (hlen2 != 0.0)
-            else:
-                sn2 = 2.0 * sn
-                rx, ry, rz = sn2 * nx - sx, sn2 * ny - sy, sn2 * nz - sz
-                c = rx * w[VX + k] + ry * w[VY + k] + rz * w[VZ + k]
-            w[COS + k] = c
+            w[COS + k] = sn
             w[LIT + k] = 1.0 if lit else 0.0
+        if model == BLINN_PHONG:
+            for k in range(un):
+                hx, hy, hz = w[LX + k] + w[VX + k], w[LY + k] + w[VY + k], w[LZ + k] + w[VZ + k]
+                hlen2 = hx * hx + hy * hy + hz * hz
+                w[COS + k] = (w[NX + k] * hx + w[NY + k] * hy + w[NZ + k] * hz) / math.sqrt(hlen2)
+                w[LIT + k] = 1.0 if (w[LIT + k] != 0.0) & (hlen2 != 0.0) else 0.0
+        else:
+            for k in range(un):
+                sn2 = 2.0 * w[COS + k]
+                rx = sn2 * w[NX + k] - w[LX + k]
+                ry = sn2 * w[NY + k] - w[LY + k]
+                rz = sn2 * w[NZ + k] - w[LZ + k]
+                w[COS + k] = rx * w[VX + k] + ry * w[VY + k] + rz * w[VZ + k]
         # specular_power(c, alpha), by repeated squaring with the exponent's bits outside.
         if by_squaring:
             for k in range(un):

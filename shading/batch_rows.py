@@ -9,21 +9,21 @@ import numpy as np
 __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ", "NX", "NY",
            "NZ", "VX", "VY", "VZ", "AR", "AG", "AB", "SR", "SG", "SB", "COS", "LIT", "POWER",
            "BASE", "TR", "TG", "TB", "FALL", "VIS", "U", "V", "DUDX", "DVDX", "DUDY", "DVDY",
-           "XR", "XG", "XB", "LEVEL", "MIX", "FOOTPRINT_0", "FOOTPRINT_1"]
+           "XR", "XG", "XB", "LEVEL", "MIX", "LX", "LY", "LZ", "FOOTPRINT_0", "FOOTPRINT_1"]
 
 #: Most fragments (or faces) in one batch.
 BATCH = 64
 #: Rows: barycentrics and 1/s (written by the caller), surface point, normal, view vector,
 #: A and S, the specular term's working rows, T, the shadow visibility, UV and its
-#: screen derivatives, a texel's RGB, and the texture sampler's working rows (each
-#: point's mip level and mix, then per level its bilinear footprint: first texel,
-#: steps right and down, four weights).
+#: screen derivatives, a texel's RGB, the texture sampler's working rows (each point's
+#: mip level and mix), the unit direction to the light being added, then the sampler's
+#: bilinear footprints per level (first texel, steps right and down, four weights).
 #: (Unsigned offsets: Numba adds a negative-index check to signed ones, and adding a
 #: signed offset to an unsigned index would make a float.)
-SCRATCH_ROWS = 53
+SCRATCH_ROWS = 56
 (B0, B1, B2, INV_S, PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, AR, AG, AB, SR, SG, SB, COS, LIT,
  POWER, BASE, TR, TG, TB, FALL, VIS, U, V, DUDX, DVDX, DUDY, DVDY, XR, XG, XB, LEVEL, MIX,
- *_footprints) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
+ LX, LY, LZ, *_footprints) = (np.uint64(k * BATCH) for k in range(SCRATCH_ROWS))
 #: The two mip levels' footprint rows (``shading.textures._corners``).
 FOOTPRINT_0, FOOTPRINT_1 = tuple(_footprints[:7]), tuple(_footprints[7:])
 del _footprints
