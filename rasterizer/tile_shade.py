@@ -586,7 +586,7 @@ def _constant_pixels(src, n, n_slots, prelit, packed):
         packed, 5)
     constant = shading.constant
     if constant.shape[0] == 0:
-        return n
+        return np.uint64(n)
     cap, start = np.uint64(tv.cap), np.uint64(tv.start)
     slots, face, face_object, face_local = bins.bins, pieces.face, surface.face_object, \
         surface.face_local
@@ -653,7 +653,8 @@ def _constant_pixels(src, n, n_slots, prelit, packed):
                 d = _exact_depth(t, k, np.int64(tv.x0), np.int64(tv.y0), pieces.x, pieces.y,
                                  pieces.invw, pieces.area)
             depth[k] = d
-    return np.int64(left)
+    return left                         # (uint64, as the count it replaces: mixed with
+                                        # int64, Numba compares the two as floats)
 
 
 @kernel

@@ -21,14 +21,16 @@ GOURAUD = SHADING_MODES["gouraud"]
 
 @inline_kernel
 def _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip):
-    """Vertex i to world space (returned, float64) and clip space (into ``out_clip``)."""
-    m = models[vertex_object[i]]
+    """Vertex i to world space (returned, float64) and clip space (into ``out_clip``).
+    The matrices are indexed in place: a view of the object's matrix per vertex counted
+    references each time (a fifth of ``transform_vertices``, bunny, one thread)."""
+    o = vertex_object[i]
     x = np.float64(vertices[i, 0])
     y = np.float64(vertices[i, 1])
     z = np.float64(vertices[i, 2])
-    wx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
-    wy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
-    wz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+    wx = models[o, 0, 0] * x + models[o, 0, 1] * y + models[o, 0, 2] * z + models[o, 0, 3]
+    wy = models[o, 1, 0] * x + models[o, 1, 1] * y + models[o, 1, 2] * z + models[o, 1, 3]
+    wz = models[o, 2, 0] * x + models[o, 2, 1] * y + models[o, 2, 2] * z + models[o, 2, 3]
     for r in range(4):
         out_clip[i, r] = (view_proj[r, 0] * wx + view_proj[r, 1] * wy
                           + view_proj[r, 2] * wz + view_proj[r, 3])
@@ -61,13 +63,14 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
         out_world[i, 0] = wx
         out_world[i, 1] = wy
         out_world[i, 2] = wz
-        nm = normal_matrices[vertex_object[i]]
+        o = vertex_object[i]
+        nm = normal_matrices
         nx = np.float64(normals[i, 0])
         ny = np.float64(normals[i, 1])
         nz = np.float64(normals[i, 2])
-        tx = nm[0, 0] * nx + nm[0, 1] * ny + nm[0, 2] * nz
-        ty = nm[1, 0] * nx + nm[1, 1] * ny + nm[1, 2] * nz
-        tz = nm[2, 0] * nx + nm[2, 1] * ny + nm[2, 2] * nz
+        tx = nm[o, 0, 0] * nx + nm[o, 0, 1] * ny + nm[o, 0, 2] * nz
+        ty = nm[o, 1, 0] * nx + nm[o, 1, 1] * ny + nm[o, 1, 2] * nz
+        tz = nm[o, 2, 0] * nx + nm[o, 2, 1] * ny + nm[o, 2, 2] * nz
         length = math.sqrt(tx * tx + ty * ty + tz * tz)
         if length > 0.0:
             tx /= length
@@ -151,18 +154,20 @@ def transform_tangents(tangents, vertex_object, models, out_tangent):
         matrix); handedness times the sign of its determinant (a mirror flips it).
     """
     for i in numba.prange(tangents.shape[0]):
-        m = models[vertex_object[i]]
+        o = vertex_object[i]
+        m00, m01, m02 = models[o, 0, 0], models[o, 0, 1], models[o, 0, 2]
+        m10, m11, m12 = models[o, 1, 0], models[o, 1, 1], models[o, 1, 2]
+        m20, m21, m22 = models[o, 2, 0], models[o, 2, 1], models[o, 2, 2]
         x = np.float64(tangents[i, 0])
         y = np.float64(tangents[i, 1])
         z = np.float64(tangents[i, 2])
-        tx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z
-        ty = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z
-        tz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z
+        tx = m00 * x + m01 * y + m02 * z
+        ty = m10 * x + m11 * y + m12 * z
+        tz = m20 * x + m21 * y + m22 * z
         length = math.sqrt(tx * tx + ty * ty + tz * tz)
         inv = 1.0 / length if length > 0.0 else 0.0
-        det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-               - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-               + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+        det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
+               + m02 * (m10 * m21 - m11 * m20))
         out_tangent[i, 0] = tx * inv
         out_tangent[i, 1] = ty * inv
         out_tangent[i, 2] = tz * inv
