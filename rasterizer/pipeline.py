@@ -224,7 +224,7 @@ def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, 
     prelit = _prelit_buffers(p, uses, ws)
     if gouraud:
         light_vertices(world, normal, p.vertex_object, p.modes, p.materials, plain_lights,
-                       p.ambient, eye, prelit.vert_a, prelit.vert_s)
+                       p.ambient, eye, maps, map_depth, prelit.vert_a, prelit.vert_s)
     tangent = _tangent_buffer(p, uses, ws)
     if uses.normal_maps:
         transform_tangents(p.tangents, p.vertex_object, p.models, tangent)

@@ -1,5 +1,6 @@
 """Stage 1, vertices: model -> world -> clip transforms, world normals, and per-vertex
-lighting for Gouraud objects. Parallel over vertices.
+lighting for Gouraud objects (``shading.batch.illuminate_batch``, as flat objects' faces
+are lit in triangle setup). Parallel over vertices.
 
 The transforms are written term by term in float64 exactly as in
 ``rasterizer.reference.transform_points``, so clip coordinates agree bit for bit.
@@ -10,8 +11,11 @@ import math
 import numba
 import numpy as np
 
-from shading._jit import inline_kernel, parallel_kernel
-from shading.illumination import face_toward, illuminate
+from rasterizer.scheduling import next_item, run_workers, unpack
+from shading._jit import inline_kernel, kernel, parallel_kernel
+from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
+                           SR, VX, VY, VZ, illuminate_batch)
+from shading.illumination import face_toward
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
 __all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents"]
@@ -98,9 +102,8 @@ def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
         _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
 
 
-@parallel_kernel
 def light_vertices(world, normal, vertex_object, modes, materials, lights, ambient, eye,
-                   out_a, out_s):
+                   maps, depth, out_a, out_s):
     """Gouraud lighting: A (ambient + diffuse) and S (specular) at every vertex of a
     Gouraud-shaded object; other vertices are left untouched.
 
@@ -112,31 +115,73 @@ def light_vertices(world, normal, vertex_object, modes, materials, lights, ambie
     modes : (O, 5) int32
         Per-object codes (columns ``shading.materials.MODE_*``).
     materials : (O, 10) float64
-    lights : (L, 7) float64
-        Packed lights (``shading.lights.pack_lights``).
+    lights : (L, LIGHT_WIDTH) float64
+        Packed lights (``shading.lights.pack_lights``), none with a shadow map.
     ambient : (3,) float64
     eye : (4,) float64
         Homogeneous view point (``Camera.view_point``).
+    maps, depth : shadow maps (``shading.shadowing``; unused here, but the tile stage's
+        arrays, so that ``illuminate_batch`` compiles once)
     out_a, out_s : (V, 3) float32
     """
-    for i in numba.prange(world.shape[0]):
-        o = vertex_object[i]
-        if modes[o, MODE_SHADING] != GOURAUD:
-            continue
+    # Batches of up to BATCH consecutive vertices of one Gouraud object, lit by
+    # shading.batch.illuminate_batch (vectorised; identical to illuminate per vertex, as
+    # triangle_setup.light_faces lights faces), on every thread.
+    args = (world, normal, vertex_object, modes, materials, lights, ambient, eye, maps,
+            depth, out_a, out_s)
+    run_workers(_vertex_light_worker, (args,), numba.get_num_threads())
+
+
+@kernel
+def _vertex_light_worker(state, worker, workers, tid, packed):
+    """One thread's batches of ``light_vertices`` (``rasterizer.scheduling.next_item``):
+    per run of one Gouraud object in a chunk of BATCH vertices."""
+    (world, normal, vertex_object, modes, materials, lights, ambient, eye, maps, depth,
+     out_a, out_s) = unpack(unpack(packed)[0])
+    n_vert = world.shape[0]
+    n_chunks = (n_vert + BATCH - 1) // BATCH
+    w = np.empty(SCRATCH_ROWS * BATCH)
+    chunk, seg = next_item(state, worker, worker, n_chunks, workers)
+    while chunk >= 0:
+        start = chunk * BATCH
+        stop = min(n_vert, start + BATCH)
+        while start < stop:
+            o = vertex_object[start]
+            end = start + 1
+            while end < stop and vertex_object[end] == o:
+                end += 1
+            if modes[o, MODE_SHADING] == GOURAUD:
+                _vertex_geometry(start, end - start, world, normal,
+                                 modes[o, MODE_TWO_SIDED] != 0, eye, w)
+                illuminate_batch(np.int64(end - start), np.int64(o), lights, ambient,
+                                 materials, np.int32(modes[o, MODE_ILLUMINATION]), w, maps,
+                                 depth, np.int64(0))     # (the shade pass's types: one compile)
+                for k in range(np.uint64(end - start)):
+                    i = np.uint64(start) + k
+                    out_a[i, 0], out_a[i, 1], out_a[i, 2] = w[AR + k], w[AG + k], w[AB + k]
+                    out_s[i, 0], out_s[i, 1], out_s[i, 2] = w[SR + k], w[SG + k], w[SB + k]
+            start = end
+        chunk, seg = next_item(state, worker, seg, n_chunks, workers)
+
+
+@inline_kernel
+def _vertex_geometry(start, n, world, normal, two_sided, eye, w):
+    """Position, unit normal (flipped toward the eye if ``two_sided``) and unit view
+    vector (as ``illuminate`` computes it) of vertices start .. start + n - 1, into the
+    surface rows of the ``shading.batch`` scratch array ``w`` from position 0."""
+    ex, ey, ez, ew = eye[0], eye[1], eye[2], eye[3]      # homogeneous view point
+    for k in range(np.uint64(n)):
+        i = np.uint64(start) + k
         px, py, pz = np.float64(world[i, 0]), np.float64(world[i, 1]), np.float64(world[i, 2])
         nx, ny, nz = np.float64(normal[i, 0]), np.float64(normal[i, 1]), np.float64(normal[i, 2])
-        if modes[o, MODE_TWO_SIDED]:
-            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2], eye[3])
-        ar, ag, ab, sr, sg, sb = illuminate(px, py, pz, nx, ny, nz, eye[0], eye[1], eye[2],
-                                            eye[3],
-                                            lights, ambient, materials, o,
-                                            modes[o, MODE_ILLUMINATION])
-        out_a[i, 0] = ar
-        out_a[i, 1] = ag
-        out_a[i, 2] = ab
-        out_s[i, 0] = sr
-        out_s[i, 1] = sg
-        out_s[i, 2] = sb
+        if two_sided:
+            nx, ny, nz = face_toward(px, py, pz, nx, ny, nz, ex, ey, ez, ew)
+        vx, vy, vz = ex - px * ew, ey - py * ew, ez - pz * ew
+        vlen2 = vx * vx + vy * vy + vz * vz
+        inv = 1.0 / math.sqrt(vlen2) if vlen2 > 0.0 else 1.0    # x * 1.0 == x
+        w[PX + k], w[PY + k], w[PZ + k] = px, py, pz
+        w[NX + k], w[NY + k], w[NZ + k] = nx, ny, nz
+        w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv
 
 
 @parallel_kernel
