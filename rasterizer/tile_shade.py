@@ -264,7 +264,7 @@ def _ortho_depth(depth_a, depth_b, z0, z1, z2, q0, q1, q2, inv_s):
 def _depths_from_z(packed, i0, i1):
     """Depth of batch fragments i0 .. i1-1 (multisampled: those at the centre) from the
     raster pass's z/w at the pixel centre, for flat and unlit objects (in the
-    constant-colour runs they need no barycentrics otherwise): orthographic
+    constant-colour paths they need no barycentrics otherwise): orthographic
     ``depth_a * z + depth_b``; perspective clip w = ``depth_a / (z + depth_b)``, as
     z/w = -P22 + P23 / w at every point in view. The raster's z/w is the barycentric mean
     of the corners' with exact integer weights, so z + P22 is exact to a few 1e-16; where
@@ -440,8 +440,8 @@ def _shade_runs(i0, i1, o, has_t, prelit, colors, packed):
     need_normal = wants.normal and mode != FLAT
     need_surface = mode == PHONG or shadowed or (need_normal and modes[o, MODE_TWO_SIDED])
     # Flat and unlit colours without T do not depend on where in the face a pixel is;
-    # their depth is the constant-colour runs' (from z/w), whichever way they are shaded
-    # (an unlit object takes those runs only when no normal is wanted).
+    # their depth is the constant-colour paths' (from z/w), whichever way they are shaded
+    # (an unlit object takes those paths only when no normal is wanted).
     z_depth = wants.depth and (mode == FLAT or mode == UNLIT)
     need_bary = (need_surface or need_normal or has_t or (wants.depth and not z_depth)
                  or mode == GOURAUD)
