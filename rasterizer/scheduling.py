@@ -29,9 +29,9 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from shading._calls import by_argument_types, call_address, kernel_address
-from shading._jit import entry_kernel, kernel, parallel_kernel
+from shading._jit import entry_kernel, inline_kernel, kernel, parallel_kernel
 
-__all__ = ["fetch_add", "next_item", "call_address", "worker_address", "run_workers",
+__all__ = ["fetch_add", "next_item", "run_end", "call_address", "worker_address", "run_workers",
            "pack_local", "unpack_field",
            "pack_args", "unpack", "STATE_STRIDE"]
 
@@ -61,6 +61,17 @@ def fetch_add(typingctx, counter, index, value):
         return builder.atomic_rmw("add", ptr, v, "seq_cst")
 
     return sig, codegen
+
+
+@inline_kernel
+def run_end(keys, start, stop):
+    """The end (exclusive, at most ``stop``) of the run of items equal to ``keys[start]``
+    that starts at ``start``: a worker's chunk of items taken one object at a time."""
+    key = keys[start]
+    end = start + 1
+    while end < stop and keys[end] == key:
+        end += 1
+    return end
 
 
 @kernel

@@ -23,7 +23,7 @@ from shading._jit import entry_kernel, inline_kernel, kernel, parallel_kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
-from rasterizer.scheduling import next_item, run_workers, unpack
+from rasterizer.scheduling import next_item, run_end, run_workers, unpack
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -321,9 +321,7 @@ def _light_worker(state, worker, workers, tid, packed):
         stop = min(n_faces, start + BATCH)
         while start < stop:
             o = face_object[start]
-            end = start + 1
-            while end < stop and face_object[end] == o:
-                end += 1
+            end = run_end(face_object, start, stop)
             if modes[o, MODE_SHADING] == FLAT:
                 n = 0
                 for f in range(start, end):

@@ -11,7 +11,7 @@ import math
 import numba
 import numpy as np
 
-from rasterizer.scheduling import next_item, run_workers, unpack
+from rasterizer.scheduling import next_item, run_end, run_workers, unpack
 from shading._jit import inline_kernel, kernel, parallel_kernel
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
@@ -147,9 +147,7 @@ def _vertex_light_worker(state, worker, workers, tid, packed):
         stop = min(n_vert, start + BATCH)
         while start < stop:
             o = vertex_object[start]
-            end = start + 1
-            while end < stop and vertex_object[end] == o:
-                end += 1
+            end = run_end(vertex_object, start, stop)
             if modes[o, MODE_SHADING] == GOURAUD:
                 _vertex_geometry(start, end - start, world, normal,
                                  modes[o, MODE_TWO_SIDED] != 0, eye, w)
