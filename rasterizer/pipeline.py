@@ -179,25 +179,24 @@ def _uses(p):
     # The object flags are seven NumPy reductions (~25 us, a tenth of a small frame's
     # fixed cost): kept on the packed scene with the bytes they came from, which
     # refresh_packed may rewrite in place. The lights' flag is read every frame.
+    # Kept with them, filled as asked: ``_constant_objects``' arrays.
     key = (p.modes.tobytes(), p.tex_params.tobytes())
     kept = getattr(p, "_object_uses", None)
     if kept is None or kept[0] != key:
         kept = (key, (p.uses("flat"), p.uses("gouraud"), p.has_colors or p.has_textures,
-                      p.has_alpha_masks, p.has_normal_maps))
+                      p.has_alpha_masks, p.has_normal_maps), {})
         p._object_uses = kept
     return _Uses(*kept[1], any(light.shadows for light in p.light_objects))
 
 
-def _constant_objects(p, want_normal, shadows):
-    """``p.constant_objects``, kept on the packed scene as ``_uses`` keeps its flags."""
-    key = (p.modes.tobytes(), p.tex_params.tobytes())
-    kept = getattr(p, "_constant", None)
-    if kept is None or kept[0] != key:
-        kept = p._constant = (key, {})
+def _constant_objects(p, uses, want_normal, shadows):
+    """``p.constant_objects(want_normal, shadows)``, kept with the flags of ``uses``
+    (``_uses(p)``, which renews them when the packed codes change)."""
+    kept = p._object_uses[2]
     flags = (bool(want_normal), bool(shadows))
-    if flags not in kept[1]:
-        kept[1][flags] = p.constant_objects(*flags)
-    return kept[1][flags]
+    if flags not in kept:
+        kept[flags] = p.constant_objects(*flags)
+    return kept[flags]
 
 
 def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, samples, srgb,
@@ -313,7 +312,7 @@ def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, 
         depth_map = np.array([1.0, *dm])
     shading = Shading(p.modes, p.materials, s.lights, p.ambient, camera.view_point, s.maps,
                       s.map_depth, np.zeros(3), depth_map,
-                      _constant_objects(p, want["normal"], s.maps.shape[0] > 0))
+                      _constant_objects(p, uses, want["normal"], s.maps.shape[0] > 0))
     colors = None
     if uses.colors:
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,

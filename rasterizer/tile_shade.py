@@ -598,18 +598,19 @@ def _constant_pixels(src, n, n_slots, prelit, packed):
         face_a, face_s, face_n = prelit.face_a, prelit.face_s, prelit.face_n
     ortho, a, b = tv.ortho, tv.depth_a, tv.depth_b
     near_enough = 1e-6 * abs(b)
-    # per slot, 9 words: state (0 not yet seen, 1 constant, -1 not), object, face id,
-    # colour and normal (float32)
-    nine, three = np.uint64(9), np.uint64(3)
-    table = np.empty(9 * n_slots, np.int32)
+    # per slot: its state (0 not yet seen, 1 constant, -1 not), zeroed; and 8 words, only
+    # for the slots seen: object, face id, colour and normal (float32). (A dense mesh's
+    # tile has more slots than pixels: zeroing a state inside each slot's row touched
+    # every line of the table.)
+    eight, three = np.uint64(8), np.uint64(3)
+    states = np.zeros(n_slots, np.int8)
+    table = np.empty(8 * n_slots, np.int32)
     values = table.view(np.float32)
-    for slot in range(np.uint64(n_slots)):
-        table[nine * slot] = 0
     left = np.uint64(0)
     for i in range(np.uint64(n)):
         k, slot = np.uint64(src[i]), src[cap + i]
-        row = nine * np.uint64(slot)
-        state = table[row]
+        row = eight * np.uint64(slot)
+        state = states[np.uint64(slot)]
         if state == 0:
             f = np.uint64(face[np.uint64(slots[start + np.uint64(slot)])])
             o = face_object[f]
@@ -621,31 +622,31 @@ def _constant_pixels(src, n, n_slots, prelit, packed):
                 if prelit is not None:
                     if modes[o, MODE_SHADING] == FLAT:
                         cr, cg, cb, nx, ny, nz = _lit_colour(f, face_a, face_s, face_n)
-                table[row + np.uint64(1)] = o
-                table[row + np.uint64(2)] = face_local[f]
-                values[row + np.uint64(3)] = np.float32(cr)
-                values[row + np.uint64(4)] = np.float32(cg)
-                values[row + np.uint64(5)] = np.float32(cb)
-                values[row + np.uint64(6)] = nx
-                values[row + np.uint64(7)] = ny
-                values[row + np.uint64(8)] = nz
-            table[row] = state
+                table[row] = o
+                table[row + np.uint64(1)] = face_local[f]
+                values[row + np.uint64(2)] = np.float32(cr)
+                values[row + np.uint64(3)] = np.float32(cg)
+                values[row + np.uint64(4)] = np.float32(cb)
+                values[row + np.uint64(5)] = nx
+                values[row + np.uint64(6)] = ny
+                values[row + np.uint64(7)] = nz
+            states[np.uint64(slot)] = state
         if state < 0:
             src[left], src[cap + left] = src[i], slot
             left += np.uint64(1)
             continue
         p = three * k
-        color[p] = values[row + np.uint64(3)]
-        color[p + np.uint64(1)] = values[row + np.uint64(4)]
-        color[p + np.uint64(2)] = values[row + np.uint64(5)]
+        color[p] = values[row + np.uint64(2)]
+        color[p + np.uint64(1)] = values[row + np.uint64(3)]
+        color[p + np.uint64(2)] = values[row + np.uint64(4)]
         if want_normal:
-            normal[p] = values[row + np.uint64(6)]
-            normal[p + np.uint64(1)] = values[row + np.uint64(7)]
-            normal[p + np.uint64(2)] = values[row + np.uint64(8)]
+            normal[p] = values[row + np.uint64(5)]
+            normal[p + np.uint64(1)] = values[row + np.uint64(6)]
+            normal[p + np.uint64(2)] = values[row + np.uint64(7)]
         if want_object:
-            ids[k] = table[row + np.uint64(1)]
+            ids[k] = table[row]
         if want_face:
-            ids[_TP + k] = table[row + np.uint64(2)]
+            ids[_TP + k] = table[row + np.uint64(1)]
         if want_depth:
             d, exact = _depth_from_z(zbuf[k], ortho, a, b, near_enough)
             if not exact:

@@ -68,10 +68,10 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
         out_world[i, 1] = wy
         out_world[i, 2] = wz
         o = vertex_object[i]
-        nm = normal_matrices
         nx = np.float64(normals[i, 0])
         ny = np.float64(normals[i, 1])
         nz = np.float64(normals[i, 2])
+        nm = normal_matrices            # (indexed in place, as in _world_and_clip)
         tx = nm[o, 0, 0] * nx + nm[o, 0, 1] * ny + nm[o, 0, 2] * nz
         ty = nm[o, 1, 0] * nx + nm[o, 1, 1] * ny + nm[o, 1, 2] * nz
         tz = nm[o, 2, 0] * nx + nm[o, 2, 1] * ny + nm[o, 2, 2] * nz
