@@ -28,7 +28,7 @@ import numpy as np
 
 from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
-__all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "MAX_SAMPLES",
+__all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "TILE_SHIFT", "MAX_SAMPLES",
            "SAMPLE_COUNTS", "ROW_PAD", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
            "guard_factors", "check_encoding", "OUTPUT_ENCODINGS", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
            "available_memory", "check_memory", "render_bytes", "BUILD_BYTES_PER_TRIANGLE"]
@@ -38,6 +38,9 @@ GUARD_BAND = 1 << 20
 #: llvmpipe's choice too: a tile's depth and visibility buffers stay in L2 cache.
 TILE_SIZE = 64
 TILE_PIXELS = TILE_SIZE * TILE_SIZE
+#: log2(TILE_SIZE): a tile pixel's row is its index shifted by this.
+TILE_SHIFT = TILE_SIZE.bit_length() - 1
+assert 1 << TILE_SHIFT == TILE_SIZE, "TILE_SIZE must be a power of two"
 #: The depth-only raster pass runs its rows in whole steps of this many pixels (LLVM's
 #: vector width, so no scalar remainder loop), the extra ones masked off; tile depth
 #: buffers have this many spare entries at their end for the last row's overhang. The

@@ -104,6 +104,23 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
                  1.0 / np.float64(parea[t]))
         base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
         w = np.uint64(cj1 - cj0 + 1)
+        if _exact_in_float64((r0, r1, r2), steps, b, cj1 - cj0 + 4, ci1 - ci0):
+            # the same values as the int64 loop below, without its conversions
+            fsteps = (np.float64(steps[0]), np.float64(steps[1]), np.float64(steps[2]))
+            fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
+            for i in range(ci1 - ci0 + 1):
+                e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
+                for j in range(np.uint64(0), w, np.uint64(4)):
+                    _test_row_four_float(zbuf, vis, base + j, w - j, (e0, e1, e2), fbiases,
+                                         fsteps, plane, np.int32(slot))
+                    e0 += 4.0 * fsteps[0]
+                    e1 += 4.0 * fsteps[1]
+                    e2 += 4.0 * fsteps[2]
+                base += np.uint64(TILE_SIZE)
+                r0 += b[0] * SUBPIXEL
+                r1 += b[1] * SUBPIXEL
+                r2 += b[2] * SUBPIXEL
+            continue
         for i in range(ci1 - ci0 + 1):
             e0, e1, e2 = r0, r1, r2
             for j in range(np.uint64(0), w, np.uint64(4)):
@@ -116,6 +133,20 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             r0 += b[0] * SUBPIXEL
             r1 += b[1] * SUBPIXEL
             r2 += b[2] * SUBPIXEL
+
+
+@inline_kernel
+def _exact_in_float64(first, steps, b, columns, rows):
+    """Whether every edge function of a piece over ``columns`` x ``rows`` more pixels from
+    its box's first pixel (where they are ``first``; ``steps`` per column, ``b`` per row in
+    1/SUBPIXEL) is below 2^53 in magnitude: then float64 holds each exactly, and sums of
+    them and their steps are exact too. Only pieces reaching far into the guard band
+    fail (their edges can reach 2^58)."""
+    bound = np.int64(1) << np.int64(53)
+    ok = True
+    for k in range(3):
+        ok &= (abs(first[k]) + abs(steps[k]) * columns + abs(b[k] * SUBPIXEL) * rows) < bound
+    return ok
 
 
 @kernel
@@ -197,7 +228,11 @@ def _depth_test_four(builder, zbuf, vis, at, count, inside, z, slot):
     vis_at, owner = load_four(builder, vis, at, ir.IntType(32))
     win = builder.and_(builder.and_(inside, lanes_below(builder, count)),
                        builder.fcmp_ordered("<", z, old))
-    builder.store(builder.select(win, z, old), z_at, align=4)
+    # (``old + 0.0``, not ``old``: a select of the value just loaded becomes a masked
+    # store, ``vmaskmovpd``, which AMD's Zen 3 runs several times slower than a blend and
+    # a plain store. The stored z/w is the same but for -0.0, which compares equal.)
+    kept = builder.fadd(old, ir.Constant(old.type, [0.0] * 4))
+    builder.store(builder.select(win, z, kept), z_at, align=4)
     builder.store(builder.select(win, splat(builder, slot), owner), vis_at, align=4)
 
 
@@ -239,6 +274,42 @@ def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, 
             z = term if z is None else builder.fadd(z, term)
         z = builder.fmul(z, splat(builder, builder.extract_value(plane, 3)))
         inside = builder.icmp_signed(">=", inside, ir.Constant(inside.type, None))
+        _depth_test_four(builder, zs, owners, k, count, inside, z, slot)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _test_row_four_float(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, slot):
+    """``_test_row_four`` with the edge functions, biases and steps as float64 holding
+    exact integers (``_exact_in_float64``): the same coverage and the same z/w, bit for
+    bit. Where AVX-512 is missing, LLVM converts a vector of int64 to float64 one lane
+    at a time (four ``vcvtsi2sd`` and the shuffles around them for each of the three
+    edges of a group): the 1x raster pass of the teddy at 512x512 on an AVX2 host spent
+    most of its group's instructions there."""
+    triple = types.UniTuple(types.float64, 3)
+    if not _is_raster_buffers(zbuf, vis):
+        return None
+    sig = types.none(zbuf, vis, types.uint64, types.uint64, triple, triple, triple,
+                     types.UniTuple(types.float64, 4), types.int32)
+
+    def codegen(context, builder, signature, args):
+        zs, owners = data_pointers(context, builder, signature, args, 2)
+        k, count, edges, biases, steps, plane, slot = args[2:]
+        f64 = ir.DoubleType()
+        lane = ir.Constant(ir.VectorType(f64, 4), [0.0, 1.0, 2.0, 3.0])
+        zero = ir.Constant(ir.VectorType(f64, 4), [0.0] * 4)
+        inside = z = None
+        for m in range(3):
+            e = builder.fadd(splat(builder, builder.extract_value(edges, m)),
+                             builder.fmul(lane, splat(builder, builder.extract_value(steps, m))))
+            biased = builder.fadd(e, splat(builder, builder.extract_value(biases, m)))
+            test = builder.fcmp_ordered(">=", biased, zero)
+            inside = test if inside is None else builder.and_(inside, test)
+            term = builder.fmul(e, splat(builder, builder.extract_value(plane, m)))
+            z = term if z is None else builder.fadd(z, term)
+        z = builder.fmul(z, splat(builder, builder.extract_value(plane, 3)))
         _depth_test_four(builder, zs, owners, k, count, inside, z, slot)
         return context.get_dummy_value()
 
@@ -473,6 +544,24 @@ def _raster_depths(start, n, bins, pieces, box, zbuf):
         r0, r1, r2 = first[0] + bias0, first[1] + bias1, first[2] + bias2
         w = np.uint64(cj1 - cj0 + 1)
         steps = (w + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
+        step = (a[0] * SUBPIXEL, a[1] * SUBPIXEL, a[2] * SUBPIXEL)
+        if _exact_in_float64(first, step, b, cj1 - cj0 + ROW_PAD, ci1 - ci0):
+            # as below in float64, exactly (``_test_row_four_float``); the old value plus
+            # 0.0 where the piece loses, so that the select is not made a masked store
+            s0, s1, s2 = np.float64(step[0]), np.float64(step[1]), np.float64(step[2])
+            for i in range(ci0, ci1 + 1):
+                row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
+                f0, f1, f2 = np.float64(first[0]), np.float64(first[1]), np.float64(first[2])
+                for j in range(steps):
+                    fj = np.float64(np.int32(j))
+                    e0, e1, e2 = f0 + fj * s0, f1 + fj * s1, f2 + fj * s2
+                    z = (e0 * z0 + e1 * z1 + e2 * z2) * inv_area
+                    inside = (e0 + bias0 >= 0.0) & (e1 + bias1 >= 0.0) & (e2 + bias2 >= 0.0)
+                    old = zbuf[row + j]
+                    zbuf[row + j] = z if (inside and j < w and z < old) else old + 0.0
+                first = (first[0] + b[0] * SUBPIXEL, first[1] + b[1] * SUBPIXEL,
+                         first[2] + b[2] * SUBPIXEL)
+            continue
         for i in range(ci0, ci1 + 1):
             row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
             e0, e1, e2 = r0, r1, r2

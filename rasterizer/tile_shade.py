@@ -33,7 +33,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
                                 N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
 from rasterizer.interpolation import clip_matrix, in_source, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
-from rasterizer.limits import TILE_PIXELS, TILE_SIZE
+from rasterizer.limits import TILE_PIXELS, TILE_SHIFT, TILE_SIZE
 from rasterizer.triangle_setup import CORNERS_SWAPPED
 from rasterizer.scheduling import pack_local, unpack_field
 from shading._calls import address_caller, kernel_address
@@ -160,6 +160,34 @@ def _weights(frag, planes, w0, w1, w2):
             np.float64(a2 * cx + b2 * cy + c2) * w2)
 
 
+@inline_kernel
+def _planes_exact_in_float64(planes):
+    """Whether a piece's edge functions (``_planes``) over a whole tile, and every partial
+    sum of ``_weights``, are below 2^53 in magnitude, so that ``_weights_float`` gives
+    ``_weights``' values exactly (false only far into the guard band)."""
+    bound = np.int64(1) << np.int64(53)
+    span = np.int64(TILE_SIZE - 1)
+    ok = True
+    for k in range(3):
+        ok &= abs(planes[3 * k + 2]) + span * (abs(planes[3 * k]) + abs(planes[3 * k + 1])) \
+            < bound
+    return ok
+
+
+@inline_kernel
+def _weights_float(frag, planes, w0, w1, w2):
+    """``_weights`` with the planes in float64 (``_planes_exact_in_float64``): the same
+    values, bit for bit, but vectorised without int64 multiplies and conversions (LLVM
+    emulates both lane by lane without AVX-512: most of the barycentrics' time on an
+    AVX2 host). The pixel's column and row convert from int32."""
+    a0, b0, c0, a1, b1, c1, a2, b2, c2 = planes
+    k = np.int32(frag)
+    cx = np.float64(np.int32(k & np.int32(TILE_SIZE - 1)))
+    cy = np.float64(np.int32(k >> np.int32(TILE_SHIFT)))
+    return ((a0 * cx + b0 * cy + c0) * w0, (a1 * cx + b1 * cy + c1) * w1,
+            (a2 * cx + b2 * cy + c2) * w2)
+
+
 @kernel
 def _barycentrics(packed, i0, i1, want_depth):
     """Perspective-correct barycentrics (in the source face) of batch fragments i0 ..
@@ -213,6 +241,16 @@ def _barycentrics(packed, i0, i1, want_depth):
                 inv_s = 1.0 / (q0 + q1 + q2)
                 b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
                 w[B0 + at + i], w[B1 + at + i], w[B2 + at + i] = b0, b1, b2
+                w[INV_S + at + i] = inv_s
+        elif _planes_exact_in_float64(planes):
+            fp = (np.float64(planes[0]), np.float64(planes[1]), np.float64(planes[2]),
+                  np.float64(planes[3]), np.float64(planes[4]), np.float64(planes[5]),
+                  np.float64(planes[6]), np.float64(planes[7]), np.float64(planes[8]))
+            for i in range(n):
+                q0, q1, q2 = _weights_float(frag[rr + i], fp, w0, w1, w2)
+                inv_s = 1.0 / (q0 + q1 + q2)
+                w[B0 + at + i], w[j1 + at + i], w[j2 + at + i] = (q0 * inv_s, q1 * inv_s,
+                                                                  q2 * inv_s)
                 w[INV_S + at + i] = inv_s
         else:
             for i in range(n):

@@ -171,9 +171,13 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth, sh
             sn = w[LX + k] * w[NX + k] + w[LY + k] * w[NY + k] + w[LZ + k] * w[NZ + k]
             lit = (w[LIT + k] != 0.0) & (sn > 0.0)
             snf = sn * w[FALL + k]
-            w[AR + k] = w[AR + k] + dr * snf if lit else w[AR + k]
-            w[AG + k] = w[AG + k] + dg * snf if lit else w[AG + k]
-            w[AB + k] = w[AB + k] + db * snf if lit else w[AB + k]
+            # The term times 0 or 1, not ``A + t if lit else A``: LLVM makes a masked
+            # store of that, several times slower than a plain one on AMD's Zen 3. The
+            # same values: t is finite, and A + (+-0.0) is A (A is never -0.0).
+            on = np.float64(lit)
+            w[AR + k] = w[AR + k] + dr * snf * on
+            w[AG + k] = w[AG + k] + dg * snf * on
+            w[AB + k] = w[AB + k] + db * snf * on
             w[COS + k] = sn
             w[LIT + k] = 1.0 if lit else 0.0
         if model == BLINN_PHONG:
@@ -212,9 +216,10 @@ def illuminate_batch(n, o, lights, ambient, materials, model, w, maps, depth, sh
         for k in range(un):
             spec = (w[POWER + k] if w[COS + k] > 0.0 else zero) * w[FALL + k]
             lit = w[LIT + k] != 0.0
-            w[SR + k] = w[SR + k] + sr * spec if lit else w[SR + k]
-            w[SG + k] = w[SG + k] + sg * spec if lit else w[SG + k]
-            w[SB + k] = w[SB + k] + sb * spec if lit else w[SB + k]
+            on = np.float64(lit)              # (as for A above)
+            w[SR + k] = w[SR + k] + sr * spec * on
+            w[SG + k] = w[SG + k] + sg * spec * on
+            w[SB + k] = w[SB + k] + sb * spec * on
 
 
 @kernel

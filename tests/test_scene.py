@@ -208,7 +208,10 @@ def test_closed_orientation_tells_solids_from_sheets_and_follows_the_arrays():
 def test_the_stored_default_meshes_are_what_trimesh_builds():
     """The built-in scene's meshes come from a file (no trimesh import); they must be
     exactly what trimesh.creation makes of ``DEFAULT_PRIMITIVES``, and the scene's Mesh
-    objects exactly what ``Mesh.from_trimesh`` makes of them."""
+    objects exactly what ``Mesh.from_trimesh`` makes of them. Vertices and faces bit for
+    bit; normals to the last bits: trimesh sums face normals with NumPy, whose vectorised
+    loops add in an order set by the CPU's vector width (the file was written on an
+    AVX-512 machine; an AVX2 one differs in the last bit of one normal in eight)."""
     import trimesh.creation as tc
     from rasterizer.scene import DEFAULT_PRIMITIVES, default_meshes
     stored = default_meshes()
@@ -219,7 +222,9 @@ def test_the_stored_default_meshes_are_what_trimesh_builds():
         vertices, faces, normals = stored[name]
         np.testing.assert_array_equal(vertices, tm.vertices)
         np.testing.assert_array_equal(faces, tm.faces)
-        np.testing.assert_array_equal(normals, tm.vertex_normals)
+        np.testing.assert_allclose(normals, tm.vertex_normals, rtol=0, atol=1e-15)
         want = rz.Mesh.from_trimesh(tm)
-        for field in ("vertices", "faces", "normals"):
+        for field in ("vertices", "faces"):
             np.testing.assert_array_equal(getattr(obj.mesh, field), getattr(want, field))
+        np.testing.assert_allclose(obj.mesh.normals, want.normals, rtol=0,
+                                   atol=np.finfo(obj.mesh.normals.dtype).eps)

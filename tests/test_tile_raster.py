@@ -86,3 +86,40 @@ def test_screen_helpers_place_pixels_where_expected():
     assert z.sum() == 1 and z[3, 5]
     assert window_to_world([(4, 4)], 8, 8).shape == (1, 3)
     assert screen_camera(8, 8).near == 0.5
+
+
+def test_edge_functions_beyond_float64s_exact_range_match_the_reference():
+    # The raster and shade passes evaluate edge functions in float64 where every value a
+    # piece reaches in a tile is below 2^53 (exact), and in int64 otherwise. A triangle
+    # reaching ~9e5 pixels into the guard band has edge functions near 2^56 at the
+    # image's pixels (int64 path); a small one in front of it has small ones (float64
+    # path). Both, in one tile, at 1 and 4 samples: ids, coverage and depth as the
+    # reference's, and the depth-only pass's z/w the reference's bit for bit.
+    W = H = 24
+    far_out = [(-9e5, -9e5), (9e5, 20.0), (20.0, 9e5)]
+    pts = np.vstack([window_to_world([p], W, H, z) for p, z in zip(far_out, (-1, -1.5, -2))])
+    small = window_to_world([(3.0, 4.0), (17.5, 6.25), (8.0, 19.0)], W, H, z=-0.9)
+    objs = [rz.Object(rz.Mesh(small, [[0, 1, 2]]), rz.Material((0.2, 0.9, 0.4), 0.3, 8),
+                      shading="gouraud"),
+            rz.Object(rz.Mesh(pts, [[0, 1, 2]]), rz.Material((0.9, 0.5, 0.2), 0.5, 16),
+                      shading="phong")]
+    scene = rz.Scene(screen_camera(W, H), [rz.PointLight((0.0, 0.0, 1.0), 0.9)], 0.1, objs)
+    sub = np.array(far_out) * 256
+    (x0, y0), (x1, y1), (x2, y2) = sub
+    edge_at_origin = (y1 - y2) * (128 - x1) + (x2 - x1) * (128 - y1)
+    assert abs(edge_at_origin) > 2 ** 55
+    outputs = ("color", "depth", "object_id", "face_id", "coverage")
+    for samples in (1, 4):
+        fast = rz.render(scene, W, H, outputs=outputs, samples=samples)
+        ref = reference.render(scene, W, H, outputs=outputs, samples=samples)
+        np.testing.assert_array_equal(fast.object_id, ref.object_id)
+        np.testing.assert_array_equal(fast.coverage, ref.coverage)
+        np.testing.assert_allclose(fast.depth, ref.depth, rtol=1e-5, atol=0)
+        diff = np.abs(fast.color.astype(int) - ref.color.astype(int)).max()
+        assert diff <= 1, f"colour differs by {diff}/255"
+        assert set(np.unique(fast.object_id)) == {0, 1}
+    buf = reference._Buffers(W, H)
+    view_proj = scene.camera.view_projection(W, H)
+    for k, obj in enumerate(objs):
+        reference.rasterize_object(obj, k, view_proj, W, H, buf)
+    np.testing.assert_array_equal(depth_of(scene, W, H, 1)[:, :, 0], buf.z)
