@@ -35,12 +35,17 @@ _KERNEL_MODULES = ("rasterizer.tile_shade", "rasterizer.tiles", "rasterizer.tile
                    "shading.textures")
 
 
+#: Bytes of machine code read and attributed from each kernel's start: the textured
+#: ``shade_tile`` is over 64 KiB (at 64 KiB a quarter of its samples went to "other").
+_SPAN = 0x40000
+
+
 def _mapped_bytes(address):
-    """How many bytes from ``address`` to the end of its mapping (at most 64 KiB)."""
+    """How many bytes from ``address`` to the end of its mapping (at most ``_SPAN``)."""
     for line in open("/proc/self/maps"):
         lo, hi = (int(x, 16) for x in line.split()[0].split("-"))
         if lo <= address < hi:
-            return min(0x10000, hi - address)
+            return min(_SPAN, hi - address)
     return 0
 
 
@@ -97,7 +102,7 @@ def report(folder, top=18, relative=None):
         if symbol.startswith("0x"):
             address = int(symbol, 16)
             i = bisect.bisect_right(keys, address) - 1
-            if i >= 0 and address - keys[i] < 0x10000:
+            if i >= 0 and address - keys[i] < _SPAN:
                 name = starts[i][1]
                 total[name] += share
                 hot[name][(address - keys[i]) // 64 * 64] += share

@@ -755,22 +755,31 @@ call_add_batch = address_caller(_add_batch)
 @inline_kernel
 def _store(i0, n, tv, has_t, want_normal):
     """Colour ``T*A + S`` (``A + S`` when no object has a T factor: the same value) and
-    the normal of batch fragments 0 .. n-1 into the tile scratch at their pixels."""
-    w = tv.batch
-    for k in range(np.uint64(n)):
-        p = np.uint64(3) * np.uint64(tv.frag[np.uint64(i0) + k])
-        if has_t:
-            tv.color[p] = w[TR + k] * w[AR + k] + w[SR + k]
-            tv.color[p + 1] = w[TG + k] * w[AG + k] + w[SG + k]
-            tv.color[p + 2] = w[TB + k] * w[AB + k] + w[SB + k]
-        else:
-            tv.color[p] = w[AR + k] + w[SR + k]
-            tv.color[p + 1] = w[AG + k] + w[SG + k]
-            tv.color[p + 2] = w[AB + k] + w[SB + k]
-        if want_normal:
-            tv.normal[p] = w[NX + k]
-            tv.normal[p + 1] = w[NY + k]
-            tv.normal[p + 2] = w[NZ + k]
+    the normal of batch fragments 0 .. n-1 into the tile scratch at their pixels. One
+    loop per output, unsigned indices throughout (a signed ``p + 1`` gets a wraparound
+    check per store)."""
+    w, frag, color = tv.batch, tv.frag, tv.color
+    one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
+    first = np.uint64(i0)
+    if has_t:
+        for k in range(np.uint64(n)):
+            p = three * np.uint64(np.uint32(frag[first + k]))
+            color[p] = w[TR + k] * w[AR + k] + w[SR + k]
+            color[p + one] = w[TG + k] * w[AG + k] + w[SG + k]
+            color[p + two] = w[TB + k] * w[AB + k] + w[SB + k]
+    else:
+        for k in range(np.uint64(n)):
+            p = three * np.uint64(np.uint32(frag[first + k]))
+            color[p] = w[AR + k] + w[SR + k]
+            color[p + one] = w[AG + k] + w[SG + k]
+            color[p + two] = w[AB + k] + w[SB + k]
+    if want_normal:
+        normal = tv.normal
+        for k in range(np.uint64(n)):
+            p = three * np.uint64(np.uint32(frag[first + k]))
+            normal[p] = w[NX + k]
+            normal[p + one] = w[NY + k]
+            normal[p + two] = w[NZ + k]
 
 
 @kernel
