@@ -802,17 +802,18 @@ def _sort_by_slot(src, dst, n, cap, with_info, n_slots):
     if n >= np.uint64(_LONG_RUNS * (changes + 1)):
         _sort_runs(src, dst, n, cap, with_info, first)
         return
+    one = np.uint64(1)      # (slots as unsigned indices: no wraparound check per access)
     for i in range(n):
-        first[src[cap + i] + 1] += 1
+        first[np.uint64(src[cap + i]) + one] += 1
     for k in range(n_slots):
         first[k + 1] += first[k]
     for i in range(n):
-        slot = src[cap + i]
+        slot = np.uint64(src[cap + i])
         at = np.uint64(first[slot])
         first[slot] += 1
-        dst[at], dst[cap + at] = src[i], slot
+        dst[at], dst[cap + at] = src[i], src[cap + i]
         if with_info:
-            dst[2 * cap + at] = src[2 * cap + i]
+            dst[np.uint64(2) * cap + at] = src[np.uint64(2) * cap + i]
 
 
 #: Fragments per run (on average, in scan order) from which ``_sort_by_slot`` moves runs.
