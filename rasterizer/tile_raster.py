@@ -12,7 +12,11 @@ The visibility buffer stores the piece's *slot* in the bin (0 .. n-1, -1 = nothi
 are in submission order, so sorting fragments by slot groups them by object.
 
 Coverage and depth use the same integer and float64 arithmetic as
-``rasterizer.reference.rasterize_triangle``. Fill rule:
+``rasterizer.reference.rasterize_triangle``. At one sample per pixel, a piece whose edge
+functions stay below 2^53 over its box in the tile (all but those reaching far into the
+guard band) steps them in float64, which holds those integers exactly: the same values,
+without the int64 -> float64 vector conversions that LLVM emits lane by lane where
+AVX-512 is missing. Fill rule:
 https://learn.microsoft.com/windows/win32/direct3d11/d3d10-graphics-programming-guide-rasterizer-stage-rules
 
 Pieces of an alpha-masked object (``Material(alpha_mode="mask")``) take a plain scalar path
