@@ -108,7 +108,7 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
                  1.0 / np.float64(parea[t]))
         base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
         w = np.uint64(cj1 - cj0 + 1)
-        if _exact_in_float64((r0, r1, r2), steps, b, cj1 - cj0 + 4, ci1 - ci0):
+        if _exact_in_float64((r0, r1, r2), steps, b, cj1 - cj0 + ROW_PAD, ci1 - ci0):
             # the same values as the int64 loop below, without its conversions
             fsteps = (np.float64(steps[0]), np.float64(steps[1]), np.float64(steps[2]))
             fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
