@@ -298,8 +298,7 @@ def _cmd_render_batch(args, parser, start):
                 return 2
     finally:
         if _INTERRUPTED.is_set():       # tearing down mid-task: Dask's complaints are noise
-            for name in ("distributed", "tornado", "asyncio"):
-                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+            _silence_teardown_logs()
         if client is not None:
             client.close()
         if cluster is not None:
@@ -390,6 +389,11 @@ def _terminate(signum, frame):
     signal.signal(signal.SIGINT, _ignore)
     signal.signal(signal.SIGTERM, _ignore)
     _INTERRUPTED.set()
+    # Now, not when the interrupt reaches ``_cmd_render``'s clean-up: Dask's client
+    # schedules a cancel on its event-loop thread as the interrupt passes its ``sync``
+    # wait, and that cancel (distributed 2026.11) can fail with a NameError that tornado
+    # logs with a traceback before the clean-up runs.
+    _silence_teardown_logs()
     # inside a writer's step that must not be cut, the writer raises when it is done
     # (not imported yet: no such step; a handler must not import)
     writers = sys.modules.get("rasterizer.writers")
@@ -412,6 +416,13 @@ def _failure_or_interrupt(exc):
 
 def _ignore(signum, frame):
     pass
+
+
+def _silence_teardown_logs():
+    """Interrupted: what Dask, tornado and asyncio log while the batch is torn down
+    mid-task is noise, not the CLI's output."""
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def main(argv=None):
