@@ -296,9 +296,7 @@ def _cmd_render_batch(args, parser, start):
                 _failure_or_interrupt(exc)
                 print(f"rasterizer: error: {exc}", file=sys.stderr)
                 return 2
-    finally:
-        if _INTERRUPTED.is_set():       # tearing down mid-task: Dask's complaints are noise
-            _silence_teardown_logs()
+    finally:                            # (interrupted: ``_terminate`` silenced Dask's logs)
         if client is not None:
             client.close()
         if cluster is not None:

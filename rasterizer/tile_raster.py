@@ -41,7 +41,7 @@ from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
                               sample_texture, uv_at)
 
-__all__ = ["raster_tile", "raster_depth_tile", "tile_bounds"]
+__all__ = ["raster_tile", "raster_depth_tile", "tile_bounds", "exact_in_float64"]
 
 
 @kernel
@@ -108,7 +108,9 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
                  1.0 / np.float64(parea[t]))
         base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
         w = np.uint64(cj1 - cj0 + 1)
-        if _exact_in_float64((r0, r1, r2), steps, b, cj1 - cj0 + ROW_PAD, ci1 - ci0):
+        if exact_in_float64((r0, r1, r2), steps,
+                            (b[0] * SUBPIXEL, b[1] * SUBPIXEL, b[2] * SUBPIXEL),
+                            cj1 - cj0 + ROW_PAD, ci1 - ci0):
             # the same values as the int64 loop below, without its conversions
             fsteps = (np.float64(steps[0]), np.float64(steps[1]), np.float64(steps[2]))
             fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
@@ -140,16 +142,18 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
 
 
 @inline_kernel
-def _exact_in_float64(first, steps, b, columns, rows):
-    """Whether every edge function of a piece over ``columns`` x ``rows`` more pixels from
-    its box's first pixel (where they are ``first``; ``steps`` per column, ``b`` per row in
-    1/SUBPIXEL) is below 2^53 in magnitude: then float64 holds each exactly, and sums of
-    them and their steps are exact too. Only pieces reaching far into the guard band
-    fail (their edges can reach 2^58)."""
+def exact_in_float64(first, column_steps, row_steps, columns, rows):
+    """Whether three edge functions (``first`` at a pixel; changing by ``column_steps``
+    per column and ``row_steps`` per row) stay below 2^53 in magnitude over ``columns``
+    more columns and ``rows`` more rows: then float64 holds every value exactly, and
+    sums of them and their steps are exact too. Only pieces reaching far into the guard
+    band fail (their edges can reach 2^58). Used by the raster pass and
+    ``tile_shade._barycentrics``."""
     bound = np.int64(1) << np.int64(53)
     ok = True
     for k in range(3):
-        ok &= (abs(first[k]) + abs(steps[k]) * columns + abs(b[k] * SUBPIXEL) * rows) < bound
+        ok &= (abs(first[k]) + abs(column_steps[k]) * columns
+               + abs(row_steps[k]) * rows) < bound
     return ok
 
 
@@ -287,7 +291,7 @@ def _test_row_four(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, 
 @intrinsic
 def _test_row_four_float(typingctx, zbuf, vis, k, count, edges, biases, steps, plane, slot):
     """``_test_row_four`` with the edge functions, biases and steps as float64 holding
-    exact integers (``_exact_in_float64``): the same coverage and the same z/w, bit for
+    exact integers (``exact_in_float64``): the same coverage and the same z/w, bit for
     bit. Where AVX-512 is missing, LLVM converts a vector of int64 to float64 one lane
     at a time (four ``vcvtsi2sd`` and the shuffles around them for each of the three
     edges of a group): the 1x raster pass of the teddy at 512x512 on an AVX2 host spent
@@ -549,7 +553,8 @@ def _raster_depths(start, n, bins, pieces, box, zbuf):
         w = np.uint64(cj1 - cj0 + 1)
         steps = (w + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
         step = (a[0] * SUBPIXEL, a[1] * SUBPIXEL, a[2] * SUBPIXEL)
-        if _exact_in_float64(first, step, b, cj1 - cj0 + ROW_PAD, ci1 - ci0):
+        if exact_in_float64(first, step, (b[0] * SUBPIXEL, b[1] * SUBPIXEL, b[2] * SUBPIXEL),
+                            cj1 - cj0 + ROW_PAD, ci1 - ci0):
             # as below in float64, exactly (``_test_row_four_float``); the old value plus
             # 0.0 where the piece loses, so that the select is not made a masked store
             s0, s1, s2 = np.float64(step[0]), np.float64(step[1]), np.float64(step[2])

@@ -34,6 +34,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
 from rasterizer.interpolation import clip_matrix, in_source, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import TILE_PIXELS, TILE_SHIFT, TILE_SIZE
+from rasterizer.tile_raster import exact_in_float64
 from rasterizer.triangle_setup import CORNERS_SWAPPED
 from rasterizer.scheduling import pack_local, unpack_field
 from shading._calls import address_caller, kernel_address
@@ -161,25 +162,12 @@ def _weights(frag, planes, w0, w1, w2):
 
 
 @inline_kernel
-def _planes_exact_in_float64(planes):
-    """Whether a piece's edge functions (``_planes``) over a whole tile, and every partial
-    sum of ``_weights``, are below 2^53 in magnitude, so that ``_weights_float`` gives
-    ``_weights``' values exactly (false only far into the guard band)."""
-    bound = np.int64(1) << np.int64(53)
-    span = np.int64(TILE_SIZE - 1)
-    ok = True
-    for k in range(3):
-        ok &= abs(planes[3 * k + 2]) + span * (abs(planes[3 * k]) + abs(planes[3 * k + 1])) \
-            < bound
-    return ok
-
-
-@inline_kernel
 def _weights_float(frag, planes, w0, w1, w2):
-    """``_weights`` with the planes in float64 (``_planes_exact_in_float64``): the same
-    values, bit for bit, but vectorised without int64 multiplies and conversions (LLVM
-    emulates both lane by lane without AVX-512: most of the barycentrics' time on an
-    AVX2 host). The pixel's column and row convert from int32."""
+    """``_weights`` with the planes in float64, for a piece whose edge functions are
+    ``exact_in_float64`` over the whole tile (then every partial sum is exact too): the
+    same values, bit for bit, but vectorised without int64 multiplies and conversions
+    (LLVM emulates both lane by lane without AVX-512: most of the barycentrics' time on
+    an AVX2 host). The pixel's column and row convert from int32."""
     a0, b0, c0, a1, b1, c1, a2, b2, c2 = planes
     k = np.int32(frag)
     cx = np.float64(np.int32(k & np.int32(TILE_SIZE - 1)))
@@ -242,7 +230,9 @@ def _barycentrics(packed, i0, i1, want_depth):
                 b0, b1, b2 = in_source(q0, q1, q2, inv_s, swapped, clipped, m)
                 w[B0 + at + i], w[B1 + at + i], w[B2 + at + i] = b0, b1, b2
                 w[INV_S + at + i] = inv_s
-        elif _planes_exact_in_float64(planes):
+        elif exact_in_float64((planes[2], planes[5], planes[8]),
+                              (planes[0], planes[3], planes[6]),
+                              (planes[1], planes[4], planes[7]), TILE_SIZE - 1, TILE_SIZE - 1):
             fp = (np.float64(planes[0]), np.float64(planes[1]), np.float64(planes[2]),
                   np.float64(planes[3]), np.float64(planes[4]), np.float64(planes[5]),
                   np.float64(planes[6]), np.float64(planes[7]), np.float64(planes[8]))
