@@ -7,8 +7,9 @@ has no symbols perf can read, so this maps the sampled addresses to the kernels 
     perf report -i /tmp/prof/perf.data --no-children --sort sym > /tmp/prof/report.txt
     python -m bench.profile_kernels report /tmp/prof [--relative raster_tile#0]
 
-``run`` renders a scene (a mesh of ../shared/meshes, or ``head`` for the textured head;
-``color`` or ``all`` outputs; samples; frames) in a loop after a warm-up, and writes each
+``run`` renders a scene (a mesh of ../shared/meshes, or ``head`` for the textured head,
+Phong, whose shading argument is its texture filter, ``phong`` for the default, or
+``plain`` for the same mesh without its texture; ``color`` or ``all`` outputs; samples; frames) in a loop after a warm-up, and writes each
 compiled kernel's address (``addresses.json``) and machine code (``<kernel>.bin``, for
 ``objdump -D -b binary -mi386:x86-64 --start-address=0x...``) to ``--out``. Addresses
 change between processes, so run it under perf and read the files that run wrote (the
@@ -56,8 +57,15 @@ def run(mesh, shading, size, outputs, samples, frames, out):
     from rasterizer.frame import DEFAULT_OUTPUTS
     from rasterizer.pipeline import Workspace, pack_scene, render_packed
     width, height = (int(x) for x in size.split("x"))
-    scene = (textured_scene(width, height) if mesh == "head"
-             else mesh_scene(load_mesh(mesh), shading, width, height))
+    if mesh == "head":
+        scene = textured_scene(width, height)
+        material = scene.objects[0].material
+        if shading == "plain":
+            material.texture = None
+        elif shading != "phong":
+            material.filter = shading
+    else:
+        scene = mesh_scene(load_mesh(mesh), shading, width, height)
     wanted = ("color",) if outputs == "color" else DEFAULT_OUTPUTS
     packed, ws = pack_scene(scene), Workspace()
 

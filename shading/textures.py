@@ -503,10 +503,10 @@ def _nearest_rows(texels, levels, o, slot, wrap_s, wrap_t, w, first, n):
     off, lw, lh = levels[o, slot, 0, 0], levels[o, slot, 0, 1], levels[o, slot, 0, 2]
     pow2 = lw & (lw - 1) == 0 and lh & (lh - 1) == 0
     row = FOOTPRINT_0[0]
-    for k in range(np.uint64(first), np.uint64(first + padded)):
-        x, _ = _wrap_lanes(np.int64(math.floor(w[U + k] * lw)), lw, wrap_s, pow2)
-        y, _ = _wrap_lanes(np.int64(math.floor((1.0 - w[V + k]) * lh)), lh, wrap_t, pow2)
-        w[row + k] = _from_bits(off + y * lw + x)
+    if pow2 and wrap_s == REPEAT and wrap_t == REPEAT:
+        _texel_indices(off, lw, lh, True, REPEAT, REPEAT, w, first, padded)
+    else:
+        _texel_indices(off, lw, lh, pow2, wrap_s, wrap_t, w, first, padded)
     end = np.uint64(first + n)
     for k in range(np.uint64(first), end):
         ahead = k + np.uint64(_AHEAD)
@@ -516,6 +516,19 @@ def _nearest_rows(texels, levels, o, slot, wrap_s, wrap_t, w, first, n):
         w[XR + k] = np.float64(texels[i, 0])
         w[XG + k] = np.float64(texels[i, 1])
         w[XB + k] = np.float64(texels[i, 2])
+
+
+@inline_kernel
+def _texel_indices(off, lw, lh, pow2, wrap_s, wrap_t, w, first, n):
+    """The index of the level-0 texel containing each point of ``_nearest_rows``, as
+    bits into row FOOTPRINT_0[0]; called with the common case's wraps as constants (as
+    ``_footprints``), which LLVM vectorises (with run-time wrap codes it stayed a scalar
+    loop of branches: most of a nearest lookup's time)."""
+    row = FOOTPRINT_0[0]
+    for k in range(np.uint64(first), np.uint64(first + n)):
+        x, _ = _wrap_lanes(np.int64(math.floor(w[U + k] * lw)), lw, wrap_s, pow2)
+        y, _ = _wrap_lanes(np.int64(math.floor((1.0 - w[V + k]) * lh)), lh, wrap_t, pow2)
+        w[row + k] = _from_bits(off + y * lw + x)
 
 
 @kernel
