@@ -3,8 +3,8 @@
     pack (Python, once per scene)      rasterizer.pack
     1 vertices   transform, normals, Gouraud lighting       rasterizer.vertex_stage
       shadows    lights with shadows: depth-only maps (stages 1-4 + raster from the
-                 light; closed meshes' front faces alone; cached while nothing
-                 moves)                                     rasterizer.shadow_pass
+                 light; closed meshes' front faces alone; alpha masks cut out;
+                 cached while nothing moves)                rasterizer.shadow_pass
     2 clipping   near/far/guard band, inside setup          rasterizer.clipping
     3 setup      snap, area, cull, bbox, planes; flat light rasterizer.triangle_setup
     4 binning    pieces -> 64x64 tiles, submission order    rasterizer.binning
@@ -407,7 +407,8 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
 def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes=None):
     """A shadow map's linear depth into ``out`` ((size * size,) float32, inf where
     nothing, written only within the returned rectangle): stages 1-4 and the raster pass
-    (``tiles.shadow_map_tiles``), with the per-object culling of ``modes``
+    (``tiles.shadow_map_tiles``, alpha-masked objects with their alpha test), with the
+    per-object culling of ``modes``
     (``shadow_pass.shadow_modes``; default: both sides of every face).
 
     Returns
@@ -428,7 +429,9 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
     rows, cols = filled // tiles_x, filled % tiles_x
     rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
     workers = numba.get_num_threads()
-    shadow_map_tiles(bins, pieces, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
+    masks = (Masks(packed.face_object, packed.faces, packed.uv, packed.tex_levels,
+                   packed.tex_params, packed.texels) if packed.has_alpha_masks else None)
+    shadow_map_tiles(bins, pieces, masks, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
                      float(near), float(far), workers, out)
     return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))

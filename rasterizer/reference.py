@@ -353,11 +353,14 @@ def scene_triangles(scene):
     return np.concatenate(parts) if parts else np.zeros((0, 3, 3))
 
 
-def visibility(points, light, tris, eps):
+def visibility(points, light, tris, eps, cutouts=()):
     """V in {0, 1} of ``light`` from each of ``points`` (N, 3), by ray casting: the segment
     from the point to the light (to infinity against a directional light's direction) is
     tested against every triangle (Moller-Trumbore); hits nearer than ``eps`` (world
-    units) are the surface itself and ignored, as are hits beyond the light."""
+    units) are the surface itself and ignored, as are hits beyond the light.
+    ``cutouts``: (first, end, passes) per alpha-masked object, its triangles
+    ``tris[first:end]``; a hit on one counts only where ``passes(faces, u, w)`` (the
+    object's faces, the hit's barycentrics of corners 1 and 2) is True."""
     if isinstance(light, DirectionalLight):
         d = np.broadcast_to(-light.direction, points.shape)
         t_max = np.full(len(points), np.inf)
@@ -380,6 +383,14 @@ def visibility(points, light, tris, eps):
         w = np.sum(d[:, None] * qv, axis=2) * inv
         t = np.sum(e2 * qv, axis=2) * inv
         hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > eps) & (t < t_max[:, None])
+        for first, end, passes in cutouts:
+            lo, hi = max(first - start, 0), min(end - start, hit.shape[1])
+            if lo >= hi:
+                continue
+            i, j = np.nonzero(hit[:, lo:hi])
+            j = j + lo
+            if len(i):
+                hit[i, j] = passes(start + j - first, u[i, j], w[i, j])
         lit &= ~hit.any(axis=1)
     return lit.astype(np.float64)
 
@@ -580,7 +591,7 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None, dbary=None, textures
     """Colour and shading normal of the visible pixels of one object.
 
     pix_faces : (N,) face indices; bary : (N, 3) perspective-correct barycentrics;
-    shadows : None, or (triangles, eps) for ``visibility`` when a light has shadows;
+    shadows : None, or ``visibility``'s (triangles, eps, cutouts) when a light has shadows;
     dbary : (N, 3, 2) their screen derivatives (zeros if None: textures at level 0);
     textures : the render's mip levels (``_Textures``).
     Returns colour (N, 3) float64 in [0, 1] and normal (N, 3).
@@ -662,8 +673,9 @@ def shade_object(obj, scene, pix_faces, bary, shadows=None, dbary=None, textures
     return np.clip(color, 0.0, 1.0), normal
 
 
-def _shadow_setup(scene):
-    """(triangles, eps) for ``shade_object`` when any light casts shadows, else None."""
+def _shadow_setup(scene, textures):
+    """(triangles, eps, cutouts) for ``shade_object`` when any light casts shadows, else
+    None (``visibility``'s arguments)."""
     if not any(light.shadows for light in scene.lights):
         return None
     tris = scene_triangles(scene)
@@ -671,7 +683,35 @@ def _shadow_setup(scene):
         return None
     pts = tris.reshape(-1, 3)
     radius = float(np.linalg.norm(pts - pts.mean(axis=0), axis=1).max())
-    return tris, SHADOW_EPSILON * max(radius, 1e-30)
+    cutouts, first = [], 0
+    for obj in scene.objects:           # in scene_triangles' order
+        n = len(obj.mesh.faces)
+        passes = _shadow_alpha(obj, textures) if n else None
+        if passes is not None:
+            cutouts.append((first, first + n, passes))
+        first += n
+    return tris, SHADOW_EPSILON * max(radius, 1e-30), cutouts
+
+
+def _shadow_alpha(obj, textures):
+    """For an alpha-masked object, ``visibility``'s test of a hit: whether the texture's
+    alpha at the hit passes the cutoff (sampled without a footprint, on level 0: a ray
+    has none; the fast renderer's shadow map samples it as seen from the light, which
+    is level 0 too wherever the map's texels are smaller than the texture's). Else
+    None."""
+    mat = obj.material
+    if mat.alpha_mode != "mask" or mat.texture is None or obj.mesh.uv is None:
+        return None
+    levels = textures.levels(mat.texture, mat.texture_color_space)
+    corners = obj.mesh.uv.astype(np.float64)[obj.mesh.faces]             # (F, 3, 2)
+
+    def passes(faces, u, w):
+        c = corners[faces]
+        uv = (1.0 - u - w)[:, None] * c[:, 0] + u[:, None] * c[:, 1] + w[:, None] * c[:, 2]
+        alpha = sample_texture(levels, uv, np.zeros((len(uv), 4)), mat)[:, 3]
+        return alpha >= mat.alpha_cutoff
+
+    return passes
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -784,7 +824,7 @@ def render(scene, width, height, outputs=DEFAULT_OUTPUTS, samples=1,
         rasterize_object(obj, obj_index, view_proj, width, height, buf)
 
     background = np.floor(scene.background * 255.0 + 0.5).astype(np.uint8)
-    shadows = _shadow_setup(scene)
+    shadows = _shadow_setup(scene, buf.textures)
     color = np.empty((height, width, 3), np.uint8)
     color[...] = background
     normal = np.zeros((height, width, 3), np.float32)

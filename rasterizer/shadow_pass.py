@@ -7,6 +7,10 @@ depth along the light's view axis for the lookups of ``shading.shadowing``.
     spot         one perspective map along the axis, covering the outer cone
     point        six 90-degree perspective maps, the faces of a cube (+x, -x, +y, -y, +z, -z)
 
+An alpha-masked object (``Material(alpha_mode="mask")``) casts no shadow where its
+texture's alpha, sampled at the map texel's centre as seen from the light, is below the
+cutoff (the raster pass's alpha test, ``tile_raster``).
+
 ``ShadowCache`` keeps the maps of a packed scene while neither the light nor any
 geometry has moved (a camera orbit renders no shadow map twice).
 """
@@ -212,7 +216,8 @@ class ShadowCache:
     def get(self, packed, lights, world, shadow_map, workspace=None):
         h = hashlib.blake2b(digest_size=16)
         h.update(np.ascontiguousarray(packed.models).tobytes())
-        h.update(str(id(packed.vertices)).encode())
+        h.update(np.ascontiguousarray(packed.tex_params).tobytes())     # (alpha masks)
+        h.update(str((id(packed.vertices), id(packed.texels))).encode())
         h.update(str([_light_key(light) for light in lights if light.shadows]).encode())
         h.update(str([i for i, light in enumerate(lights) if light.shadows]).encode())
         key = h.digest()

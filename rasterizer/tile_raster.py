@@ -371,7 +371,8 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
 def _raster_masked(t, slot, pieces, masks, box, offsets, zbuf, vis):
     """``_raster_centres`` and ``_raster_samples`` for a piece of an alpha-masked object:
     the same coverage and depth arithmetic per entry, then the alpha test at the entry's
-    position (perspective-correct UV and its exact derivatives, the material's filter)."""
+    position (perspective-correct UV and its exact derivatives, the material's filter).
+    ``vis`` None: depth alone (``_raster_depths``, one entry per pixel)."""
     x0, y0, x1, y1 = box
     o = masks.face_object[np.uint64(pieces.face[t])]
     bbox = pieces.bbox
@@ -424,7 +425,8 @@ def _raster_masked(t, slot, pieces, masks, box, offsets, zbuf, vis):
                                        BASE_SLOT, u, v, dudx, dvdx, dudy, dvdy)[3]
                 if alpha >= cutoff:
                     zbuf[base + s] = z
-                    vis[base + s] = slot
+                    if vis is not None:
+                        vis[base + s] = slot
 
 
 @inline_kernel
@@ -496,16 +498,19 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
 
 
 @kernel
-def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
+def raster_depth_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf):
     """The raster pass at the pixel centre for depth alone (shadow maps): the same
-    coverage and z/w as ``raster_tile`` with one sample, so ``zbuf`` ends equal to
-    its, but no visibility buffer and no masks. Without the owner to record, a pixel's
+    coverage, z/w and alpha test as ``raster_tile`` with one sample, so ``zbuf`` ends
+    equal to its, but no visibility buffer. Without the owner to record, a pixel's
     update is a select (``min`` by strict "<"), so LLVM vectorises the pixel loop.
 
     Parameters
     ----------
-    tile, bins, pieces, tiles_x, width, height
+    tile, bins, pieces, masks, tiles_x, width, height
         As ``raster_tile``.
+    offsets : (1, 2) int64
+        The pixel centre's offset, (0, 0) (``rasterizer.conventions.raster_offsets(1)``;
+        only alpha-masked pieces read it).
     zbuf : (TILE_PIXELS + ROW_PAD,) float64
         Out: nearest z/w per pixel (inf where nothing), inside the used rectangle.
 
@@ -522,12 +527,12 @@ def raster_depth_tile(tile, bins, pieces, tiles_x, width, height, zbuf):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
         for k in range(np.uint64(ux1 - ux0 + 1)):
             zbuf[row + k] = np.inf
-    _raster_depths(start, n, bins, pieces, (x0, y0, x1, y1), zbuf)
+    _raster_depths(start, n, bins, pieces, masks, (x0, y0, x1, y1), offsets, zbuf)
     return ux0, uy0, ux1, uy1
 
 
 @kernel
-def _raster_depths(start, n, bins, pieces, box, zbuf):
+def _raster_depths(start, n, bins, pieces, masks, box, offsets, zbuf):
     """``_raster_centres`` for depth alone: bin entries start .. start + n - 1 in order
     (one call per tile, the per-piece code written out, as there)."""
     x0, y0, x1, y1 = box
@@ -539,6 +544,10 @@ def _raster_depths(start, n, bins, pieces, box, zbuf):
         ci0, ci1 = max(bbox[t, 2], y0), min(bbox[t, 3], y1)
         if cj0 > cj1 or ci0 > ci1:
             continue
+        if masks is not None:
+            if _masked(t, pieces, masks):
+                _raster_masked(t, np.int32(slot), pieces, masks, box, offsets, zbuf, None)
+                continue
         a, b, (bias0, bias1, bias2), first = _edges(
             (np.int64(px[t, 0]), np.int64(px[t, 1]), np.int64(px[t, 2])),
             (np.int64(py[t, 0]), np.int64(py[t, 1]), np.int64(py[t, 2])), cj0, ci0)

@@ -19,6 +19,7 @@ import numba
 import numpy as np
 from numba import types
 
+from rasterizer.conventions import raster_offsets
 from rasterizer.limits import TILE_SIZE
 from rasterizer.bundles import BACKGROUND, CLEAR, RASTER, SHADE, WRITE
 from rasterizer.scheduling import next_item, run_workers, unpack, worker_address
@@ -213,8 +214,8 @@ def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
                 out_z[i, j, s] = zbuf[k + s] if inside else np.inf
 
 
-def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, far, workers,
-                     out_depth):
+def shadow_map_tiles(bins, pieces, masks, scratch, rect, tiles_x, size, ortho, near, far,
+                     workers, out_depth):
     """Depth-only render at the pixel centre, as linear depth along the view axis for a
     shadow map (``rasterizer.shadow_pass``): orthographic ``((far - near) z + far + near)
     / 2``, perspective ``2 near far / (far + near - z (far - near))`` of z/w; inf where
@@ -223,7 +224,9 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     Parameters
     ----------
     bins, pieces : rasterizer.bundles
-        (Shadow maps ignore alpha masks.)
+    masks : rasterizer.bundles.Masks or None
+        As ``render_tiles``: an alpha-masked object casts no shadow where its texture's
+        alpha, sampled at the texel centre as seen from the light, is below the cutoff.
     scratch : rasterizer.bundles.Scratch
         Only ``zbuf`` is used, one entry per texel.
     rect : (4,) int64
@@ -238,34 +241,36 @@ def shadow_map_tiles(bins, pieces, scratch, rect, tiles_x, size, ortho, near, fa
     out_depth : (size * size,) float32
         Out: row-major linear depth, within ``rect``.
     """
-    run_workers(_shadow_worker, ((bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
-                                  out_depth),), workers)
+    run_workers(_shadow_worker, ((bins, pieces, masks, scratch, rect, tiles_x, size, ortho,
+                                  near, far, raster_offsets(1), out_depth),), workers)
 
 
 @kernel
 def _shadow_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``shadow_map_tiles``: those within ``rect``."""
-    (bins, pieces, scratch, rect, tiles_x, size, ortho, near, far,
+    (bins, pieces, masks, scratch, rect, tiles_x, size, ortho, near, far, offsets,
      out_depth) = unpack(unpack(packed)[0])
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
         tx, ty = tile % tiles_x, tile // tiles_x
         if rect[0] <= tx <= rect[2] and rect[1] <= ty <= rect[3]:
-            _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far,
-                         out_depth)
+            _shadow_tile(tile, bins, pieces, masks, scratch, tid, tiles_x, size, ortho, near,
+                         far, offsets, out_depth)
         tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel
-def _shadow_tile(tile, bins, pieces, scratch, tid, tiles_x, size, ortho, near, far, out_depth):
+def _shadow_tile(tile, bins, pieces, masks, scratch, tid, tiles_x, size, ortho, near, far,
+                 offsets, out_depth):
     """One tile of ``shadow_map_tiles``."""
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, size, size)
     empty = bins.tile_start[tile + 1] == bins.tile_start[tile]
     ux0, uy0, ux1, uy1 = x1 + 1, y1 + 1, x0 - 1, y0 - 1
     zbuf = scratch.zbuf[tid]
     if not empty:
-        ux0, uy0, ux1, uy1 = raster_depth_tile(tile, bins, pieces, tiles_x, size, size, zbuf)
+        ux0, uy0, ux1, uy1 = raster_depth_tile(tile, bins, pieces, masks, tiles_x, size, size,
+                                               offsets, zbuf)
     a, b = (far - near) * 0.5, (far + near) * 0.5
     two_nf, fpn, fmn = 2.0 * near * far, far + near, far - near
     inf = np.float32(np.inf)

@@ -119,6 +119,10 @@ def _compile(name):
         render(scene, 8, 8, samples=4)      # multisampling's kernels (any variant)
     else:
         render(scene, 8, 8)
+        if "alpha masks" in name:           # and their shadow maps' alpha test
+            from shading.lights import DirectionalLight
+            scene.lights = [DirectionalLight((0, -1, 0), shadows=True, shadow_resolution=16)]
+            render(scene, 8, 8)
     return time.perf_counter() - start
 
 

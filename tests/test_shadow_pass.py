@@ -143,6 +143,74 @@ def test_shared_mesh_on_a_plane_classifies_like_the_reference():
     assert not (differ & ~boundary_band(ref)).any()
 
 
+def checker_card(alpha_mode="mask", height=1.2, size=1.0, cells=4):
+    """A horizontal square card at ``height``, centred over (0, 0), UV (0, 0) at its
+    (-x, -z) corner; its texture white, alpha a checkerboard of ``cells`` x ``cells``
+    texels (texel (0, 0), top left, opaque)."""
+    h = size / 2
+    v = np.array([[-h, height, -h], [h, height, -h], [h, height, h], [-h, height, h]], float)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    mesh = rz.Mesh(v, [[0, 2, 1], [0, 3, 2]], normals=np.tile([0, 1.0, 0], (4, 1)), uv=uv)
+    rgba = np.ones((cells, cells, 4))
+    rgba[:, :, 3] = (np.indices((cells, cells)).sum(axis=0) + 1) % 2
+    return rz.Object(mesh, rz.Material(diffuse=0.8, texture=rgba, alpha_mode=alpha_mode))
+
+
+def plane_points(scene, width, height):
+    """The world point (H, W, 3) where each pixel's camera ray meets y = 0."""
+    inv = np.linalg.inv(scene.camera.view_projection(width, height))
+    jj, ii = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    ndc = np.stack([2 * jj / width - 1, 1 - 2 * ii / height, np.full_like(jj, -1),
+                    np.ones_like(jj)], -1)
+    far = ndc @ inv.T
+    d = far[..., :3] / far[..., 3:] - scene.camera.eye
+    return scene.camera.eye + (-scene.camera.eye[1] / d[..., 1])[..., None] * d
+
+
+@pytest.mark.parametrize("name", sorted(RENDERERS))
+def test_an_alpha_masked_card_casts_its_cut_out_shadow(name):
+    # Light along (1, -1, 0): a plane point (x, 0, z) sees the light through the card at
+    # (x - 1.2, 1.2, z); shadowed exactly where that lies on an opaque checker cell
+    # (alpha 1, the cutoff 0.5), lit through the transparent ones.
+    width, height = 240, 180
+    light = rz.DirectionalLight((1, -1, 0), 0.8, shadows=True)
+    masked = on_plane(checker_card(), light)
+    p = plane_points(masked, width, height)
+    qx, qz = p[..., 0] - 1.2, p[..., 2]
+    on_card = (np.abs(qx) < 0.5) & (np.abs(qz) < 0.5)
+    column, row = np.floor((qx + 0.5) * 4), np.floor((1.0 - (qz + 0.5)) * 4)
+    opaque = on_card & ((column + row) % 2 == 0)
+    frame_lit = RENDERERS[name](without_shadows(masked), width, height)
+    frame = RENDERERS[name](masked, width, height)
+    shadow = (frame_lit.color.astype(int) - frame.color.astype(int)).max(axis=2) > 2
+    on_plane_px = frame.object_id == 0
+    expected, got = opaque & on_plane_px, shadow & on_plane_px
+    # (the shadow map's filtering and bias move edges by a pixel; the ray cast does not)
+    assert expected.sum() > 500
+    assert not ((expected != got) & ~boundary_band(expected, 1)).any()
+    assert (expected != got).sum() <= (0.0 if name == "reference" else 0.15) * expected.sum()
+    # the same card opaque casts the whole square (the mask is what cut it)
+    solid = on_plane(checker_card("opaque"), light)
+    whole = ((RENDERERS[name](without_shadows(solid), width, height).color.astype(int)
+              - RENDERERS[name](solid, width, height).color.astype(int)).max(axis=2) > 2)
+    full = on_card & on_plane_px
+    assert not ((whole != full) & on_plane_px & ~boundary_band(full, 1)).any()
+
+
+def test_fast_cut_out_shadows_classify_like_the_reference():
+    # A point light, so that the card's shadow is magnified and the map's texels meet
+    # the texture at an angle: as test_fast_shadows_classify_like_the_reference.
+    scene = on_plane(checker_card(height=1.0, size=1.4, cells=6),
+                     rz.PointLight((0.3, 2.6, 0.2), 0.9, shadows=True))
+    ref, ref_frame = shadow_mask(reference.render, scene)
+    fast, _ = shadow_mask(rz.render, scene)
+    covered = ref_frame.object_id >= 0
+    differ = (ref != fast) & covered
+    assert ref.sum() > 100
+    assert differ.sum() <= 0.01 * covered.sum(), differ.sum()
+    assert not (differ & ~boundary_band(ref)).any()
+
+
 @pytest.mark.parametrize("elevation", [5, 15, 45, 90])
 def test_no_acne_on_an_unoccluded_plane_down_to_grazing_light(elevation):
     # Nothing occludes the plane: V = 1 on every pixel, so the image is exactly the one

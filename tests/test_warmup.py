@@ -1,6 +1,6 @@
 """rasterizer.warmup: after it, rendering any variant compiles nothing (a fresh cache, a
-warm-up process, then a second process that renders every variant, multisampled too, a
-1-pixel-wide image, and scenes of no and of one screen triangle)."""
+warm-up process, then a second process that renders every variant, multisampled too, with
+shadows, a 1-pixel-wide image, and scenes of no and of one screen triangle)."""
 
 import os
 import subprocess
@@ -32,6 +32,9 @@ for name, objects in VARIANTS.items():
         rz.render(scene, 1, 5, outputs=("color",))      # a 1-pixel-wide image, one output
         for samples in (4, 16):                         # multisampling and coverage: the
             rz.render(scene, 9, 7, outputs=("coverage",), samples=samples)   # same code
+    elif "alpha masks" in name:                         # cut-out shadows
+        scene.lights = [rz.SpotLight((0, 3, 3), (0, -1, -1), shadows=True)]
+        rz.render(scene, 21, 13)
 # No screen triangle, and exactly one (the field views of a one-row record array would
 # look C-contiguous to Numba: another signature, compiled for 40 s).
 empty = rz.Scene(rz.Camera.look_at((0, 0, 5)), objects=[rz.Object(rz.Mesh(
