@@ -256,10 +256,20 @@ def sampler_row(material):
     row[P_FILTER] = FILTERS[material.filter]
     row[P_WRAP_S], row[P_WRAP_T] = WRAPS[material.wrap[0]], WRAPS[material.wrap[1]]
     row[P_ANISOTROPY] = material.max_anisotropy
-    row[P_ALPHA_MASK] = material.alpha_mode == "mask"
+    row[P_ALPHA_MASK] = material.alpha_mode == "mask" and not _never_cut(material)
     row[P_CUTOFF] = material.alpha_cutoff
     row[P_NORMAL_SCALE] = material.normal_scale
     return row
+
+
+def _never_cut(material):
+    """Whether an alpha mask cannot discard anything: every texel's alpha is at least the
+    cutoff (a lookup is a weighted mean of texels, so no lookup is below the smallest;
+    the margin covers the rounding of the weights). Such an object is drawn as opaque,
+    the same pixels without the masked objects' scalar raster path (an RGBA texture
+    whose alpha is all 1, as many glTF files have, cost its shadow map 14x)."""
+    tex = material.texture
+    return tex is not None and tex.min_alpha() * (1.0 - 1e-12) >= material.alpha_cutoff
 
 
 def _sources(objects):

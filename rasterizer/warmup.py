@@ -42,7 +42,8 @@ def _scene(objects):
                        uv=np.zeros((n_v, 2)) if extra in ("texture", "mask") else None,
                        vertex_colors=np.ones((n_v, 3)) if extra == "vertex" else None,
                        face_colors=np.ones((n_f, 3)) if extra == "face" else None)
-        texture = {"texture": np.ones((2, 2, 3)), "mask": np.ones((2, 2, 4))}.get(extra)
+        texture = {"texture": np.ones((2, 2, 3)),
+                   "mask": np.dstack([np.ones((2, 2, 3)), np.eye(2)])}.get(extra)   # (cuts)
         material = rz.Material(texture=texture, alpha_mode="mask" if extra == "mask" else "opaque")
         transform = np.eye(4)
         transform[0, 3] = 2.0 * k

@@ -135,11 +135,12 @@ class Texture:
     alpha : (H, W) float32 ndarray in [0, 1] (ones for an image without alpha).
     """
 
-    __slots__ = ("image", "alpha", "source", "_mipmaps")
+    __slots__ = ("image", "alpha", "source", "_mipmaps", "_min_alpha")
 
     def __init__(self, image):
         self.source = None
         self._mipmaps = {}
+        self._min_alpha = None
         if isinstance(image, (str, os.PathLike)):
             import imageio.v3 as iio
             path = os.fspath(image)
@@ -181,6 +182,14 @@ class Texture:
     def has_alpha(self):
         """Whether any texel is not fully opaque."""
         return bool(np.any(self.alpha < 1.0))
+
+    def min_alpha(self):
+        """The smallest alpha of any texel (kept while ``alpha`` is the same array): no
+        filtered lookup is below it (mip levels and filters are weighted means)."""
+        kept = self._min_alpha
+        if kept is None or kept[0] is not self.alpha:
+            kept = self._min_alpha = (self.alpha, float(self.alpha.min()))
+        return kept[1]
 
     def mipmaps(self, color_space="linear"):
         """The mip levels, RGBA float32 (h, w, 4), RGB decoded from ``color_space`` first;

@@ -113,3 +113,28 @@ def test_constant_objects_are_flat_or_unlit_without_colour_sources():
     assert packed.constant_objects(False, True).tolist() == [0, 1, 0, 0, 0, 0]
     assert packed.constant_objects(True, True).shape == (0,)        # none
     assert pack_scene(scene(objects[2])).constant_objects(False, False).shape == (0,)
+
+
+def test_a_mask_that_cannot_cut_is_packed_as_opaque():
+    """An alpha mask is packed as one (its pieces take the masked raster path) only when
+    some texel's alpha is below the cutoff: a lookup is a weighted mean of texels, so
+    one whose every alpha passes draws the same pixels as the opaque material, without
+    the per-entry alpha test."""
+    rgba = np.ones((4, 4, 4))
+    rgba[:, :, 3] = 0.75                            # (exact in float32)
+    tex = rz.Texture(rgba)
+    for cutoff, masked in ((0.5, False), (0.75, True), (0.9, True)):
+        obj = quad(tex)
+        obj.material = rz.Material(0.8, texture=tex, alpha_mode="mask", alpha_cutoff=cutoff)
+        packed = pack_scene(scene(obj))
+        assert packed.has_alpha_masks == masked, cutoff
+        frame = render_packed(packed, scene(obj).camera, 24, 16)
+        assert (frame.object_id >= 0).any() == (cutoff <= 0.75), cutoff
+    opaque = quad(tex)
+    cut = quad(tex)
+    cut.material = rz.Material(0.8, texture=tex, alpha_mode="mask", alpha_cutoff=0.5)
+    assert (render_packed(pack_scene(scene(cut)), scene(cut).camera, 24, 16)
+            == render_packed(pack_scene(scene(opaque)), scene(opaque).camera, 24, 16))
+    # a new alpha array is looked at again
+    tex.alpha = np.where(np.eye(4, dtype=bool), np.float32(0.0), tex.alpha)
+    assert pack_scene(scene(cut)).has_alpha_masks
