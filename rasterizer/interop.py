@@ -7,7 +7,8 @@
   writes for "no highlight") means no specular term, as pyrender and Blender show it.
 - ``PBRMaterial`` (glTF): baseColorFactor -> kd, baseColorTexture -> texture (RGBA, marked
   sRGB as glTF requires), alphaMode MASK / alphaCutoff -> alpha_mode "mask" / alpha_cutoff
-  (BLEND is drawn opaque), normalTexture (and its scale) -> normal_texture / normal_scale,
+  with the texture's alpha times baseColorFactor's (a factor with no texture is ignored;
+  BLEND is drawn opaque), normalTexture (and its scale) -> normal_texture / normal_scale,
   doubleSided -> two_sided. trimesh drops glTF samplers, so ``load_trimesh`` reads them
   from the file itself: the base colour texture's wrapS / wrapT (REPEAT, CLAMP_TO_EDGE,
   MIRRORED_REPEAT) -> wrap, its minFilter (NEAREST, LINEAR, or a mipmapped one) -> filter
@@ -170,10 +171,14 @@ def material_fields(visual, name="mesh"):
         result.update(getattr(mat, "_rasterizer_sampler", {}))   # (load_trimesh)
         if image is not None:
             result["texture_color_space"] = "srgb"      # glTF: base colour is sRGB
+        alpha_factor = 1.0
         if str(mat.alphaMode).upper() == "MASK":
             result["alpha_mode"] = "mask"
             if mat.alphaCutoff is not None:
                 result["alpha_cutoff"] = float(mat.alphaCutoff)
+            if mat.baseColorFactor is not None and len(mat.baseColorFactor) == 4:
+                f = np.asarray(mat.baseColorFactor, np.float64)[3]
+                alpha_factor = f / 255.0 if np.asarray(mat.baseColorFactor).dtype.kind in "ui" else f
         normal_image = getattr(mat, "normalTexture", None)
         if normal_image is not None and has_uv:
             result["normal_texture"] = Texture(np.asarray(normal_image.convert("RGB")))
@@ -184,6 +189,7 @@ def material_fields(visual, name="mesh"):
         if image is not None and _is_placeholder(image):
             image = None
         two_sided = None
+        alpha_factor = 1.0
 
         def given(color):
             return color is not None and not np.array_equal(np.asarray(color), DEFAULT_COLOR)
@@ -211,8 +217,10 @@ def material_fields(visual, name="mesh"):
                           "rendering it untextured", stacklevel=3)
         else:
             keep_alpha = "A" in image.getbands() or image.mode == "P"
-            result["texture"] = Texture(np.asarray(image.convert("RGBA" if keep_alpha
-                                                                 else "RGB")))
+            texture = Texture(np.asarray(image.convert("RGBA" if keep_alpha else "RGB")))
+            if alpha_factor < 1.0:          # glTF: alpha = baseColorFactor's * the texel's
+                texture.alpha = (texture.alpha * np.float32(alpha_factor)).astype(np.float32)
+            result["texture"] = texture
     return result, two_sided
 
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import rasterizer as rz
+from rasterizer import reference
 
 OBJ = """mtllib label.mtl
 v -1 -1 0
@@ -143,10 +144,11 @@ def test_the_three_ways_in_agree(tmp_path, make):
 
 # ----------------------------------------------------------------------------- glTF textures
 
-def _leaf_glb(tmp_path, sampler=None):
+def _leaf_glb(tmp_path, sampler=None, alpha_factor=None):
     """A glTF quad with an RGBA base colour texture (its top-left quarter transparent),
-    alphaMode MASK, a normal map (scale 0.5) and, if given, a sampler patched into the
-    JSON (trimesh writes none and reads none)."""
+    alphaMode MASK, a normal map (scale 0.5) and, if given, a sampler and a
+    baseColorFactor of alpha ``alpha_factor`` patched into the JSON (trimesh writes no
+    sampler and reads none)."""
     import json
     import struct
 
@@ -167,6 +169,8 @@ def _leaf_glb(tmp_path, sampler=None):
     length, _ = struct.unpack_from("<II", data, 12)
     doc = json.loads(data[20:20 + length])
     doc["materials"][0]["normalTexture"]["scale"] = 0.5
+    if alpha_factor is not None:
+        doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = [1, 1, 1, alpha_factor]
     if sampler is not None:
         doc["samplers"] = [sampler]
         for tex in doc["textures"]:
@@ -196,6 +200,22 @@ def test_gltf_alpha_mask_normal_map_srgb_and_sampler(tmp_path):
     frame = rz.render(str(path), 16, 16, camera=cam, outputs=("object_id",))
     assert np.all(frame.object_id[:8, :8] == -1) and np.all(frame.object_id[8:, :] == 0)
     assert np.all(frame.object_id[:8, 8:] == 0)
+
+
+@pytest.mark.parametrize("factor,visible", [(0.6, True), (0.2, False)])
+def test_gltf_mask_alpha_is_the_texels_times_the_base_colour_factors(tmp_path, factor,
+                                                                       visible):
+    # glTF 2.0: alpha = baseColorFactor[3] * texel alpha, tested against alphaCutoff (0.3)
+    from rasterizer.interop import load_trimesh, object_from_trimesh
+    path = _leaf_glb(tmp_path, {"magFilter": 9728, "minFilter": 9728}, alpha_factor=factor)
+    obj = object_from_trimesh(load_trimesh(str(path), force="mesh"))
+    assert obj.material.texture.alpha.max() == pytest.approx(factor, abs=1 / 255)
+    cam = rz.Camera.orthographic((0, 0, 3), (0, 0, 0), (0, 1, 0), height=2.0)
+    scene = rz.Scene(cam, [rz.DirectionalLight((0, 0, -1))], 0.2, [obj])
+    for render in (rz.render, reference.render):
+        ids = render(scene, 16, 16).object_id
+        assert np.all(ids[:8, :8] == -1)
+        assert np.all(ids[8:, :] == (0 if visible else -1)) and np.all(ids[:8, 8:] == ids[8, 8])
 
 
 def test_gltf_without_sampler_keeps_the_defaults(tmp_path):
