@@ -118,12 +118,14 @@ def _compile(name):
         scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
         render(scene, 8, 8)
         render(scene, 8, 8, samples=4)      # multisampling's kernels (any variant)
+        # the shadow maps' alpha test: the depth-only pass of a masked object alone (the
+        # masked variants' shadow lookups are this one's; rendering them with a shadowed
+        # light in the other process compiled these lookups there again: 6-9 s more)
+        from rasterizer.pipeline import Workspace, _shadow_map
+        _shadow_map(pack_scene(_scene((("phong", "mask"),))), np.eye(4), 16, True, 0.1, 10.0,
+                    Workspace(), np.empty(16 * 16, np.float32))
     else:
         render(scene, 8, 8)
-        if "alpha masks" in name:           # and their shadow maps' alpha test
-            from shading.lights import DirectionalLight
-            scene.lights = [DirectionalLight((0, -1, 0), shadows=True, shadow_resolution=16)]
-            render(scene, 8, 8)
     return time.perf_counter() - start
 
 
