@@ -116,6 +116,9 @@ def pytest_terminal_summary(terminalreporter):
         if group.startswith("textures "):
             _NOTES.append(_against(group, peers, "bilinear", ("trilinear", "anisotropic")))
             continue
+        if group.startswith("shadow map "):
+            _NOTES.append(_against(group, peers, "opaque", ("alpha mask",)))
+            continue
         if group.startswith("colour sources "):
             _NOTES.append(_against(group, peers, "plain", ("textured", "vertex colours")))
             continue

@@ -164,6 +164,31 @@ def test_colour_sources_against_plain(interleaved):
     interleaved(f"colour sources head phong {width}x{height}", fns, rounds=25)
 
 
+# One alpha-masked object's shadow map against the same object opaque: the textured head
+# with a checkerboard of cut-outs (64-texel squares) in its texture's alpha, one
+# directional light's 2048x2048 map (the maps alone, interleaved round by round).
+def test_shadow_pass_alpha_mask(interleaved):
+    from rasterizer import shadow_pass
+    from rasterizer.pipeline import _shadow_map, _transform
+    from shading.lights import DirectionalLight
+    scene = textured_scene(1920, 1080)
+    if scene is None:
+        pytest.skip("../shared/meshes/african_head not available")
+    obj, light = scene.objects[0], DirectionalLight((0.3, -1, 0.2), shadows=True)
+    image = obj.material.texture.image
+    cut = rz.Texture(np.dstack([image, (np.indices(image.shape[:2]).sum(axis=0) // 64) % 2]))
+    fns = {}
+    for peer, material in (("opaque", rz.Material(texture=cut)),
+                           ("alpha mask", rz.Material(texture=cut, alpha_mode="mask"))):
+        one = rz.Scene(scene.camera, scene.lights, scene.ambient,
+                       [rz.Object(obj.mesh, material, shading="phong")])
+        packed, ws = pack_scene(one), Workspace()
+        world = _transform(packed, one.camera.view_projection(1920, 1080), ws)[0].copy()
+        fns[peer] = (lambda p=packed, w=world, s=ws:
+                     shadow_pass.build_shadow_maps(p, [light], w, _shadow_map, s))
+    interleaved("shadow map head directional 2048", fns, rounds=9)
+
+
 def test_mipmap_construction(timed, note):
     """Once per texture (kept on the Texture): the head's 1024x1024 map, RGB + alpha."""
     head = textured_head()
