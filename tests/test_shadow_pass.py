@@ -114,20 +114,24 @@ OCCLUDERS = {
 }
 
 
-@pytest.mark.parametrize("light", sorted(LIGHTS))
-@pytest.mark.parametrize("occluder,shading", [("sphere", "phong"), ("box", "flat"),
-                                              ("torus", "gouraud")])
-def test_fast_shadows_classify_like_the_reference(light, occluder, shading):
-    # Shadowed or lit: the same on >= 99% of covered pixels, and every disagreement
-    # within 2 pixels of a shadow boundary of the reference.
-    scene = on_plane(OCCLUDERS[occluder](shading), LIGHTS[light], shading)
+def classify_like_the_reference(scene, shadowed):
+    """Shadowed or lit: the same on >= 99% of covered pixels, every disagreement within 2
+    pixels of a shadow boundary of the reference, which shadows over ``shadowed`` pixels."""
     ref, ref_frame = shadow_mask(reference.render, scene)
     fast, _ = shadow_mask(rz.render, scene)
     covered = ref_frame.object_id >= 0
     differ = (ref != fast) & covered
-    assert ref.sum() > 50
+    assert ref.sum() > shadowed
     assert differ.sum() <= 0.01 * covered.sum(), differ.sum()
     assert not (differ & ~boundary_band(ref)).any()
+
+
+@pytest.mark.parametrize("light", sorted(LIGHTS))
+@pytest.mark.parametrize("occluder,shading", [("sphere", "phong"), ("box", "flat"),
+                                              ("torus", "gouraud")])
+def test_fast_shadows_classify_like_the_reference(light, occluder, shading):
+    classify_like_the_reference(on_plane(OCCLUDERS[occluder](shading), LIGHTS[light], shading),
+                                shadowed=50)
 
 
 def test_shared_mesh_on_a_plane_classifies_like_the_reference():
@@ -135,12 +139,8 @@ def test_shared_mesh_on_a_plane_classifies_like_the_reference():
     bunny.apply_translation(-bunny.bounds.mean(axis=0))
     bunny.apply_scale(1.2 / bunny.extents.max())
     bunny.apply_translation((0, -bunny.bounds[0, 1], 0))
-    scene = on_plane(rz.Object(bunny, shading="phong"), LIGHTS["directional"])
-    ref, ref_frame = shadow_mask(reference.render, scene)
-    fast, _ = shadow_mask(rz.render, scene)
-    differ = (ref != fast) & (ref_frame.object_id >= 0)
-    assert differ.sum() <= 0.01 * (ref_frame.object_id >= 0).sum()
-    assert not (differ & ~boundary_band(ref)).any()
+    classify_like_the_reference(on_plane(rz.Object(bunny, shading="phong"),
+                                         LIGHTS["directional"]), shadowed=50)
 
 
 def checker_card(alpha_mode="mask", height=1.2, size=1.0, cells=4):
@@ -200,15 +200,9 @@ def test_an_alpha_masked_card_casts_its_cut_out_shadow(name):
 def test_fast_cut_out_shadows_classify_like_the_reference():
     # A point light, so that the card's shadow is magnified and the map's texels meet
     # the texture at an angle: as test_fast_shadows_classify_like_the_reference.
-    scene = on_plane(checker_card(height=1.0, size=1.4, cells=6),
-                     rz.PointLight((0.3, 2.6, 0.2), 0.9, shadows=True))
-    ref, ref_frame = shadow_mask(reference.render, scene)
-    fast, _ = shadow_mask(rz.render, scene)
-    covered = ref_frame.object_id >= 0
-    differ = (ref != fast) & covered
-    assert ref.sum() > 100
-    assert differ.sum() <= 0.01 * covered.sum(), differ.sum()
-    assert not (differ & ~boundary_band(ref)).any()
+    classify_like_the_reference(on_plane(checker_card(height=1.0, size=1.4, cells=6),
+                                         rz.PointLight((0.3, 2.6, 0.2), 0.9, shadows=True)),
+                                shadowed=100)
 
 
 @pytest.mark.parametrize("elevation", [5, 15, 45, 90])
