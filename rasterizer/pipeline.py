@@ -382,8 +382,9 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     Returns
     -------
     (height, width, samples) float64
-        NDC depth z/w in [-1, 1] per sample; inf where nothing covers it. Bit-identical to
-        the reference renderer's depth test at the same sample positions.
+        NDC depth z/w in [-1, 1] per sample; inf where nothing covers it (alpha-masked
+        objects with their alpha test). Bit-identical to the reference renderer's depth
+        test at the same sample positions.
     """
     if not isinstance(packed, PackedScene):
         raise TypeError(f"packed: must be a PackedScene, got {type(packed).__name__}")
@@ -399,9 +400,18 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         workers = numba.get_num_threads()
-        depth_tiles(bins, pieces, sample_offsets(samples), _scratch(ws, samples), tiles_x,
-                    workers, out)
+        depth_tiles(bins, pieces, _masks(packed), sample_offsets(samples),
+                    _scratch(ws, samples), tiles_x, workers, out)
     return out
+
+
+def _masks(packed):
+    """The ``Masks`` bundle of a depth-only render (a shadow map, ``render_depth``), or
+    None when no object is alpha-masked (which compiles the masked path out)."""
+    if not packed.has_alpha_masks:
+        return None
+    return Masks(packed.face_object, packed.faces, packed.uv, packed.tex_levels,
+                 packed.tex_params, packed.texels)
 
 
 def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes=None):
@@ -429,10 +439,8 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
     rows, cols = filled // tiles_x, filled % tiles_x
     rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
     workers = numba.get_num_threads()
-    masks = (Masks(packed.face_object, packed.faces, packed.uv, packed.tex_levels,
-                   packed.tex_params, packed.texels) if packed.has_alpha_masks else None)
-    shadow_map_tiles(bins, pieces, masks, _scratch(ws, 1), rect, tiles_x, size, bool(ortho),
-                     float(near), float(far), workers, out)
+    shadow_map_tiles(bins, pieces, _masks(packed), _scratch(ws, 1), rect, tiles_x, size,
+                     bool(ortho), float(near), float(far), workers, out)
     return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 

@@ -167,12 +167,14 @@ def _render_worker(state, worker, workers, tid, packed):
     stream_fence()                      # the write-out's streaming stores, before the join
 
 
-def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
+def depth_tiles(bins, pieces, masks, offsets, scratch, tiles_x, workers, out_z):
     """Depth-only render: the nearest z/w (NDC depth) at every sample.
 
     Parameters
     ----------
     bins, pieces : rasterizer.bundles
+    masks : rasterizer.bundles.Masks or None
+        As ``render_tiles``.
     offsets : (S, 2) int64
         Sample offsets (``rasterizer.conventions.sample_offsets``).
     scratch : rasterizer.bundles.Scratch
@@ -182,27 +184,28 @@ def depth_tiles(bins, pieces, offsets, scratch, tiles_x, workers, out_z):
     out_z : (H, W, S) float64
         Out: z/w per sample, inf where nothing covers it.
     """
-    run_workers(_depth_worker, ((bins, pieces, offsets, scratch, tiles_x, out_z),), workers)
+    run_workers(_depth_worker, ((bins, pieces, masks, offsets, scratch, tiles_x, out_z),),
+                workers)
 
 
 @kernel
 def _depth_worker(state, worker, workers, tid, packed):
     """One thread's tiles of ``depth_tiles``."""
-    bins, pieces, offsets, scratch, tiles_x, out_z = unpack(unpack(packed)[0])
+    bins, pieces, masks, offsets, scratch, tiles_x, out_z = unpack(unpack(packed)[0])
     n_tiles = bins.tile_start.shape[0] - 1
     tile, seg = next_item(state, worker, worker, n_tiles, workers)
     while tile >= 0:
-        _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z)
+        _depth_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, out_z)
         tile, seg = next_item(state, worker, seg, n_tiles, workers)
 
 
 @kernel
-def _depth_tile(tile, bins, pieces, offsets, scratch, tid, tiles_x, out_z):
+def _depth_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, out_z):
     """One tile of ``depth_tiles``."""
     height, width = out_z.shape[0], out_z.shape[1]
     samples = np.uint64(offsets.shape[0])
     zbuf = scratch.zbuf[tid]
-    ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, None, tiles_x, width,
+    ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, width,
                                      height, offsets, zbuf, scratch.vis[tid],
                                      scratch.edge_table[tid], scratch.depth_table[tid])
     x0, y0, x1, y1 = tile_bounds(tile, tiles_x, width, height)

@@ -112,7 +112,9 @@ def _compile(name):
     start = time.perf_counter()
     scene = _scene(VARIANTS[name])
     if name.startswith("depth"):
-        render_depth(pack_scene(scene), scene.camera.view_projection(8, 8), 8, 8, 4)
+        for objects in (VARIANTS[name], (("phong", "mask"),)):      # (masks: their own)
+            render_depth(pack_scene(_scene(objects)), scene.camera.view_projection(8, 8), 8, 8,
+                         4)
     elif name.startswith("shadow"):
         from shading.lights import PointLight
         scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]

@@ -71,6 +71,31 @@ def test_depth_only_equals_the_reference_depth_test():
     assert np.isfinite(z).mean() > 0.3 and np.isinf(z).any()
 
 
+@pytest.mark.parametrize("samples", [1, 4])
+def test_depth_only_runs_the_alpha_test_of_masked_objects(samples):
+    # A quad whose texture is transparent on a checkerboard of texels, in front of a box:
+    # the depth-only pass (render_depth, and a shadow map's) draws the box through the
+    # holes, the reference's depth test at every sample, bit for bit.
+    rgba = np.ones((6, 6, 4))
+    rgba[:, :, 3] = np.indices((6, 6)).sum(axis=0) % 2
+    card = rz.Object(rz.Mesh([(-1, -1, 0.5), (1, -1, 0.5), (1, 1, 0.5), (-1, 1, 0.5)],
+                             [[0, 1, 2], [0, 2, 3]], uv=[(0, 0), (1, 0), (1, 1), (0, 1)]),
+                     rz.Material(texture=rgba, alpha_mode="mask", filter="nearest"))
+    objs = [card, rz.Object(trimesh.creation.box((3, 3, 0.2)))]
+    cam = rz.Camera.look_at((0.3, 0.2, 3.0), (0, 0, 0), fov_y_deg=50, near=0.5, far=6.0)
+    scene = rz.Scene(cam, objects=objs)
+    W, H = 60, 44
+    buf = reference._Buffers(W, H, samples)
+    view_proj = cam.view_projection(W, H)
+    for k, obj in enumerate(objs):
+        reference.rasterize_object(obj, k, view_proj, W, H, buf)
+    z = depth_of(scene, W, H, samples)
+    want = buf.z[:, :, None] if samples == 1 else buf.sample_z
+    np.testing.assert_array_equal(z, want)
+    ids = buf.object_id
+    assert (ids == 0).mean() > 0.1 and (ids == 1).mean() > 0.1      # card, box through it
+
+
 def test_samples_must_be_a_supported_count():
     scene = screen_scene([[(0, 0), (4, 0), (0, 4)]], 8, 8)
     for bad in (3, 0, 32, "4", True):

@@ -21,7 +21,9 @@ from rasterizer.warmup import VARIANTS, _scene
 for name, objects in VARIANTS.items():
     scene = _scene(objects)
     if name.startswith("depth"):
-        render_depth(pack_scene(scene), scene.camera.view_projection(20, 10), 20, 10, 8)
+        for objs in (objects, (("gouraud", "mask"),)):
+            render_depth(pack_scene(_scene(objs)), scene.camera.view_projection(20, 10), 20, 10,
+                         8)
     elif name.startswith("shadow"):
         for light in (rz.DirectionalLight((0, -1, 0), shadows=True),
                       rz.SpotLight((0, 3, 3), (0, -1, -1), shadows=True),
