@@ -112,7 +112,8 @@ def _compile(name):
     start = time.perf_counter()
     scene = _scene(VARIANTS[name])
     if name.startswith("depth"):
-        for objects in (VARIANTS[name], (("phong", "mask"),)):      # (masks: their own)
+        # (a masked object's depth-only pass is a variant of its own: the Masks bundle)
+        for objects in (VARIANTS[name], (("phong", "mask"),)):
             render_depth(pack_scene(_scene(objects)), scene.camera.view_projection(8, 8), 8, 8,
                          4)
     elif name.startswith("shadow"):
