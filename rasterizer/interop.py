@@ -136,10 +136,15 @@ def _attach_samplers(loaded, path):
             mat._rasterizer_sampler = by_name[mat.name]
 
 
+def _unit(color):
+    """trimesh colours are uint8 RGBA (or floats): -> float channels in [0, 1] (RGB above
+    1 means 0..255)."""
+    c = np.asarray(color, dtype=np.float64).reshape(-1)
+    return c / 255.0 if np.asarray(color).dtype.kind in "ui" or c[:3].max() > 1.0 else c
+
+
 def _rgb(color):
-    """trimesh colours are uint8 RGBA (or floats): -> float RGB in [0, 1]."""
-    c = np.asarray(color, dtype=np.float64).reshape(-1)[:3]
-    return c / 255.0 if np.asarray(color).dtype.kind in "ui" or c.max() > 1.0 else c
+    return _unit(color)[:3]
 
 
 def _is_placeholder(image):
@@ -177,8 +182,7 @@ def material_fields(visual, name="mesh"):
             if mat.alphaCutoff is not None:
                 result["alpha_cutoff"] = float(mat.alphaCutoff)
             if mat.baseColorFactor is not None and len(mat.baseColorFactor) == 4:
-                f = np.asarray(mat.baseColorFactor, np.float64)[3]
-                alpha_factor = f / 255.0 if np.asarray(mat.baseColorFactor).dtype.kind in "ui" else f
+                alpha_factor = _unit(mat.baseColorFactor)[3]
         normal_image = getattr(mat, "normalTexture", None)
         if normal_image is not None and has_uv:
             result["normal_texture"] = Texture(np.asarray(normal_image.convert("RGB")))

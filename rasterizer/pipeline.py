@@ -318,8 +318,7 @@ def _tile_arguments(p, uses, camera, width, height, outputs, samples, srgb, ws, 
         colors = Colors(p.vertex_colors, p.face_colors, p.uv, p.tex_levels, p.tex_params,
                         p.texels, s.tangent)
     wants = Wants(*(want[k] for k in OUTPUTS[1:]))
-    masks = (Masks(p.face_object, p.faces, p.uv, p.tex_levels, p.tex_params, p.texels)
-             if uses.alpha_masks else None)
+    masks = _masks(p, uses.alpha_masks)
     offsets = raster_offsets(samples)
     scratch = _scratch(ws, len(offsets))
     args = (s.bins, s.pieces, masks, surface, shading, s.prelit, colors, targets, wants,
@@ -400,15 +399,15 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         workers = numba.get_num_threads()
-        depth_tiles(bins, pieces, _masks(packed), sample_offsets(samples),
-                    _scratch(ws, samples), tiles_x, workers, out)
+        depth_tiles(bins, pieces, _masks(packed, packed.has_alpha_masks),
+                    sample_offsets(samples), _scratch(ws, samples), tiles_x, workers, out)
     return out
 
 
-def _masks(packed):
-    """The ``Masks`` bundle of a depth-only render (a shadow map, ``render_depth``), or
-    None when no object is alpha-masked (which compiles the masked path out)."""
-    if not packed.has_alpha_masks:
+def _masks(packed, masked):
+    """The ``Masks`` bundle of a render, or None when no object is alpha-masked
+    (``masked``: ``packed.has_alpha_masks``), which compiles the masked path out."""
+    if not masked:
         return None
     return Masks(packed.face_object, packed.faces, packed.uv, packed.tex_levels,
                  packed.tex_params, packed.texels)
@@ -439,8 +438,8 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
     rows, cols = filled // tiles_x, filled % tiles_x
     rect = np.array([cols.min(), rows.min(), cols.max(), rows.max()], np.int64)
     workers = numba.get_num_threads()
-    shadow_map_tiles(bins, pieces, _masks(packed), _scratch(ws, 1), rect, tiles_x, size,
-                     bool(ortho), float(near), float(far), workers, out)
+    shadow_map_tiles(bins, pieces, _masks(packed, packed.has_alpha_masks), _scratch(ws, 1),
+                     rect, tiles_x, size, bool(ortho), float(near), float(far), workers, out)
     return (int(rect[1]) * TILE_SIZE, int(rect[0]) * TILE_SIZE,
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 

@@ -113,9 +113,9 @@ def _compile(name):
     scene = _scene(VARIANTS[name])
     if name.startswith("depth"):
         # (a masked object's depth-only pass is a variant of its own: the Masks bundle)
-        for objects in (VARIANTS[name], (("phong", "mask"),)):
-            render_depth(pack_scene(_scene(objects)), scene.camera.view_projection(8, 8), 8, 8,
-                         4)
+        for depth_scene in (scene, _scene((("phong", "mask"),))):
+            render_depth(pack_scene(depth_scene), depth_scene.camera.view_projection(8, 8), 8,
+                         8, 4)
     elif name.startswith("shadow"):
         from shading.lights import PointLight
         scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
