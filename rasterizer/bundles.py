@@ -150,9 +150,11 @@ class Scratch(NamedTuple):
     (``rasterizer.conventions.raster_offsets``: 1, or S samples and the centre), FC
     fragment capacity (TP at one sample, TP * R with several), TP =
     ``rasterizer.limits.TILE_PIXELS``."""
-    zbuf: np.ndarray            # (threads, TP * R + ROW_PAD, rounded up to whole 64-byte
-                                # lines) float64 nearest z/w per entry
-    vis: np.ndarray             # (threads, TP * R) int32 bin slot per entry, -1 = none
+    zbuf: np.ndarray            # (threads, TP * E + ROW_PAD, rounded up to whole 64-byte
+                                # lines) float64 nearest z/w per entry; E =
+                                # limits.entry_stride(R) entries kept per pixel
+    vis: np.ndarray             # (threads, TP * E + ROW_PAD) int32 bin slot per entry,
+                                # -1 = none
     frag: np.ndarray            # (threads, 6 * FC) int32 fragments (pixels, slots, info),
                                 # as gathered, then sorted by slot
     batch: np.ndarray           # (threads, SCRATCH_ROWS * BATCH) float64 (shading.batch)
@@ -180,7 +182,8 @@ class TileViews(NamedTuple):
     depth_b: float
     offsets: np.ndarray         # (R, 2) int64 raster offsets
     vis: np.ndarray
-    zbuf: np.ndarray            # the raster pass's z/w (S + 1 entries a pixel, the centre last)
+    zbuf: np.ndarray            # the raster pass's z/w (S + 1 entries a pixel, the centre
+                                # last, padded to limits.entry_stride(S + 1))
     frag: np.ndarray
     batch: np.ndarray
     color: np.ndarray

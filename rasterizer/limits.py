@@ -17,19 +17,20 @@ Why they hold together, for 16 samples at 16384 pixels too:
 - an edge function is a sum of two products of coordinate differences: below 2^63, so the
   int64 edge functions cannot overflow, also at a sample offset of half a pixel;
 - a pixel column or row fits BBOX_DTYPE;
-- a tile's per-sample buffers (TILE_SIZE^2 * (MAX_SAMPLES + 1) entries: the samples and
-  the centre) stay below 1 MiB per thread (per-sample data never leaves the tile, so 16x
+- a tile's per-sample buffers (TILE_SIZE^2 * entry_stride(MAX_SAMPLES + 1) entries: the
+  samples and the centre, padded to whole groups) stay below 1 MiB per thread (per-sample data never leaves the tile, so 16x
   costs no frame-sized memory).
 """
 
 import numbers
 
 import numpy as np
+from numba.extending import register_jitable
 
 from rasterizer.conventions import SAMPLE_PATTERNS, SUBPIXEL
 
 __all__ = ["MAX_IMAGE_SIZE", "GUARD_BAND", "TILE_SIZE", "TILE_PIXELS", "TILE_SHIFT", "MAX_SAMPLES",
-           "SAMPLE_COUNTS", "ROW_PAD", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
+           "SAMPLE_COUNTS", "ROW_PAD", "entry_stride", "BBOX_DTYPE", "MAX_PIECES", "as_image_size", "check_samples",
            "guard_factors", "check_encoding", "OUTPUT_ENCODINGS", "MAX_PRIMITIVE_TRIANGLES", "InsufficientMemoryError",
            "available_memory", "check_memory", "render_bytes", "BUILD_BYTES_PER_TRIANGLE"]
 
@@ -49,6 +50,23 @@ assert 1 << TILE_SHIFT == TILE_SIZE, "TILE_SIZE must be a power of two"
 #: buffers and tables have the same spare entries.
 ROW_PAD = 4
 assert ROW_PAD >= 3
+
+
+@register_jitable
+def entry_stride(entries):
+    """Raster entries kept per pixel in a tile's buffers for ``entries`` tested (1, or the
+    S samples and the centre): 1, or rounded up to whole groups of ``ROW_PAD``. The raster
+    pass tests a pixel's entries four at a time as one vector load and store
+    (``tile_raster._test_four``); with S + 1 entries per pixel, the last group of one
+    pixel overlapped the first of the next, whose load then waited for that store to
+    reach the cache (a partly overlapping load cannot take its data from the store
+    queue): the 4x raster pass of the bunny at 1920x1080 spent most of its time there.
+    A plain function callable from Python and from kernels (``register_jitable``)."""
+    if entries == 1:
+        return entries
+    return (entries + (ROW_PAD - 1)) // ROW_PAD * ROW_PAD
+
+
 SAMPLE_COUNTS = tuple(sorted(SAMPLE_PATTERNS))
 MAX_SAMPLES = max(SAMPLE_COUNTS)
 BBOX_DTYPE = np.int16
@@ -73,7 +91,7 @@ assert MAX_IMAGE_SIZE - 1 <= np.iinfo(BBOX_DTYPE).max, "pixel bounds must fit BB
 # A multisampled tile keeps the pixel centre as one more sample (depth and ids are the
 # centre's): MAX_SAMPLES + 1 entries per pixel, and as many fragments at most.
 assert TILE_PIXELS * (MAX_SAMPLES + 1) * 3 <= np.iinfo(np.int32).max
-assert TILE_PIXELS * (MAX_SAMPLES + 1) * (8 + 4) <= 1 << 20, "tile sample buffers stay <= 1 MiB"
+assert TILE_PIXELS * entry_stride(MAX_SAMPLES + 1) * (8 + 4) <= 1 << 20, "tile sample buffers stay <= 1 MiB"
 assert all(abs(o) <= 8 for p in SAMPLE_PATTERNS.values() for xy in p for o in xy), \
     "samples lie within half a pixel of the centre (1/16 pixel units)"
 

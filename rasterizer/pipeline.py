@@ -46,8 +46,8 @@ from rasterizer.camera import Camera
 from rasterizer.conventions import HALF_SUBPIXEL, raster_offsets, sample_offsets
 from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame, check_outputs
 from rasterizer.limits import (MAX_PIECES, ROW_PAD, TILE_PIXELS, TILE_SIZE, as_image_size,
-                               check_encoding, check_memory, check_samples, guard_factors,
-                               render_bytes)
+                               check_encoding, check_memory, check_samples, entry_stride,
+                               guard_factors, render_bytes)
 from rasterizer.pack import PackedScene, pack_scene
 from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
@@ -534,9 +534,10 @@ def _scratch(ws, entries):
     writes back whole groups of four entries: ``tile_raster._test_four``)."""
     threads = numba.config.NUMBA_NUM_THREADS        # get_thread_id() < this, always
     tp = TILE_PIXELS
-    row = -(-(tp * entries + ROW_PAD) // 8) * 8    # whole cache lines: rows start on one
+    kept = tp * entry_stride(entries) + ROW_PAD     # (padded per pixel: ``entry_stride``)
+    row = -(-kept // 8) * 8                         # whole cache lines: rows start on one
     return Scratch(ws.get(f"zbuf{entries}", (threads, row), np.float64, align=64),
-                   ws.get(f"vis{entries}", (threads, tp * entries + ROW_PAD), np.int32),
+                   ws.get(f"vis{entries}", (threads, kept), np.int32),
                    ws.get(f"frag{entries}", (threads, 6 * tp * entries), np.int32),
                    ws.get("batch", (threads, SCRATCH_ROWS * BATCH), np.float64),
                    ws.get("tile_color", (threads, 3 * tp), np.float32),

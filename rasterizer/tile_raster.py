@@ -6,8 +6,9 @@ functions over its bounding box clipped to the tile (top-left rule as a -1 bias 
 that are neither top nor left), evaluate them at each sample position, and depth-test with
 strict "<" (the earlier piece wins ties). With several samples, z/w at a sample is the
 plane's at the pixel centre plus the plane's change over the sample's offset (both
-renderers compute it so). The buffers hold ``samples`` entries per pixel,
-sample s of tile pixel k at ``k * samples + s``; ``samples`` = 1 is the pixel centre.
+renderers compute it so). The buffers hold R entries per pixel (``raster_offsets``: the
+pixel centre alone, or the S samples then the centre), entry s of tile pixel k at
+``k * limits.entry_stride(R) + s`` (several samples: padded to whole groups of four).
 The visibility buffer stores the piece's *slot* in the bin (0 .. n-1, -1 = nothing): slots
 are in submission order, so sorting fragments by slot groups them by object.
 
@@ -35,7 +36,7 @@ from numba.extending import intrinsic
 
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.interpolation import in_source, source_map, uv_gradients
-from rasterizer.limits import ROW_PAD, TILE_SIZE
+from rasterizer.limits import ROW_PAD, TILE_SIZE, entry_stride
 from shading._simd import data_pointers, lanes_below, load_four, splat
 from shading._jit import inline_kernel, kernel
 from shading.textures import (BASE_SLOT, P_ALPHA_MASK, P_CUTOFF, P_LEVELS, face_uv,
@@ -173,6 +174,7 @@ def _raster_samples(start, n, bins, pieces, masks, box, offsets, zbuf, vis, edge
     slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
         pieces.area
     samples = np.uint64(offsets.shape[0])
+    stride = np.uint64(entry_stride(offsets.shape[0]))
     for slot in range(n):
         t = np.uint64(slots[np.uint64(start + slot)])
         if masks is not None and _masked(t, pieces, masks):
@@ -208,10 +210,10 @@ def _raster_samples(start, n, bins, pieces, masks, box, offsets, zbuf, vis, edge
                     zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
                     full = ((e0 + emin0) | (e1 + emin1) | (e2 + emin2)) >= 0
                     # Entries four at a time, as vectors (``_test_four``; the last group
-                    # has spare lanes: S + 1 entries with the centre).
+                    # has spare lanes: S + 1 entries with the centre, padded to ``stride``).
                     for g in range(np.uint64(0), samples, np.uint64(4)):
                         _test_four(edge_table, depth_table, zbuf, vis, g, samples,
-                                   (row + np.uint64(j)) * samples, (e0, e1, e2), zc, full,
+                                   (row + np.uint64(j)) * stride, (e0, e1, e2), zc, full,
                                    np.int32(slot))
                 e0 += a[0] * SUBPIXEL
                 e1 += a[1] * SUBPIXEL
@@ -334,9 +336,9 @@ def _test_four(typingctx, edge_table, depth_table, zbuf, vis, s, samples, base, 
     Written out because LLVM keeps per-entry code scalar: it turns each entry's selects
     into two unpredictable branches (edge pixels' coverage is random), which cost more
     than the arithmetic (the dragon at 1920x1080: the raster pass at 4 samples 25 -> 14
-    ms, at 16 samples 50 -> 23 ms). A group may reach three entries past the pixel's (or
-    the tables'): those lanes store back what they read, so every buffer has ``ROW_PAD``
-    spare entries."""
+    ms, at 16 samples 50 -> 23 ms). A group may reach three entries past the pixel's
+    (into its padding, ``limits.entry_stride``) and the tables': those lanes store back
+    what they read (the tables have ``ROW_PAD`` spare entries)."""
     tables = (edge_table, depth_table)
     if not (_is_raster_buffers(zbuf, vis) and all(isinstance(a, types.Array) and a.layout == "C"
                                                   for a in tables)
@@ -395,6 +397,7 @@ def _raster_masked(t, slot, pieces, masks, box, offsets, zbuf, vis):
                             uv_gradients(t, pieces))
     cutoff = masks.tex_params[o, P_CUTOFF]
     entries = np.uint64(offsets.shape[0])
+    stride = np.uint64(entry_stride(offsets.shape[0]))
     for i in range(ci0, ci1 + 1):
         sy = np.int64(i) * SUBPIXEL + HALF_SUBPIXEL
         for j in range(cj0, cj1 + 1):
@@ -403,7 +406,7 @@ def _raster_masked(t, slot, pieces, masks, box, offsets, zbuf, vis):
             e1 = a1 * (sx - X2) + b1 * (sy - Y2)
             e2 = a2 * (sx - X0) + b2 * (sy - Y0)
             zc = (np.float64(e0) * z0 + np.float64(e1) * z1 + np.float64(e2) * z2) * inv_area
-            base = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * entries
+            base = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * stride
             for s in range(entries):
                 dx, dy = offsets[s, 0], offsets[s, 1]
                 o0, o1, o2 = a0 * dx + b0 * dy, a1 * dx + b1 * dy, a2 * dx + b2 * dy
@@ -460,16 +463,16 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
         renders), which compiles the masked path out.
     tiles_x, width, height : int
         Tiles per row; image size in pixels.
-    offsets : (S, 2) int64
-        Sample offsets from the pixel centre in 1/256 pixel
-        (``rasterizer.conventions.sample_offsets``); S = 1 with (0, 0) is the centre.
-    zbuf : (TILE_PIXELS * S,) float64
-        Out: nearest z/w per sample (inf where nothing), inside the used rectangle.
-    vis : (TILE_PIXELS * S,) int32
-        Out: bin slot of the piece owning each sample (-1 where nothing), inside the
-        used rectangle.
-    edge_table : (3 * S,) int64
-    depth_table : (S,) float64
+    offsets : (R, 2) int64
+        Entry offsets from the pixel centre in 1/256 pixel
+        (``rasterizer.conventions.raster_offsets``); R = 1 with (0, 0) is the centre.
+    zbuf : (TILE_PIXELS * entry_stride(R) + ROW_PAD,) float64
+        Out: nearest z/w per entry (inf where nothing), inside the used rectangle.
+    vis : (TILE_PIXELS * entry_stride(R) + ROW_PAD,) int32
+        Out: bin slot of the piece owning each entry (-1 where nothing), inside the
+        used rectangle. The padding entries of a pixel stay inf and -1.
+    edge_table : (3 * R + ROW_PAD,) int64
+    depth_table : (R + ROW_PAD,) float64
         Scratch: a piece's per-sample shares of its edge functions and of z/w.
 
     Returns
@@ -484,9 +487,10 @@ def raster_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets, zbuf
     n = bins.tile_start[tile + 1] - start
     ux0, uy0, ux1, uy1 = _used_rect(start, n, bins, pieces, x0, y0, x1, y1)
     samples = np.uint64(offsets.shape[0])
+    stride = np.uint64(entry_stride(offsets.shape[0]))
     for i in range(uy0, uy1 + 1):
-        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0)) * samples
-        for k in range(np.uint64(ux1 - ux0 + 1) * samples):
+        row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0)) * stride
+        for k in range(np.uint64(ux1 - ux0 + 1) * stride):
             zbuf[row + k] = np.inf
             vis[row + k] = -1
     if samples == 1:

@@ -33,7 +33,7 @@ from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLU
                                 N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
 from rasterizer.interpolation import clip_matrix, in_source, uv_gradients
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
-from rasterizer.limits import TILE_PIXELS, TILE_SHIFT, TILE_SIZE
+from rasterizer.limits import TILE_PIXELS, TILE_SHIFT, TILE_SIZE, entry_stride
 from rasterizer.tile_raster import exact_in_float64
 from rasterizer.triangle_setup import CORNERS_SWAPPED
 from rasterizer.scheduling import pack_local, unpack_field
@@ -99,7 +99,7 @@ def _gather_samples(tv, used, want_coverage):
     ux0, uy0, ux1, uy1 = used
     vis, frag, color = tv.vis, tv.frag, tv.color
     samples = np.uint64(tv.samples)
-    stride = samples + np.uint64(1)
+    stride = np.uint64(entry_stride(tv.samples + 1))
     cap = np.uint64(tv.cap)
     inv = np.float32(1.0 / tv.samples)
     three = np.uint64(3)
@@ -124,7 +124,7 @@ def _gather_samples(tv, used, want_coverage):
             else:
                 covered = 0
                 found = np.uint64(0)        # this pixel's pieces so far: frag[n .. n + found)
-                for s in range(stride):     # the centre last
+                for s in range(samples + np.uint64(1)):     # the centre last
                     slot = vis[base + s]
                     if slot < 0:
                         continue
@@ -304,7 +304,7 @@ def _depths_from_z(packed, i0, i1):
     frag, zbuf, depth, slots = tv.frag, tv.zbuf, tv.depth, bins.bins
     cap, start = np.uint64(tv.cap), np.uint64(tv.start)
     samples = np.uint64(tv.samples)
-    stride = samples + np.uint64(1) if tv.samples > 1 else np.uint64(1)
+    stride = np.uint64(entry_stride(tv.samples + 1)) if tv.samples > 1 else np.uint64(1)
     centre = samples if tv.samples > 1 else np.uint64(0)
     a, b, ortho = tv.depth_a, tv.depth_b, tv.ortho
     near_enough = 1e-6 * abs(b)
@@ -362,7 +362,7 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
     x0, y0 = np.int64(tv.x0), np.int64(tv.y0)
     ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     samples = np.uint64(tv.samples)
-    stride = samples + np.uint64(1)
+    stride = np.uint64(entry_stride(tv.samples + 1))
     r = i0
     while r < i1:
         slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)

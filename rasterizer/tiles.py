@@ -20,7 +20,7 @@ import numpy as np
 from numba import types
 
 from rasterizer.conventions import raster_offsets
-from rasterizer.limits import TILE_SIZE
+from rasterizer.limits import TILE_SIZE, entry_stride
 from rasterizer.bundles import BACKGROUND, CLEAR, RASTER, SHADE, WRITE
 from rasterizer.scheduling import next_item, run_workers, unpack, worker_address
 from rasterizer.tile_output import clear_tile, stream_fence, write_background, write_tile
@@ -204,6 +204,7 @@ def _depth_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, out_z
     """One tile of ``depth_tiles``."""
     height, width = out_z.shape[0], out_z.shape[1]
     samples = np.uint64(offsets.shape[0])
+    stride = np.uint64(entry_stride(offsets.shape[0]))
     zbuf = scratch.zbuf[tid]
     ux0, uy0, ux1, uy1 = raster_tile(tile, bins, pieces, masks, tiles_x, width,
                                      height, offsets, zbuf, scratch.vis[tid],
@@ -212,7 +213,7 @@ def _depth_tile(tile, bins, pieces, masks, offsets, scratch, tid, tiles_x, out_z
     for i in range(y0, y1 + 1):
         for j in range(x0, x1 + 1):
             inside = ux0 <= j <= ux1 and uy0 <= i <= uy1
-            k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * samples
+            k = np.uint64((i - y0) * TILE_SIZE + (j - x0)) * stride
             for s in range(samples):
                 out_z[i, j, s] = zbuf[k + s] if inside else np.inf
 

@@ -77,3 +77,11 @@ def test_a_render_needing_more_memory_than_the_process_can_get_fails_early(tmp_p
         "primitives (12288000 triangles): needs about 4.9 GB" in lines[2]
     assert lines[3] == "small (64, 64, 3)"
     assert lines[4].startswith("workspace refused: render of 1 triangles at 16384x16384: ")
+
+
+def test_a_pixels_raster_entries_are_padded_to_whole_groups_of_four():
+    # 1 entry at one sample per pixel; else S samples and the centre, rounded up so that
+    # no group of four entries the raster pass tests reaches into the next pixel's
+    assert [limits.entry_stride(s + (s > 1)) for s in limits.SAMPLE_COUNTS] == [1, 4, 8, 12, 20]
+    assert all(limits.entry_stride(n) % limits.ROW_PAD == 0 for n in range(2, 40))
+    assert all(0 <= limits.entry_stride(n) - n < limits.ROW_PAD for n in range(1, 40))
