@@ -43,7 +43,7 @@ import numba  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
 __all__ = ["kernel", "entry_kernel", "parallel_kernel", "inline_kernel", "CACHE_DIR",
-           "source_digest"]
+           "source_digest", "skip_numba_blas_probe"]
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 _PACKAGES = ("rasterizer", "shading")
@@ -141,3 +141,24 @@ inline_kernel = _jit(inline="always", **_OPTIONS)
 #: Decorator for kernels with a ``numba.prange`` loop (the same options, plus threads),
 #: called from Python.
 parallel_kernel = _jit(parallel=True, **_OPTIONS)
+
+
+def skip_numba_blas_probe():
+    """Load Numba's ``numba.np.arraymath`` (its CPU target loads it before the first
+    kernel runs) with ``scipy.linalg`` hidden, so that its probe for a BLAS (importing
+    ``scipy.linalg.cython_blas``, i.e. all of ``scipy.linalg``: ~0.15 s of a ~0.9 s warm
+    ``rasterizer render --default``) finds none. The flag it sets changes only how a
+    kernel computes ``np.correlate``/``np.convolve`` inner products (a loop instead of
+    BLAS; no kernel here calls them); ``np.dot`` in a kernel still finds BLAS (looked up
+    when it is compiled, after ``scipy.linalg`` is visible again). For processes that are
+    ours alone: the ``rasterizer`` command and the compile-ahead helper, never a library
+    import (the user's own kernels keep Numba as it is)."""
+    import sys
+    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+    sys.modules["scipy.linalg"] = None          # (None: "import scipy.linalg" fails)
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if sys.modules.get("scipy.linalg", 0) is None:
+            del sys.modules["scipy.linalg"]

@@ -69,3 +69,26 @@ def test_a_kernel_without_a_python_wrapper_refuses_a_python_call_and_works_in_ke
     with pytest.raises(TypeError, match=r"shading\.illumination\.specular_power is called "
                                         r"only from other kernels"):
         specular_power(0.5, 3.0)
+
+
+_BLAS_PROBE = """
+import sys
+from shading._jit import skip_numba_blas_probe
+skip_numba_blas_probe()
+import numba, numpy as np
+numba.njit(lambda x: x + 1)(1)          # the CPU target's first use
+skipped = "scipy.linalg" not in sys.modules
+dot = numba.njit(lambda a: np.dot(a, a))
+import scipy.linalg
+print(skipped, dot(np.arange(3.0)), scipy.linalg.norm([3.0, 4.0]))
+"""
+
+
+def test_numbas_blas_probe_is_skipped_and_blas_stays_usable():
+    # The command and the compile-ahead helper load Numba's array library with
+    # scipy.linalg hidden (its BLAS probe imports all of scipy.linalg: ~0.15 s of a warm
+    # start); afterwards scipy.linalg imports, and np.dot in a kernel still finds BLAS
+    # (without the skip, the first kernel's compile imports scipy.linalg: this fails)
+    proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "5.0", "5.0"]
