@@ -55,9 +55,12 @@ __all__ = ["ColdStart", "start", "serial", "may_help", "stand_in", "merge_cache"
 #: Set to "0" to compile everything in the rendering process.
 ENVIRONMENT = "RASTERIZER_COMPILE_AHEAD"
 #: Stage 5's kernels the helper compiles (qualified names; the rendering process compiles
-#: the others, after stages 1-4): ~9 s of the ~20 s a first render compiled for.
+#: the others, after stages 1-4): ~9 s of the ~20 s a first render compiled for. The
+#: render worker itself is this process's: with it in the helper, this process had
+#: finished its own and waited ~3 s at the end (``render --default`` with an empty cache,
+#: three runs alternating: 20.1-22.0 s without it, 21.6-22.4 s with it).
 HELPER_KERNELS = frozenset({"_gather_samples", "_barycentrics_ms", "_add_batch",
-                            "raster_tile", "shade_tile", "_render_worker"})
+                            "raster_tile", "shade_tile"})
 #: How long this process waits for one report of the helper before compiling itself.
 WAIT_SECONDS = 300.0
 _END = "end"
