@@ -27,7 +27,9 @@ https://www.comp.nus.edu.sg/~lowkl/publications/lowk_persp_interp_techrep.pdf
 """
 import numba
 import numpy as np
+from llvmlite import ir
 from numba import types
+from numba.extending import intrinsic
 
 from rasterizer.bundles import (ADD_BATCH, BARYCENTRICS_MS, GATHER_SAMPLES, ILLUMINATE,
                                 N_CALLS, SHADOW_ROW, SHADOWED_RUN, TileViews)
@@ -39,6 +41,7 @@ from rasterizer.triangle_setup import CORNERS_SWAPPED
 from rasterizer.scheduling import pack_local, unpack_field
 from shading._calls import address_caller, kernel_address
 from shading._jit import inline_kernel, kernel
+from shading._simd import data_pointers, lanes_below, load_four, splat
 from shading.batch import (AB, AG, AR, B0, B1, B2, BATCH, INV_S, NX, NY, NZ, SB, SG, SR, TB,
                            TG, TR, call_illuminate_batch, call_shadowed_light_run,
                            face_colors_run, flat_run, gouraud_run, illuminate_batch,
@@ -100,6 +103,7 @@ def _gather_samples(tv, used, want_coverage):
     vis, frag, color = tv.vis, tv.frag, tv.color
     samples = np.uint64(tv.samples)
     stride = np.uint64(entry_stride(tv.samples + 1))
+    small = samples <= np.uint64(4)
     cap = np.uint64(tv.cap)
     inv = np.float32(1.0 / tv.samples)
     three = np.uint64(3)
@@ -110,10 +114,14 @@ def _gather_samples(tv, used, want_coverage):
             k = row + c
             base = k * stride
             centre = vis[base + samples]
-            same = 0
-            for s in range(samples):
-                same += vis[base + s] == centre
-            if same == samples:             # one piece (or nothing) everywhere
+            if small:                       # (one group of four entries)
+                same = _four_equal(vis, base, samples, centre)
+            else:                           # (LLVM vectorises this for 8 and 16)
+                count = 0
+                for s in range(samples):
+                    count += vis[base + s] == centre
+                same = count == samples
+            if same:                        # one piece (or nothing) everywhere
                 cov = np.float32(0.0)
                 if centre >= 0:
                     frag[n], frag[cap + n] = k, centre
@@ -147,6 +155,29 @@ def _gather_samples(tv, used, want_coverage):
             if want_coverage:
                 tv.coverage[k] = cov
     return n
+
+
+@intrinsic
+def _four_equal(typingctx, vis, at, count, value):
+    """Whether entries at .. at + count - 1 of ``vis`` (C-contiguous int32; at most four
+    of them, within one pixel's padded entries, ``limits.entry_stride``) all equal
+    ``value``: one vector compare. (As a loop over a pixel's 2 or 4 samples it stayed
+    scalar, a load and compare each: ``_gather_samples`` of a bunny 4x frame -15%; at 16
+    samples LLVM vectorises the loop, and four of these were 10% slower than it.)"""
+    if not (isinstance(vis, types.Array) and vis.layout == "C" and vis.dtype == types.int32
+            and isinstance(value, types.Integer)):
+        return None
+    sig = types.boolean(vis, types.uint64, types.uint64, value)
+
+    def codegen(context, builder, signature, args):
+        data, = data_pointers(context, builder, signature, args, 1)
+        _, entries = load_four(builder, data, args[1], ir.IntType(32))
+        v = context.cast(builder, args[3], signature.args[3], types.int32)
+        equal = builder.or_(builder.icmp_signed("==", entries, splat(builder, v)),
+                            builder.not_(lanes_below(builder, args[2])))
+        bits = builder.bitcast(equal, ir.IntType(4))
+        return builder.icmp_unsigned("==", bits, ir.Constant(ir.IntType(4), 15))
+    return sig, codegen
 
 
 @inline_kernel
