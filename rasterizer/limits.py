@@ -18,8 +18,8 @@ Why they hold together, for 16 samples at 16384 pixels too:
   int64 edge functions cannot overflow, also at a sample offset of half a pixel;
 - a pixel column or row fits BBOX_DTYPE;
 - a tile's per-sample buffers (TILE_SIZE^2 * entry_stride(MAX_SAMPLES + 1) entries: the
-  samples and the centre, padded to whole groups) stay below 1 MiB per thread (per-sample data never leaves the tile, so 16x
-  costs no frame-sized memory).
+  samples and the centre, padded to whole groups) stay below 1 MiB per thread (per-sample
+  data never leaves the tile, so 16x costs no frame-sized memory).
 """
 
 import numbers
@@ -60,8 +60,9 @@ def entry_stride(entries):
     (``tile_raster._test_four``); with S + 1 entries per pixel, the last group of one
     pixel overlapped the first of the next, whose load then waited for that store to
     reach the cache (a partly overlapping load cannot take its data from the store
-    queue): the 4x raster pass of the bunny at 1920x1080 spent most of its time there.
-    A plain function callable from Python and from kernels (``register_jitable``)."""
+    queue; the teapot's raster pass at 1920x1080, one thread: 2x 9.7 -> 7.5 ms, 4x
+    12.0 -> 10.1 ms). A plain function callable from Python and from kernels
+    (``register_jitable``)."""
     if entries == 1:
         return entries
     return (entries + (ROW_PAD - 1)) // ROW_PAD * ROW_PAD

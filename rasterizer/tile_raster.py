@@ -167,8 +167,9 @@ def _raster_samples(start, n, bins, pieces, masks, box, offsets, zbuf, vis, edge
     three rows of S, so a group of samples is one vector load) and of z/w first. Per row,
     only the columns where some sample may be inside are visited (``_span``, exact; a
     test and branch per pixel of the box instead: the teapot's 2x raster pass 7.4 -> 6.1
-    ms), and a pixel where every sample is inside needs no coverage test; the rest is branch-free (edge pixels have unpredictable coverage):
-    every entry is rewritten, with its old value where the piece loses. (The per-piece
+    ms), and a pixel where every sample is inside needs no coverage test; the rest is
+    branch-free (edge pixels have unpredictable coverage): every entry is rewritten,
+    with its old value where the piece loses. (The per-piece
     prologue repeats ``_raster_centres``': a shared helper would be given the arrays, and
     per piece that is the reference counting this split removed.)"""
     x0, y0, x1, y1 = box

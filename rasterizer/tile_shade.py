@@ -102,7 +102,7 @@ def _gather_samples(tv, used, want_coverage):
     ux0, uy0, ux1, uy1 = used
     vis, frag, color = tv.vis, tv.frag, tv.color
     samples = np.uint64(tv.samples)
-    stride = np.uint64(entry_stride(tv.samples + 1))
+    stride = np.uint64(entry_stride(tv.offsets.shape[0]))
     small = samples <= np.uint64(4)
     cap = np.uint64(tv.cap)
     inv = np.float32(1.0 / tv.samples)
@@ -334,9 +334,8 @@ def _depths_from_z(packed, i0, i1):
     tv, bins, pieces = unpack_field(packed, 0), unpack_field(packed, 1), unpack_field(packed, 2)
     frag, zbuf, depth, slots = tv.frag, tv.zbuf, tv.depth, bins.bins
     cap, start = np.uint64(tv.cap), np.uint64(tv.start)
-    samples = np.uint64(tv.samples)
-    stride = np.uint64(entry_stride(tv.samples + 1)) if tv.samples > 1 else np.uint64(1)
-    centre = samples if tv.samples > 1 else np.uint64(0)
+    stride = np.uint64(entry_stride(tv.offsets.shape[0]))
+    centre = np.uint64(tv.offsets.shape[0] - 1)        # (the centre is the last entry)
     a, b, ortho = tv.depth_a, tv.depth_b, tv.ortho
     near_enough = 1e-6 * abs(b)
     for idx in range(np.uint64(i0), np.uint64(i1)):
@@ -393,7 +392,7 @@ def _barycentrics_ms(packed, i0, i1, want_depth):
     x0, y0 = np.int64(tv.x0), np.int64(tv.y0)
     ortho, depth_a, depth_b = tv.ortho, tv.depth_a, tv.depth_b
     samples = np.uint64(tv.samples)
-    stride = np.uint64(entry_stride(tv.samples + 1))
+    stride = np.uint64(entry_stride(tv.offsets.shape[0]))
     r = i0
     while r < i1:
         slot = frag[cap + np.uint64(r)]                 # (``_next_run``, as above)

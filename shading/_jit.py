@@ -19,6 +19,7 @@ A new digest is a fresh cache; folders of other digests unused for 30 days are r
 import hashlib
 import os
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -153,7 +154,6 @@ def skip_numba_blas_probe():
     when it is compiled, after ``scipy.linalg`` is visible again). For processes that are
     ours alone: the ``rasterizer`` command and the compile-ahead helper, never a library
     import (the user's own kernels keep Numba as it is)."""
-    import sys
     if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
         return
     sys.modules["scipy.linalg"] = None          # (None: "import scipy.linalg" fails)
