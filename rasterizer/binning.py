@@ -11,9 +11,12 @@ import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from shading._jit import inline_kernel, parallel_kernel
+from rasterizer.scheduling import next_item, run_workers, unpack
+from shading._jit import inline_kernel, kernel
 
-__all__ = ["bin_pieces", "count_bins", "fill_bins"]
+__all__ = ["bin_pieces"]
+
+_NO_BINS = np.empty(0, np.int32)      # (the counting pass writes no bins)
 
 
 @inline_kernel
@@ -25,37 +28,20 @@ def _tile_range(bbox, t):
             np.int64(bbox[t, 0]) // TILE_SIZE, np.int64(bbox[t, 1]) // TILE_SIZE)
 
 
-@parallel_kernel
-def count_bins(area, bbox, chunk_len, out_counts, tiles_x):
-    """out_counts[c, tile] = number of pieces of chunk c whose bounding box meets tile.
+@kernel
+def _bin_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of a binning pass (``rasterizer.scheduling.next_item``).
 
-    Parameters
-    ----------
-    area : (T,) int64
-        0 marks a piece that draws nothing.
-    bbox : (T, 4) int16
-        Inclusive pixel bounds (col0, col1, row0, row1).
-    chunk_len : int
-    out_counts : (C, n_tiles) int64, zeroed
-    tiles_x : int
-    """
+    Arguments (unpacked): area (T,) int64, 0 for a piece that draws nothing; bbox (T, 4)
+    int16, inclusive pixel bounds (col0, col1, row0, row1); chunk_len; table (C,
+    n_tiles) int64; out_bins (N,) int32; tiles_x; fill. With ``fill`` 0, count chunk
+    c's pieces per tile into ``table[c, tile]`` (zeroed); with 1, scatter their indices
+    into ``out_bins`` at ``table[c, tile]``, chunk c's cursor in that tile's list
+    (advanced in place). One worker for both passes: one compile."""
+    area, bbox, chunk_len, table, out_bins, tiles_x, fill = unpack(unpack(packed)[0])
     n = area.shape[0]
-    for c in numba.prange(out_counts.shape[0]):
-        for t in range(c * chunk_len, min(n, (c + 1) * chunk_len)):
-            if area[t] == 0:
-                continue
-            ty0, ty1, tx0, tx1 = _tile_range(bbox, t)
-            for ty in range(ty0, ty1 + 1):
-                for tx in range(tx0, tx1 + 1):
-                    out_counts[c, ty * tiles_x + tx] += 1
-
-
-@parallel_kernel
-def fill_bins(area, bbox, chunk_len, cursor, out_bins, tiles_x):
-    """Scatter piece indices into the bins; ``cursor[c, tile]`` is chunk c's next slot in
-    ``out_bins`` for that tile (advanced in place)."""
-    n = area.shape[0]
-    for c in numba.prange(cursor.shape[0]):
+    c, seg = next_item(state, worker, worker, table.shape[0], workers)
+    while c >= 0:
         for t in range(c * chunk_len, min(n, (c + 1) * chunk_len)):
             if area[t] == 0:
                 continue
@@ -63,8 +49,10 @@ def fill_bins(area, bbox, chunk_len, cursor, out_bins, tiles_x):
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     tile = ty * tiles_x + tx
-                    out_bins[cursor[c, tile]] = t
-                    cursor[c, tile] += 1
+                    if fill:
+                        out_bins[table[c, tile]] = t
+                    table[c, tile] += 1
+        c, seg = next_item(state, worker, seg, table.shape[0], workers)
 
 
 def bin_pieces(area, bbox, tiles_x, tiles_y, workspace=None):
@@ -87,7 +75,9 @@ def bin_pieces(area, bbox, tiles_x, tiles_y, workspace=None):
     counts = (np.zeros((n_chunks, n_tiles), np.int64) if workspace is None
               else workspace.get("bin_counts", (n_chunks, n_tiles), np.int64))
     counts[...] = 0
-    count_bins(area, bbox, chunk_len, counts, tiles_x)
+    threads = numba.get_num_threads()
+    run_workers(_bin_worker, ((area, bbox, np.int64(chunk_len), counts, _NO_BINS,
+                               np.int64(tiles_x), False),), threads)
     per_tile_chunk = counts.T.ravel()                 # (tile, chunk) order
     starts = np.zeros(len(per_tile_chunk) + 1, np.int64)
     np.cumsum(per_tile_chunk, out=starts[1:])
@@ -95,5 +85,6 @@ def bin_pieces(area, bbox, tiles_x, tiles_y, workspace=None):
     tile_start = starts[::n_chunks].copy()
     bins = (np.empty(int(starts[-1]), np.int32) if workspace is None
             else workspace.get("bins", (int(starts[-1]),), np.int32))
-    fill_bins(area, bbox, chunk_len, cursor, bins, tiles_x)
+    run_workers(_bin_worker, ((area, bbox, np.int64(chunk_len), cursor, bins,
+                               np.int64(tiles_x), True),), threads)
     return tile_start, bins

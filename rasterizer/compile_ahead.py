@@ -55,12 +55,13 @@ __all__ = ["ColdStart", "start", "serial", "may_help", "stand_in", "merge_cache"
 #: Set to "0" to compile everything in the rendering process.
 ENVIRONMENT = "RASTERIZER_COMPILE_AHEAD"
 #: Stage 5's kernels the helper compiles (qualified names; the rendering process compiles
-#: the others, after stages 1-4): ~9 s of the ~20 s a first render compiled for. The
-#: render worker itself is this process's: with it in the helper, this process had
-#: finished its own and waited ~3 s at the end (``render --default`` with an empty cache,
-#: three runs alternating: 20.1-22.0 s without it, 21.6-22.4 s with it).
-HELPER_KERNELS = frozenset({"_gather_samples", "_barycentrics_ms", "_add_batch",
-                            "raster_tile", "shade_tile"})
+#: the others, after stages 1-4): the shade pass, ~12 s of the ~28 s a first render of the
+#: built-in scene compiled for in one process. The raster pass and the render worker are
+#: this process's: with stages 1-4 launched as workers (no ``prange`` of their own) this
+#: process had its kernels compiled at ~11 s and waited ~4.5 s for the helper's raster
+#: and shade passes (``render --default``'s first render, 160x120, 4 samples: 17.6 s
+#: with the raster pass in the helper, 15.0-15.3 s here).
+HELPER_KERNELS = frozenset({"_gather_samples", "_barycentrics_ms", "_add_batch", "shade_tile"})
 #: How long this process waits for one report of the helper before compiling itself.
 WAIT_SECONDS = 300.0
 _END = "end"

@@ -1,5 +1,5 @@
-"""Handing tiles to threads: each thread walks its own run of tiles, then helps the
-others from the far end of theirs.
+"""Handing work to threads: each thread walks its own run of tiles (or chunks of vertices
+or faces, in stages 1-4), then helps the others from the far end of theirs.
 
 Numba's OpenMP layer runs a ``prange`` as a static ``#pragma omp parallel for``: with two
 threads, the first gets the first half of the iterations and the second the rest, whatever
@@ -19,7 +19,9 @@ cache lines the hardware prefetcher pulls in across the boundary (handing out si
 tiles from one shared counter made writing an empty 2048^2 shadow map 2x slower;
 chunks of 1/16 of a thread's share were coarse enough for that, but left a busy machine
 waiting for the chunk a descheduled thread held). Which thread renders a tile does not
-change its pixels: every pixel has one owner.
+change its pixels: every pixel has one owner. Stages 1-4 run their chunks the same way
+(every output element has one writer), not as ``prange`` kernels of their own: each of
+those compiled its loop into a gufunc and wrappers, 3.5 s of a cold start in all.
 """
 import numba
 from llvmlite import ir
@@ -31,9 +33,9 @@ from numba.extending import intrinsic
 from shading._calls import by_argument_types, call_address, kernel_address
 from shading._jit import entry_kernel, inline_kernel, kernel, parallel_kernel
 
-__all__ = ["fetch_add", "next_item", "run_end", "call_address", "worker_address", "run_workers",
-           "pack_local", "unpack_field",
-           "pack_args", "unpack", "STATE_STRIDE"]
+__all__ = ["fetch_add", "next_item", "item_count", "item_bounds", "run_end", "call_address",
+           "worker_address", "run_workers", "pack_local", "unpack_field", "pack_args", "unpack",
+           "STATE_STRIDE"]
 
 #: int64 entries per segment in the scheduling state (``next_item``): its claim count,
 #: its helpers' count and its owner's position, a cache line apart from the next segment's.
@@ -109,6 +111,19 @@ def next_item(state, worker, seg, n_items, workers):
         seg = seg + 1 if seg + 1 < workers else 0
         if seg == worker:
             return np.int64(-1), seg
+
+
+@kernel
+def item_count(n, size):
+    """Work items of ``size`` elements (the last may be shorter) covering ``n``."""
+    return (n + size - 1) // size
+
+
+@kernel
+def item_bounds(item, n, size):
+    """The first and one past the last element of work item ``item`` (``item_count``),
+    unsigned: indices in a worker's loops have no wraparound check."""
+    return np.uint64(item * size), np.uint64(min(n, (item + 1) * size))
 
 
 # Why workers are called by address (``shading._calls``), from one launcher: a prange body
@@ -235,19 +250,33 @@ def _pointer_to(typingctx, block):
     return types.voidptr(block), codegen
 
 
+@intrinsic
+def _address_of(typingctx, block):
+    """The address of ``block``'s data, as an int64 (for Python)."""
+    if not isinstance(block, types.Array):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        array = context.make_array(signature.args[0])(context, builder, llargs[0])
+        return builder.ptrtoint(array.data, ir.IntType(64))
+
+    return types.int64(block), codegen
+
+
 @entry_kernel
 def pack_args(args):
-    """The tuple ``args`` in one int64 block, for ``run_workers``: its arrays' data stay
-    where they are (the caller keeps them alive while the workers run)."""
+    """The tuple ``args`` in one int64 block, and the block's address, for
+    ``run_workers``: its arrays' data stay where they are (the caller keeps them alive
+    while the workers run)."""
     block = np.empty(_packed_words(args), np.int64)
     _store_args(block, args)
-    return block
+    return block, _address_of(block)
 
 
 @parallel_kernel
 def _launch(address, workers, block):
-    """``workers`` calls of the worker at ``address`` (one per thread at a parallel chunk
-    size of 1), each with a pointer to ``block``."""
+    """``workers`` calls of the worker at ``address`` (one per thread: ``run_workers``),
+    each with a pointer to ``block``."""
     state = np.zeros(workers * STATE_STRIDE, np.int64)
     for worker in numba.prange(workers):
         call_address(address, (state, np.int64(worker), np.int64(workers),
@@ -277,12 +306,18 @@ def run_workers(worker, groups, workers, address=None):
         address = worker_address(worker, groups)
     blocks = [pack_args(group) for group in groups]
     # the tuple of pointers the worker unpacks first: the blocks' addresses
-    block = np.array([b.__array_interface__["data"][0] for b in blocks], np.int64)
-    # One worker per thread. (Not ``with numba.parallel_chunksize(1)``: that is one shared
-    # object keeping one saved value, so nested uses, ours inside a caller's, restore the
-    # inner value: the chunk size stayed 1 after every frame, and every other prange
-    # loop of the process then handed out single iterations, 10x slower.)
+    block = np.array([at for _, at in blocks], np.int64)
+    # One worker per thread: at the default chunk size (0: the range split evenly, one
+    # iteration per thread) or at 1; a caller's larger one is set to 1 for the launch.
+    # (Not ``with numba.parallel_chunksize(1)``: that is one shared object keeping one
+    # saved value, so nested uses, ours inside a caller's, restore the inner value: the
+    # chunk size stayed 1 after every frame, and every other prange loop of the process
+    # then handed out single iterations, 10x slower. Each of Numba's thread-setting calls
+    # costs a few microseconds, several per frame: only the one query, unless needed.)
     saved = numba.get_parallel_chunksize()
+    if saved <= 1:
+        _launch(address, workers, block)
+        return
     numba.set_parallel_chunksize(1)
     try:
         _launch(address, workers, block)

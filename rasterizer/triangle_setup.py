@@ -19,11 +19,13 @@ import math
 import numba
 import numpy as np
 
-from shading._jit import entry_kernel, inline_kernel, kernel, parallel_kernel
+from shading._jit import entry_kernel, inline_kernel, kernel
 from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
-from rasterizer.scheduling import next_item, run_end, run_workers, unpack
+from rasterizer.scheduling import (item_bounds, item_count, next_item, run_end, run_workers,
+                                   unpack)
+from rasterizer.vertex_stage import VERTEX_CHUNK
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -59,7 +61,6 @@ def snap_vertex(x, y, z, w, width, height):
     return X, Y, z * inv_w, inv_w
 
 
-@parallel_kernel
 def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_zw):
     """Classify every vertex against the clip planes and project and snap the ones inside.
 
@@ -76,18 +77,32 @@ def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_
     out_zw : (V, 2) float64
         z/w and 1/w (0 for vertices outside).
     """
-    for v in numba.prange(clip.shape[0]):
-        code = outcode(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], gx, gy)
-        out_outcode[v] = code
-        if code == 0:
-            X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
-                                      width, height)
-        else:
-            X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
-        out_snapped[v, 0] = X
-        out_snapped[v, 1] = Y
-        out_zw[v, 0] = z
-        out_zw[v, 1] = iw
+    run_workers(_project_worker, ((clip, np.float64(gx), np.float64(gy), np.int64(width),
+                                   np.int64(height), out_outcode, out_snapped, out_zw),),
+                numba.get_num_threads())
+
+
+@kernel
+def _project_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of vertices of ``project_vertices``."""
+    clip, gx, gy, width, height, out_outcode, out_snapped, out_zw = unpack(unpack(packed)[0])
+    n = clip.shape[0]
+    chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
+    while chunk >= 0:
+        lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
+        for v in range(lo, hi):
+            code = outcode(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], gx, gy)
+            out_outcode[v] = code
+            if code == 0:
+                X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
+                                          width, height)
+            else:
+                X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
+            out_snapped[v, 0] = X
+            out_snapped[v, 1] = Y
+            out_zw[v, 0] = z
+            out_zw[v, 1] = iw
+        chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
 
 
 @kernel
@@ -99,7 +114,6 @@ def _invisible(area, cull):
     return area == 0 or (cull == 1 and area > 0) or (cull == 2 and area < 0)
 
 
-@parallel_kernel
 def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out_count,
                  out_clipped):
     """Number of screen triangles each face becomes after clipping and culling.
@@ -120,11 +134,22 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
     out_clipped : (F,) int64
         The same for faces that needed clipping, else 0 (their pieces store barycentrics).
     """
+    run_workers(_count_worker, ((faces, clip, outcodes, snapped, face_object, modes,
+                                 np.float64(gx), np.float64(gy), out_count, out_clipped),),
+                numba.get_num_threads())
+
+
+@kernel
+def _count_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of faces of ``count_pieces``."""
+    (faces, clip, outcodes, snapped, face_object, modes, gx, gy, out_count,
+     out_clipped) = unpack(unpack(packed)[0])
     n_faces = faces.shape[0]
-    n_chunks = (n_faces + CHUNK - 1) // CHUNK
-    for chunk in numba.prange(n_chunks):
-        poly = np.empty((MAX_CLIPPED, 7))
-        scratch = np.empty((MAX_CLIPPED, 7))
+    n_chunks = item_count(n_faces, CHUNK)
+    poly = np.empty((MAX_CLIPPED, 7))
+    scratch = np.empty((MAX_CLIPPED, 7))
+    chunk, seg = next_item(state, worker, worker, n_chunks, workers)
+    while chunk >= 0:
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
             oa, ob, oc = outcodes[a], outcodes[b], outcodes[c]
@@ -144,6 +169,7 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
                 n = clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
                 out_count[f] = n - 2 if n >= 3 else 0
                 out_clipped[f] = out_count[f]
+        chunk, seg = next_item(state, worker, seg, n_chunks, workers)
 
 
 @entry_kernel
@@ -160,7 +186,6 @@ def piece_offsets(counts, clipped, out_offsets, out_clip_offsets):
         out_clip_offsets[f + 1] = total_clipped
 
 
-@parallel_kernel
 def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets,
                  clip_offsets, out_x, out_y, out_z, out_invw, out_bary_index, out_clip_bary,
                  out_area, out_bbox, out_face, gx, gy, width, height, margin):
@@ -204,11 +229,26 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
         Widens the bounding boxes by this much (1/256 pixel): 0 when only pixel centres are
         sampled, half a pixel for multisampling.
     """
+    run_workers(_setup_worker, ((faces, clip, outcodes, snapped, zw, face_object, modes, offsets,
+                                 clip_offsets, out_x, out_y, out_z, out_invw, out_bary_index,
+                                 out_clip_bary, out_area, out_bbox, out_face, np.float64(gx),
+                                 np.float64(gy), np.int64(width), np.int64(height),
+                                 np.int64(margin)),),
+                numba.get_num_threads())
+
+
+@kernel
+def _setup_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of faces of ``setup_pieces``."""
+    (faces, clip, outcodes, snapped, zw, face_object, modes, offsets, clip_offsets, out_x,
+     out_y, out_z, out_invw, out_bary_index, out_clip_bary, out_area, out_bbox, out_face,
+     gx, gy, width, height, margin) = unpack(unpack(packed)[0])
     n_faces = faces.shape[0]
-    n_chunks = (n_faces + CHUNK - 1) // CHUNK
-    for chunk in numba.prange(n_chunks):
-        poly = np.empty((MAX_CLIPPED, 7))
-        scratch = np.empty((MAX_CLIPPED, 7))
+    n_chunks = item_count(n_faces, CHUNK)
+    poly = np.empty((MAX_CLIPPED, 7))
+    scratch = np.empty((MAX_CLIPPED, 7))
+    chunk, seg = next_item(state, worker, worker, n_chunks, workers)
+    while chunk >= 0:
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
             t = offsets[f]
             count = offsets[f + 1] - t
@@ -270,6 +310,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
                 else:
                     out_bary_index[u] = CORNERS_SWAPPED if swapped else CORNERS
                 out_bbox[u, 0], out_bbox[u, 1], out_bbox[u, 2], out_bbox[u, 3] = j0, j1, i0, i1
+        chunk, seg = next_item(state, worker, seg, n_chunks, workers)
 
 
 def light_faces(faces, world, face_object, modes, materials, lights, ambient, eye, maps,

@@ -11,8 +11,9 @@ import math
 import numba
 import numpy as np
 
-from rasterizer.scheduling import next_item, run_end, run_workers, unpack
-from shading._jit import inline_kernel, kernel, parallel_kernel
+from rasterizer.scheduling import (item_bounds, item_count, next_item, run_end, run_workers,
+                                   unpack)
+from shading._jit import inline_kernel, kernel
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
@@ -21,6 +22,8 @@ from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, S
 __all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents"]
 
 GOURAUD = SHADING_MODES["gouraud"]
+#: Vertices per parallel work item (``rasterizer.scheduling.next_item``).
+VERTEX_CHUNK = 4096
 
 
 @inline_kernel
@@ -41,7 +44,6 @@ def _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip):
     return wx, wy, wz
 
 
-@parallel_kernel
 def transform_vertices(vertices, normals, vertex_object, models, normal_matrices, view_proj,
                        out_world, out_clip, out_normal):
     """Transform every vertex.
@@ -62,30 +64,44 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
     out_normal : (V, 3) float32
         Unit world normals (0 if the input normal was 0).
     """
-    for i in numba.prange(vertices.shape[0]):
-        wx, wy, wz = _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
-        out_world[i, 0] = wx
-        out_world[i, 1] = wy
-        out_world[i, 2] = wz
-        o = vertex_object[i]
-        nx = np.float64(normals[i, 0])
-        ny = np.float64(normals[i, 1])
-        nz = np.float64(normals[i, 2])
-        nm = normal_matrices            # (indexed in place, as in _world_and_clip)
-        tx = nm[o, 0, 0] * nx + nm[o, 0, 1] * ny + nm[o, 0, 2] * nz
-        ty = nm[o, 1, 0] * nx + nm[o, 1, 1] * ny + nm[o, 1, 2] * nz
-        tz = nm[o, 2, 0] * nx + nm[o, 2, 1] * ny + nm[o, 2, 2] * nz
-        length = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if length > 0.0:
-            tx /= length
-            ty /= length
-            tz /= length
-        out_normal[i, 0] = tx
-        out_normal[i, 1] = ty
-        out_normal[i, 2] = tz
+    run_workers(_transform_worker, ((vertices, normals, vertex_object, models, normal_matrices,
+                                     view_proj, out_world, out_clip, out_normal),),
+                numba.get_num_threads())
 
 
-@parallel_kernel
+@kernel
+def _transform_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of vertices of ``transform_vertices``."""
+    (vertices, normals, vertex_object, models, normal_matrices, view_proj, out_world,
+     out_clip, out_normal) = unpack(unpack(packed)[0])
+    n = vertices.shape[0]
+    chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
+    while chunk >= 0:
+        lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
+        for i in range(lo, hi):
+            wx, wy, wz = _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
+            out_world[i, 0] = wx
+            out_world[i, 1] = wy
+            out_world[i, 2] = wz
+            o = vertex_object[i]
+            nx = np.float64(normals[i, 0])
+            ny = np.float64(normals[i, 1])
+            nz = np.float64(normals[i, 2])
+            nm = normal_matrices            # (indexed in place, as in _world_and_clip)
+            tx = nm[o, 0, 0] * nx + nm[o, 0, 1] * ny + nm[o, 0, 2] * nz
+            ty = nm[o, 1, 0] * nx + nm[o, 1, 1] * ny + nm[o, 1, 2] * nz
+            tz = nm[o, 2, 0] * nx + nm[o, 2, 1] * ny + nm[o, 2, 2] * nz
+            length = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if length > 0.0:
+                tx /= length
+                ty /= length
+                tz /= length
+            out_normal[i, 0] = tx
+            out_normal[i, 1] = ty
+            out_normal[i, 2] = tz
+        chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
+
+
 def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
     """Clip coordinates alone, for depth-only renders (shadow maps, ``render_depth``):
     the arithmetic of :func:`transform_vertices`, so bit for bit the same ``out_clip``.
@@ -98,8 +114,21 @@ def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
     view_proj : (4, 4) float64
     out_clip : (V, 4) float64
     """
-    for i in numba.prange(vertices.shape[0]):
-        _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
+    run_workers(_clip_worker, ((vertices, vertex_object, models, view_proj, out_clip),),
+                numba.get_num_threads())
+
+
+@kernel
+def _clip_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of vertices of ``transform_clip``."""
+    vertices, vertex_object, models, view_proj, out_clip = unpack(unpack(packed)[0])
+    n = vertices.shape[0]
+    chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
+    while chunk >= 0:
+        lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
+        for i in range(lo, hi):
+            _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
+        chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
 
 
 def light_vertices(world, normal, vertex_object, modes, materials, lights, ambient, eye,
@@ -182,7 +211,6 @@ def _vertex_geometry(start, n, world, normal, two_sided, eye, w):
         w[VX + k], w[VY + k], w[VZ + k] = vx * inv, vy * inv, vz * inv
 
 
-@parallel_kernel
 def transform_tangents(tangents, vertex_object, models, out_tangent):
     """World tangents for normal maps.
 
@@ -196,22 +224,35 @@ def transform_tangents(tangents, vertex_object, models, out_tangent):
         Unit world tangents (tangents transform with the linear part of the model
         matrix); handedness times the sign of its determinant (a mirror flips it).
     """
-    for i in numba.prange(tangents.shape[0]):
-        o = vertex_object[i]
-        m00, m01, m02 = models[o, 0, 0], models[o, 0, 1], models[o, 0, 2]
-        m10, m11, m12 = models[o, 1, 0], models[o, 1, 1], models[o, 1, 2]
-        m20, m21, m22 = models[o, 2, 0], models[o, 2, 1], models[o, 2, 2]
-        x = np.float64(tangents[i, 0])
-        y = np.float64(tangents[i, 1])
-        z = np.float64(tangents[i, 2])
-        tx = m00 * x + m01 * y + m02 * z
-        ty = m10 * x + m11 * y + m12 * z
-        tz = m20 * x + m21 * y + m22 * z
-        length = math.sqrt(tx * tx + ty * ty + tz * tz)
-        inv = 1.0 / length if length > 0.0 else 0.0
-        det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
-               + m02 * (m10 * m21 - m11 * m20))
-        out_tangent[i, 0] = tx * inv
-        out_tangent[i, 1] = ty * inv
-        out_tangent[i, 2] = tz * inv
-        out_tangent[i, 3] = -tangents[i, 3] if det < 0.0 else tangents[i, 3]
+    run_workers(_tangent_worker, ((tangents, vertex_object, models, out_tangent),),
+                numba.get_num_threads())
+
+
+@kernel
+def _tangent_worker(state, worker, workers, tid, packed):
+    """One thread's chunks of vertices of ``transform_tangents``."""
+    tangents, vertex_object, models, out_tangent = unpack(unpack(packed)[0])
+    n = tangents.shape[0]
+    chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
+    while chunk >= 0:
+        lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
+        for i in range(lo, hi):
+            o = vertex_object[i]
+            m00, m01, m02 = models[o, 0, 0], models[o, 0, 1], models[o, 0, 2]
+            m10, m11, m12 = models[o, 1, 0], models[o, 1, 1], models[o, 1, 2]
+            m20, m21, m22 = models[o, 2, 0], models[o, 2, 1], models[o, 2, 2]
+            x = np.float64(tangents[i, 0])
+            y = np.float64(tangents[i, 1])
+            z = np.float64(tangents[i, 2])
+            tx = m00 * x + m01 * y + m02 * z
+            ty = m10 * x + m11 * y + m12 * z
+            tz = m20 * x + m21 * y + m22 * z
+            length = math.sqrt(tx * tx + ty * ty + tz * tz)
+            inv = 1.0 / length if length > 0.0 else 0.0
+            det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
+                   + m02 * (m10 * m21 - m11 * m20))
+            out_tangent[i, 0] = tx * inv
+            out_tangent[i, 1] = ty * inv
+            out_tangent[i, 2] = tz * inv
+            out_tangent[i, 3] = -tangents[i, 3] if det < 0.0 else tangents[i, 3]
+        chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)

@@ -65,7 +65,7 @@ def test_a_cold_render_loads_the_helpers_kernels_and_a_second_process_compiles_n
         assert first["spawned"] == 1
         # every kernel the helper compiles was loaded here, none compiled
         assert not set(first["compiled"]) & compile_ahead.HELPER_KERNELS
-        assert {"setup_pieces", "write_tile"} <= set(first["compiled"])   # compiled here
+        assert {"_setup_worker", "raster_tile", "write_tile"} <= set(first["compiled"])  # here
         np.testing.assert_array_equal(color, here)
         assert sorted(os.listdir(tmp)) == ["first.npy"]     # the helper's folder is gone
         second, color = _cold_render(cache, tmp, Path(tmp) / "second.npy")

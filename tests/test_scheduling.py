@@ -131,8 +131,9 @@ def test_packed_arguments_arrive_as_they_were_and_are_not_owned_by_the_block():
     small, out = np.arange(3, dtype=np.int16), np.zeros(8)
     args = (a, (True, False, np.int32(-7), 2.5), small, out)
     refs = [sys.getrefcount(x) for x in (a, small, out)]
-    block = pack_args(args)
+    block, address = pack_args(args)
     assert block.dtype == np.int64 and block.ndim == 1
+    assert address == block.__array_interface__["data"][0]
     run_workers(_echo_worker, ((a, args[1]), (small, out)), 2)     # two groups
     assert out.tolist() == [5.0, 2.0, 16.0, 1.0, 0.0, -7.0, 2.5, 2.0]
     del block
