@@ -362,4 +362,7 @@ def _helper():
     report(_END)
     sys.stdin.buffer.read()         # until the rendering process has copied the cache
     shutil.rmtree(os.environ["NUMBA_CACHE_DIR"], ignore_errors=True)   # (if it died)
+    # Without the interpreter's shutdown: its garbage collections and the teardown of
+    # Numba's compiled code took ~0.35 s, which the rendering process waited for.
+    os._exit(0)
 
