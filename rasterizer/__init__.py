@@ -12,7 +12,6 @@ Typical use::
 signature and output; ``rasterizer.warmup()`` compiles every kernel variant ahead of time.
 """
 
-from rasterizer import reference
 from rasterizer.api import render
 from rasterizer.camera import Camera, opencv_to_opengl_pose, opengl_to_opencv_pose
 from rasterizer.frame import DEFAULT_OUTPUTS, OUTPUTS, Frame
@@ -30,3 +29,12 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # ``rasterizer.reference`` (the oracle) is imported on first use: its ~850 lines
+    # were ~15 ms of every import where bytecode is not written.
+    if name == "reference":
+        import importlib
+        return importlib.import_module("rasterizer.reference")
+    raise AttributeError(f"module 'rasterizer' has no attribute {name!r}")

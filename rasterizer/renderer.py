@@ -10,7 +10,6 @@ from rasterizer.frame import DEFAULT_OUTPUTS, check_outputs
 from rasterizer.pack import pack_scene, refresh_packed
 from rasterizer.pipeline import Workspace, render_packed
 from rasterizer.scene import Scene
-from rasterizer.scenefile import axis_rotation
 
 __all__ = ["Renderer"]
 
@@ -77,6 +76,7 @@ class Renderer:
             raise ValueError(f"n: must be a positive integer, got {n!r}")
         with self._lock:
             scene = self._prepare(x, options)
+        from rasterizer.scenefile import axis_rotation     # (not at import: ~900 lines)
         start = camera or scene.camera
         centre, _ = scene.bounding_sphere()
         up = start.pose[:3, 1]
