@@ -52,9 +52,10 @@ def _scene(objects):
     return rz.Scene(camera, [rz.PointLight((2, 3, 4))], 0.1, built)
 
 
-#: The variants the second process compiles (``warmup(processes=2)``): about half of the
-#: time, counting what each process compiles for its first variant (stages 1-4 and the
-#: passes every variant shares). One process, in order: 17, 10, 10, 8, 7, 1, 3, 7 s.
+#: The variants the second process compiles (``warmup(processes=2)``), stage 5 alone
+#: (``_compile_stage5``): about half of the time, counting what each process compiles for
+#: its first variant. Measured (two processes, 62 s in all): the first 23, 12, 13, 14 s;
+#: the second 30, 11, 9, 1 s.
 SECOND_PROCESS = ("colors (textures, vertex and face colours)", "prelit + colors",
                   "colors + alpha masks", "prelit + colors + alpha masks")
 
@@ -182,5 +183,35 @@ def _second():
     from shading._calls import mismatched_calls
     with compile_ahead.serial():
         for name in sys.argv[1:]:
-            print(json.dumps({"name": name, "seconds": _compile(name)}), flush=True)
+            print(json.dumps({"name": name, "seconds": _compile_stage5(name)}), flush=True)
     print(json.dumps({"mismatched": mismatched_calls()}), flush=True)
+
+
+#: What the second process leaves to the first: stage 5's write-out kernels, whose types
+#: are the same for every variant (besides stages 1-4, which it does not run).
+_FIRST_PROCESS_KERNELS = frozenset({"clear_tile", "write_tile", "write_background"})
+
+
+def _compile_stage5(name):
+    """Variant ``name``'s stage 5 alone (its shade and raster passes, its render worker and
+    the packing of its arguments), for the types of a dry run of its render (as
+    ``rasterizer.compile_ahead``'s helper compiles them): stages 1-4 and the write-out are
+    the first process's, compiled there for the same types (~13 s of a process's first
+    variant). The seconds it took."""
+    from rasterizer import pipeline
+    from rasterizer.frame import DEFAULT_OUTPUTS, check_outputs
+    from rasterizer.pack import pack_scene
+    from rasterizer.scheduling import pack_args
+    from rasterizer.tiles import render_calls, render_features, render_groups
+    start = time.perf_counter()
+    scene = _scene(VARIANTS[name])
+    packed = pack_scene(scene)
+    args = pipeline._dry_tile_arguments(packed, pipeline._uses(packed), scene.camera, 8, 8,
+                                        check_outputs(DEFAULT_OUTPUTS), 1, False)
+
+    def hook(kernel, arg_types, compile):
+        return 0 if kernel.py_func.__qualname__ in _FIRST_PROCESS_KERNELS else compile()
+    _, calls = render_calls(args, *render_features(args), hook=hook)
+    for group in render_groups(args, calls):
+        pack_args(group)
+    return time.perf_counter() - start
