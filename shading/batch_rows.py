@@ -11,8 +11,12 @@ __all__ = ["BATCH", "SCRATCH_ROWS", "B0", "B1", "B2", "INV_S", "PX", "PY", "PZ",
            "BASE", "TR", "TG", "TB", "FALL", "VIS", "U", "V", "DUDX", "DVDX", "DUDY", "DVDY",
            "XR", "XG", "XB", "LEVEL", "MIX", "LX", "LY", "LZ", "FOOTPRINT_0", "FOOTPRINT_1"]
 
-#: Most fragments (or faces) in one batch.
-BATCH = 64
+#: Most fragments (or faces) in one batch. Each batch costs a few hundred ns besides its
+#: fragments (its calls, each run's per-piece set-up, loop remainders): 256 against 64,
+#: Gouraud and Phong frames 3-10% shorter at 1920x1080 and 512x512, flat and
+#: multisampled ones unchanged (best of three alternating processes, session 24); 32 was
+#: 15-25% slower. The rows of a Phong batch (~50 KiB) then live in L2, not L1.
+BATCH = 256
 #: Rows: barycentrics and 1/s (written by the caller), surface point, normal, view vector,
 #: A and S, the specular term's working rows, T, the shadow visibility, UV and its
 #: screen derivatives, a texel's RGB, the texture sampler's working rows (each point's
