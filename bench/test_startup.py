@@ -62,6 +62,18 @@ def _run(code, cache_dir):
     return json.loads(out.strip().splitlines()[-1])
 
 
+def _bytecode():
+    """Whether our modules' bytecode is read from ``__pycache__`` (written by a process
+    allowed to, or by ``rasterizer warmup``) or compiled from source in each process."""
+    import importlib.util
+    sources = sorted((ROOT / "rasterizer").glob("*.py")) + sorted((ROOT / "shading").glob("*.py"))
+    cached = all(os.path.isfile(importlib.util.cache_from_source(str(p))) and
+                 os.path.getmtime(importlib.util.cache_from_source(str(p))) >= os.path.getmtime(p)
+                 for p in sources)
+    return ("bytecode cached" if cached else "bytecode compiled in each process") + \
+        f", PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', 'unset')}"
+
+
 def test_compile_cold_then_warm(benchmark, note):
     with tempfile.TemporaryDirectory() as cache:
         cold = _run(_FIRST_RENDER, cache)
@@ -70,7 +82,8 @@ def test_compile_cold_then_warm(benchmark, note):
     note(f"cold cache: import {cold['import']:.2f} s + first render (compile) "
          f"{cold['first_render']:.2f} s = {cold['total']:.2f} s")
     note(f"warm cache: import {warm['import']:.2f} s + first render "
-         f"{warm['first_render']:.2f} s = {warm['total']:.2f} s (process start to frame)")
+         f"{warm['first_render']:.2f} s = {warm['total']:.2f} s (process start to frame; "
+         f"{_bytecode()})")
 
 
 def _command_seconds(args, cache_dir):
@@ -91,14 +104,15 @@ def test_new_user_first_command_and_warmup(benchmark, note):
         first = benchmark.pedantic(_command_seconds, args=(args, cache), rounds=1,
                                    iterations=1)
         again = sorted(_command_seconds(args, cache) for _ in range(5))
+    before = _bytecode()
     with tempfile.TemporaryDirectory() as cache:
         warm_all = _command_seconds(["warmup", "--quiet"], cache)
     benchmark.extra_info.update(first_render_default=first, warmup=warm_all,
                                 warm_render_default=again)
     note(f"empty cache: `rasterizer render --default` {first:.1f} s in all; "
          f"`rasterizer warmup` {warm_all:.1f} s; with the cache filled, `render --default` "
-         f"{again[2]:.2f} s (median of 5, {again[0]:.2f}-{again[-1]:.2f}; "
-         f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', 'unset')})")
+         f"{again[2]:.2f} s (median of 5, {again[0]:.2f}-{again[-1]:.2f}; {before}; the "
+         "warm-up writes the bytecode)")
 
 
 def test_peak_memory_dragon_1_6m_4k(benchmark, note):

@@ -27,7 +27,6 @@ import threading
 import time
 
 from rasterizer.batch import collisions, numbered_path
-from shading._jit import skip_numba_blas_probe
 
 __all__ = ["main", "console_main"]
 
@@ -456,7 +455,6 @@ def console_main():
     loaded kernels cost ~0.15 s of a ~0.8 s warm ``render --default``. The exit handlers
     (``atexit``: logging, Dask clients, multiprocessing children, temporary folders) still
     run, and a process with another thread still working shuts down normally."""
-    skip_numba_blas_probe()
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()

@@ -337,8 +337,6 @@ def stand_in(numba_type):
 
 def _helper():
     """The helper process: compile ``HELPER_KERNELS`` for the types on standard input."""
-    from shading._jit import skip_numba_blas_probe
-    skip_numba_blas_probe()
     from rasterizer.scheduling import pack_args
     from rasterizer.tiles import render_calls, render_groups
     arg_types, features = pickle.load(sys.stdin.buffer)

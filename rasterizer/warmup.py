@@ -61,7 +61,9 @@ SECOND_PROCESS = ("colors (textures, vertex and face colours)", "prelit + colors
 
 
 def warmup(progress=False, processes=None):
-    """Compile (or load) every variant; returns {variant name: seconds}.
+    """Compile (or load) every variant; returns {variant name: seconds}. Also writes the
+    bytecode of this package's and ``shading``'s modules beside their sources where it is
+    missing or stale and the folders are writable (``_write_bytecode``).
 
     Parameters
     ----------
@@ -103,7 +105,25 @@ def warmup(progress=False, processes=None):
             if name not in seconds:
                 seconds[name] = _compile(name)
                 bar.update()
+    _write_bytecode()
     return {name: seconds[name] for name in names}
+
+
+def _write_bytecode():
+    """Byte-compile the modules of ``rasterizer`` and ``shading`` into their
+    ``__pycache__`` folders (what pip does when it installs a wheel), skipping those whose
+    bytecode is current. Editable installs, checkouts and ``PYTHONDONTWRITEBYTECODE=1``
+    (common in Docker images) otherwise compile all ~40 modules from source in every
+    process: 0.08-0.1 s of a warm start's ~0.8 s. Unwritable folders are left as they are."""
+    import compileall
+    from pathlib import Path
+
+    import shading
+    for package in (Path(__file__).resolve().parent, Path(shading.__file__).resolve().parent):
+        try:
+            compileall.compile_dir(str(package), quiet=2, workers=1)
+        except OSError:
+            pass
 
 
 def _compile(name):

@@ -44,7 +44,7 @@ import numba  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
 __all__ = ["kernel", "entry_kernel", "parallel_kernel", "inline_kernel", "CACHE_DIR",
-           "source_digest", "skip_numba_blas_probe"]
+           "source_digest", "defer_numba_blas_probe"]
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 _PACKAGES = ("rasterizer", "shading")
@@ -144,21 +144,41 @@ inline_kernel = _jit(inline="always", **_OPTIONS)
 parallel_kernel = _jit(parallel=True, **_OPTIONS)
 
 
-def skip_numba_blas_probe():
+def defer_numba_blas_probe():
     """Load Numba's ``numba.np.arraymath`` (its CPU target loads it before the first
-    kernel runs) with ``scipy.linalg`` hidden, so that its probe for a BLAS (importing
-    ``scipy.linalg.cython_blas``, i.e. all of ``scipy.linalg``: ~0.15 s of a ~0.9 s warm
-    ``rasterizer render --default``) finds none. The flag it sets changes only how a
-    kernel computes ``np.correlate``/``np.convolve`` inner products (a loop instead of
-    BLAS; no kernel here calls them); ``np.dot`` in a kernel still finds BLAS (looked up
-    when it is compiled, after ``scipy.linalg`` is visible again). For processes that are
-    ours alone: the ``rasterizer`` command and the compile-ahead helper, never a library
-    import (the user's own kernels keep Numba as it is)."""
+    kernel is compiled or loaded from the cache) with ``scipy.linalg`` hidden, and put
+    off the BLAS probe it runs on import (importing ``scipy.linalg.cython_blas``, i.e. all
+    of ``scipy.linalg``: 0.11-0.16 s of a ~0.9 s warm start to the first frame) until the
+    probe's answer is read. Numba reads it once, when a kernel compiles ``np.correlate`` or
+    ``np.convolve`` (BLAS inner products or a loop); no kernel here does, so in a
+    process of ours the probe never runs, and a user's kernel gets the answer it would
+    have got (``_DeferredProbe``). Nothing is done when ``scipy.linalg`` or Numba's array
+    library is loaded already. Called once, when ``shading._jit`` is imported."""
     if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
         return
     sys.modules["scipy.linalg"] = None          # (None: "import scipy.linalg" fails)
     try:
-        import numba.np.arraymath  # noqa: F401
+        from numba.np import arraymath
     finally:
         if sys.modules.get("scipy.linalg", 0) is None:
             del sys.modules["scipy.linalg"]
+    if isinstance(getattr(arraymath, "_HAVE_BLAS", None), bool) and callable(
+            getattr(arraymath, "_check_blas", None)):
+        arraymath._HAVE_BLAS = _DeferredProbe(arraymath)
+
+
+class _DeferredProbe:
+    """Stands in for ``numba.np.arraymath._HAVE_BLAS`` (the flag its BLAS probe set when
+    it was imported with ``scipy.linalg`` hidden, False): read as a truth value, it runs
+    Numba's own probe (``_check_blas``), puts the answer in its place and gives it."""
+
+    def __init__(self, module):
+        self._module = module
+
+    def __bool__(self):
+        found = bool(self._module._check_blas())
+        self._module._HAVE_BLAS = found
+        return found
+
+
+defer_numba_blas_probe()

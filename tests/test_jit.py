@@ -73,22 +73,25 @@ def test_a_kernel_without_a_python_wrapper_refuses_a_python_call_and_works_in_ke
 
 _BLAS_PROBE = """
 import sys
-from shading._jit import skip_numba_blas_probe
-skip_numba_blas_probe()
+import rasterizer
 import numba, numpy as np
 numba.njit(lambda x: x + 1)(1)          # the CPU target's first use
 skipped = "scipy.linalg" not in sys.modules
-dot = numba.njit(lambda a: np.dot(a, a))
-import scipy.linalg
-print(skipped, dot(np.arange(3.0)), scipy.linalg.norm([3.0, 4.0]))
+from numba.np import arraymath
+deferred = type(arraymath._HAVE_BLAS).__name__
+dot = numba.njit(lambda a: np.dot(a, a))(np.arange(3.0))
+corr = numba.njit(lambda a, v: np.correlate(a, v))(np.arange(4.0), np.ones(2))
+print(skipped, deferred, dot, corr, arraymath._HAVE_BLAS, "scipy.linalg" in sys.modules)
 """
 
 
-def test_numbas_blas_probe_is_skipped_and_blas_stays_usable():
-    # The command and the compile-ahead helper load Numba's array library with
-    # scipy.linalg hidden (its BLAS probe imports all of scipy.linalg: ~0.15 s of a warm
-    # start); afterwards scipy.linalg imports, and np.dot in a kernel still finds BLAS
-    # (without the skip, the first kernel's compile imports scipy.linalg: this fails)
-    proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True)
+def test_numbas_blas_probe_waits_until_a_kernel_needs_its_answer():
+    # Importing rasterizer loads Numba's array library with scipy.linalg hidden (its BLAS
+    # probe imports all of scipy.linalg: 0.11-0.16 s of a warm start) and the probe is
+    # run when first read: np.dot in a kernel still finds BLAS, and np.correlate (the
+    # only reader) runs the probe, which finds BLAS as it would have at import.
+    proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True,
+                          cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["True", "5.0", "5.0"]
+    assert proc.stdout.split() == ["True", "_DeferredProbe", "5.0", "[1.", "3.", "5.]",
+                                   "True", "True"]

@@ -2,7 +2,9 @@
 warm-up process, then a second process that renders every variant, multisampled too, with
 shadows, a 1-pixel-wide image, and scenes of no and of one screen triangle)."""
 
+import importlib.util
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -72,3 +74,30 @@ def test_after_warmup_no_variant_compiles():
                                capture_output=True, text=True, timeout=900)
         assert check.returncode == 0, check.stderr
         assert check.stdout.strip() == "[]"
+
+
+WRITE_BYTECODE = """
+import sys
+from rasterizer.warmup import _write_bytecode
+assert sys.dont_write_bytecode
+print(_write_bytecode.__code__.co_filename)
+_write_bytecode()
+"""
+
+
+def test_warmup_writes_the_bytecode_that_imports_would_not(tmp_path):
+    # A copy of both packages imported with PYTHONDONTWRITEBYTECODE=1 (as in many Docker
+    # images): importing writes nothing, the warm-up writes every module's bytecode.
+    for package in ("rasterizer", "shading"):
+        shutil.copytree(ROOT / package, tmp_path / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, PYTHONPATH=str(tmp_path), PYTHONDONTWRITEBYTECODE="1")
+    proc = subprocess.run([sys.executable, "-c", WRITE_BYTECODE], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(tmp_path / "rasterizer" / "warmup.py")
+    sources = sorted(tmp_path.rglob("*.py"))
+    assert len(sources) > 30
+    missing = [str(p.relative_to(tmp_path)) for p in sources
+               if not Path(importlib.util.cache_from_source(str(p))).is_file()]
+    assert missing == []
