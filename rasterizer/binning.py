@@ -42,16 +42,17 @@ def _bin_worker(state, worker, workers, tid, packed):
     n = area.shape[0]
     c, seg = next_item(state, worker, worker, table.shape[0], workers)
     while c >= 0:
-        for t in range(c * chunk_len, min(n, (c + 1) * chunk_len)):
+        counts = table[np.uint64(c)]    # (unsigned indices: no wraparound checks)
+        for t in range(np.uint64(c * chunk_len), np.uint64(min(n, (c + 1) * chunk_len))):
             if area[t] == 0:
                 continue
             ty0, ty1, tx0, tx1 = _tile_range(bbox, t)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
-                    tile = ty * tiles_x + tx
+                    tile = np.uint64(ty * tiles_x + tx)
                     if fill:
-                        out_bins[table[c, tile]] = t
-                    table[c, tile] += 1
+                        out_bins[np.uint64(counts[tile])] = t
+                    counts[tile] += 1
         c, seg = next_item(state, worker, seg, table.shape[0], workers)
 
 

@@ -250,19 +250,23 @@ def _setup_worker(state, worker, workers, tid, packed):
     chunk, seg = next_item(state, worker, worker, n_chunks, workers)
     while chunk >= 0:
         for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
-            t = offsets[f]
-            count = offsets[f + 1] - t
+            # (unsigned indices: a signed one gets a wraparound check at every access,
+            # a quarter of this loop's time)
+            uf = np.uint64(f)
+            t = offsets[uf]
+            count = offsets[uf + np.uint64(1)] - t
             if count == 0:
                 continue
-            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            cull = modes[face_object[f], MODE_CULL]
-            clipped = (outcodes[a] | outcodes[b] | outcodes[c]) != 0
+            a, b, c = faces[uf, 0], faces[uf, 1], faces[uf, 2]
+            ua, ub, uc = np.uint64(a), np.uint64(b), np.uint64(c)
+            cull = modes[np.uint64(face_object[uf]), MODE_CULL]
+            clipped = (outcodes[ua] | outcodes[ub] | outcodes[uc]) != 0
             if clipped:
                 clip_triangle(clip, a, b, c, gx, gy, poly, scratch)
                 X0, Y0, z0, w0 = snap_vertex(poly[0, 0], poly[0, 1], poly[0, 2], poly[0, 3],
                                              width, height)
             else:
-                X0, Y0, z0, w0 = snapped[a, 0], snapped[a, 1], zw[a, 0], zw[a, 1]
+                X0, Y0, z0, w0 = snapped[ua, 0], snapped[ua, 1], zw[ua, 0], zw[ua, 1]
             # One piece, or the clipped polygon's fan (0, k+1, k+2). The piece's code is
             # written once, here (as a function it cost 18 reference-count calls per piece
             # for its array arguments: setup_pieces 2x slower).
@@ -273,9 +277,9 @@ def _setup_worker(state, worker, workers, tid, packed):
                     X2, Y2, z2, w2 = snap_vertex(poly[k + 2, 0], poly[k + 2, 1],
                                                  poly[k + 2, 2], poly[k + 2, 3], width, height)
                 else:
-                    X1, Y1, z1, w1 = snapped[b, 0], snapped[b, 1], zw[b, 0], zw[b, 1]
-                    X2, Y2, z2, w2 = snapped[c, 0], snapped[c, 1], zw[c, 0], zw[c, 1]
-                u = t + k
+                    X1, Y1, z1, w1 = snapped[ub, 0], snapped[ub, 1], zw[ub, 0], zw[ub, 1]
+                    X2, Y2, z2, w2 = snapped[uc, 0], snapped[uc, 1], zw[uc, 0], zw[uc, 1]
+                u = np.uint64(t + k)
                 out_face[u] = f
                 area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
                 if _invisible(area, cull):

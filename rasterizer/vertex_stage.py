@@ -30,8 +30,9 @@ VERTEX_CHUNK = 4096
 def _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip):
     """Vertex i to world space (returned, float64) and clip space (into ``out_clip``).
     The matrices are indexed in place: a view of the object's matrix per vertex counted
-    references each time (a fifth of ``transform_vertices``, bunny, one thread)."""
-    o = vertex_object[i]
+    references each time (a fifth of ``transform_vertices``, bunny, one thread); the
+    object's index unsigned (a signed one is checked for wraparound at every load)."""
+    o = np.uint64(vertex_object[i])
     x = np.float64(vertices[i, 0])
     y = np.float64(vertices[i, 1])
     z = np.float64(vertices[i, 2])
@@ -83,7 +84,7 @@ def _transform_worker(state, worker, workers, tid, packed):
             out_world[i, 0] = wx
             out_world[i, 1] = wy
             out_world[i, 2] = wz
-            o = vertex_object[i]
+            o = np.uint64(vertex_object[i])
             nx = np.float64(normals[i, 0])
             ny = np.float64(normals[i, 1])
             nz = np.float64(normals[i, 2])
