@@ -150,19 +150,21 @@ def _count_worker(state, worker, workers, tid, packed):
     scratch = np.empty((MAX_CLIPPED, 7))
     chunk, seg = next_item(state, worker, worker, n_chunks, workers)
     while chunk >= 0:
-        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
+        lo, hi = item_bounds(chunk, n_faces, CHUNK)
+        for f in range(lo, hi):
             a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            oa, ob, oc = outcodes[a], outcodes[b], outcodes[c]
+            ua, ub, uc = np.uint64(a), np.uint64(b), np.uint64(c)     # (as in _setup_worker)
+            oa, ob, oc = outcodes[ua], outcodes[ub], outcodes[uc]
             out_clipped[f] = 0
             if oa & ob & oc:
                 out_count[f] = 0          # wholly outside one plane
             elif (oa | ob | oc) == 0:
                 out_count[f] = 1
-                cull = modes[face_object[f], MODE_CULL]
+                cull = modes[np.uint64(face_object[f]), MODE_CULL]
                 if cull != 0:             # (else no need to read the snapped vertices)
-                    X0, Y0 = snapped[a, 0], snapped[a, 1]
-                    area = ((snapped[b, 0] - X0) * (snapped[c, 1] - Y0)
-                            - (snapped[b, 1] - Y0) * (snapped[c, 0] - X0))
+                    X0, Y0 = snapped[ua, 0], snapped[ua, 1]
+                    area = ((snapped[ub, 0] - X0) * (snapped[uc, 1] - Y0)
+                            - (snapped[ub, 1] - Y0) * (snapped[uc, 0] - X0))
                     if _invisible(area, cull):
                         out_count[f] = 0
             else:
