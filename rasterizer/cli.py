@@ -84,7 +84,8 @@ def _parser():
     validate.add_argument("scenes", nargs="+", metavar="SCENE")
 
     warm = sub.add_parser("warmup", help="compile every kernel variant into the disk cache "
-                                         "(for Docker images and CI)")
+                                         "and write the modules' bytecode (for Docker "
+                                         "images and CI)")
     warm.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     return parser
 

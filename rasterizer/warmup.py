@@ -2,7 +2,9 @@
 
 A render compiles only the variant its scene needs (``rasterizer.bundles``); this renders
 one tiny scene per variant, so that afterwards every process starts rendering in about a
-second, whatever it renders. ``rasterizer warmup`` on the command line.
+second, whatever it renders; and writes the package's bytecode, which editable installs
+and ``PYTHONDONTWRITEBYTECODE=1`` would otherwise compile in every process.
+``rasterizer warmup`` on the command line.
 """
 
 import json
