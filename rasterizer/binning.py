@@ -11,7 +11,7 @@ import numba
 import numpy as np
 
 from rasterizer.limits import TILE_SIZE
-from rasterizer.scheduling import next_item, run_workers, unpack
+from rasterizer.scheduling import item_bounds, next_item, run_workers, unpack
 from shading._jit import inline_kernel, kernel
 
 __all__ = ["bin_pieces"]
@@ -43,7 +43,8 @@ def _bin_worker(state, worker, workers, tid, packed):
     c, seg = next_item(state, worker, worker, table.shape[0], workers)
     while c >= 0:
         counts = table[np.uint64(c)]    # (unsigned indices: no wraparound checks)
-        for t in range(np.uint64(c * chunk_len), np.uint64(min(n, (c + 1) * chunk_len))):
+        lo, hi = item_bounds(c, n, chunk_len)
+        for t in range(lo, hi):
             if area[t] == 0:
                 continue
             ty0, ty1, tx0, tx1 = _tile_range(bbox, t)

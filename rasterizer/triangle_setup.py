@@ -251,17 +251,17 @@ def _setup_worker(state, worker, workers, tid, packed):
     scratch = np.empty((MAX_CLIPPED, 7))
     chunk, seg = next_item(state, worker, worker, n_chunks, workers)
     while chunk >= 0:
-        for f in range(chunk * CHUNK, min(n_faces, (chunk + 1) * CHUNK)):
-            # (unsigned indices: a signed one gets a wraparound check at every access,
-            # a quarter of this loop's time)
-            uf = np.uint64(f)
-            t = offsets[uf]
-            count = offsets[uf + np.uint64(1)] - t
+        # (unsigned indices: a signed one gets a wraparound check at every access, a
+        # quarter of this loop's time)
+        lo, hi = item_bounds(chunk, n_faces, CHUNK)
+        for f in range(lo, hi):
+            t = offsets[f]
+            count = offsets[f + np.uint64(1)] - t
             if count == 0:
                 continue
-            a, b, c = faces[uf, 0], faces[uf, 1], faces[uf, 2]
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
             ua, ub, uc = np.uint64(a), np.uint64(b), np.uint64(c)
-            cull = modes[np.uint64(face_object[uf]), MODE_CULL]
+            cull = modes[np.uint64(face_object[f]), MODE_CULL]
             clipped = (outcodes[ua] | outcodes[ub] | outcodes[uc]) != 0
             if clipped:
                 clip_triangle(clip, a, b, c, gx, gy, poly, scratch)

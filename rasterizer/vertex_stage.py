@@ -238,7 +238,7 @@ def _tangent_worker(state, worker, workers, tid, packed):
     while chunk >= 0:
         lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
         for i in range(lo, hi):
-            o = vertex_object[i]
+            o = np.uint64(vertex_object[i])     # (as in _world_and_clip)
             m00, m01, m02 = models[o, 0, 0], models[o, 0, 1], models[o, 0, 2]
             m10, m11, m12 = models[o, 1, 0], models[o, 1, 1], models[o, 1, 2]
             m20, m21, m22 = models[o, 2, 0], models[o, 2, 1], models[o, 2, 2]
