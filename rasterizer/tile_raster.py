@@ -87,7 +87,11 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
     One call per tile, the per-piece code written out in its loop: as an inlined helper
     called per piece, its array arguments were reference-counted at every call (twelve
     atomic updates per piece; the raster pass of the bunny at 1920x1080, every tile on
-    one thread, 4.6-4.75 -> 3.6 ms without them)."""
+    one thread, 4.6-4.75 -> 3.6 ms without them). A box wider than ``_SPAN_MIN`` is
+    tested per row from the first to the last column its edges may cover: the teddy's
+    boxes at 1920x1080 hold 5.8 pixels for each it shows (its pass on one thread
+    2.84 -> 2.45 ms, the teapot's 2.25 -> 2.12; narrower boxes gain less than the span
+    costs)."""
     x0, y0, x1, y1 = box
     slots, bbox, px, py, pz, parea = bins.bins, pieces.bbox, pieces.x, pieces.y, pieces.z, \
         pieces.area
@@ -115,6 +119,32 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             # the same values as the int64 loop below, without its conversions
             fsteps = (np.float64(steps[0]), np.float64(steps[1]), np.float64(steps[2]))
             fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
+            if w > np.uint64(_SPAN_MIN):
+                # a wide box: each row from the first to the last column its edges may
+                # cover (``_cover_span``), not across the whole box
+                factors = (_span_factors(fsteps[0]), _span_factors(fsteps[1]),
+                           _span_factors(fsteps[2]))
+                last = np.float64(w - np.uint64(1))
+                for i in range(ci1 - ci0 + 1):
+                    e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
+                    flo, fhi = _cover_span((e0, e1, e2), fbiases, factors, last)
+                    if flo <= fhi:
+                        lo = np.uint64(np.int64(flo))           # (flo >= 0: floor)
+                        hi = np.uint64(np.int64(np.ceil(fhi)))
+                        c = np.float64(np.int64(flo))
+                        e0, e1, e2 = e0 + c * fsteps[0], e1 + c * fsteps[1], e2 + c * fsteps[2]
+                        for j in range(lo, hi + np.uint64(1), np.uint64(4)):
+                            _test_row_four_float(zbuf, vis, base + j, hi + np.uint64(1) - j,
+                                                 (e0, e1, e2), fbiases, fsteps, plane,
+                                                 np.int32(slot))
+                            e0 += 4.0 * fsteps[0]
+                            e1 += 4.0 * fsteps[1]
+                            e2 += 4.0 * fsteps[2]
+                    base += np.uint64(TILE_SIZE)
+                    r0 += b[0] * SUBPIXEL
+                    r1 += b[1] * SUBPIXEL
+                    r2 += b[2] * SUBPIXEL
+                continue
             for i in range(ci1 - ci0 + 1):
                 e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
                 for j in range(np.uint64(0), w, np.uint64(4)):
@@ -140,6 +170,40 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             r0 += b[0] * SUBPIXEL
             r1 += b[1] * SUBPIXEL
             r2 += b[2] * SUBPIXEL
+
+
+#: Boxes at most this many pixels wide are tested across whole rows; wider ones from
+#: each row's first to its last column the piece may cover (``_cover_span``).
+_SPAN_MIN = 16
+
+
+@inline_kernel
+def _span_factors(step):
+    """(L, H, O) of an edge with ``step`` per column, for ``_cover_span``: an edge whose
+    value v grows along the row bounds its first column at -v / step (L = 1 / step, H = 0,
+    O = inf), one that falls bounds the last (L = 0, H = 1 / step, O = 0), one parallel
+    to the row excludes it all where v < 0 (L huge: -v L is then beyond every column)."""
+    if step > 0.0:
+        return 1.0 / step, 0.0, np.inf
+    if step < 0.0:
+        return 0.0, 1.0 / step, 0.0
+    return 1e300, 0.0, np.inf
+
+
+@inline_kernel
+def _cover_span(edges, biases, factors, last):
+    """The columns lo .. hi (of 0 .. ``last``; lo > hi when none) of a row that may be
+    inside all three edges e_k + c * s_k + bias_k >= 0 (``edges``: e_k at column 0, exact
+    integers in float64; ``factors``: ``_span_factors`` of each edge). Each edge bounds
+    the row at c = -(e_k + bias_k) / s_k, computed with the rounded reciprocal: off by far
+    less than a column, so rounding down (up) keeps every inside column, and the vector
+    tests decide each one exactly, as across the whole box. Branch-free (an exact integer
+    division per edge and row, ``_span``, cost more than it saved at one sample)."""
+    (l0, h0, o0), (l1, h1, o1), (l2, h2, o2) = factors
+    v0, v1, v2 = edges[0] + biases[0], edges[1] + biases[1], edges[2] + biases[2]
+    lo = max(max(0.0, -v0 * l0), max(-v1 * l1, -v2 * l2))
+    hi = min(min(last, -v0 * h0 + o0), min(-v1 * h1 + o1, -v2 * h2 + o2))
+    return lo, hi
 
 
 @inline_kernel

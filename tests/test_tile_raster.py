@@ -148,3 +148,32 @@ def test_edge_functions_beyond_float64s_exact_range_match_the_reference():
     for k, obj in enumerate(objs):
         reference.rasterize_object(obj, k, view_proj, W, H, buf)
     np.testing.assert_array_equal(depth_of(scene, W, H, 1)[:, :, 0], buf.z)
+
+
+def test_wide_pieces_cover_what_the_reference_covers_with_edges_on_pixel_centres():
+    # Pieces wider than 16 pixels are tested per row only from the first to the last
+    # column their edges may cover (``tile_raster._cover_span``, from rounded
+    # reciprocals). A fan of triangles around (32.5, 30.5), its spokes through pixel
+    # centres (vertical, horizontal and diagonal edges, and steep and shallow ones), with
+    # a horizontal edge on a row of centres: each pixel of the fan is covered exactly
+    # once, and the ids and depth are the reference's.
+    W, H = 64, 60
+    c = (32.5, 30.5)
+    rim = [(2.5, 0.5), (32.5, 0.5), (62.5, 0.5), (62.5, 17.5), (62.5, 30.5), (63.0, 59.5),
+           (40.5, 59.5), (32.5, 59.5), (4.5, 59.5), (2.5, 41.5), (2.5, 30.5), (2.5, 9.25)]
+    triangles = [(c, rim[k], rim[(k + 1) % len(rim)]) for k in range(len(rim))]
+    for tri in triangles:           # counter-clockwise on screen, as the fill rule needs
+        (ax, ay), (bx, by), (cx, cy) = tri
+        assert (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0
+    scene = screen_scene(triangles, W, H)
+    outputs = ("depth", "object_id")
+    fast = rz.render(scene, W, H, outputs=outputs)
+    ref = reference.render(scene, W, H, outputs=outputs)
+    np.testing.assert_array_equal(fast.object_id, ref.object_id)
+    np.testing.assert_array_equal(fast.depth, ref.depth)
+    # one piece per pixel: each triangle alone covers what it covers in the fan
+    alone = [rz.render(screen_scene([tri], W, H), W, H, outputs=("object_id",)).object_id >= 0
+             for tri in triangles]
+    assert np.array_equal(sum(a.astype(int) for a in alone), (fast.object_id >= 0).astype(int))
+    assert (fast.object_id >= 0).sum() > 0.8 * W * H
+    assert len(np.unique(fast.object_id[fast.object_id >= 0])) == len(triangles)
