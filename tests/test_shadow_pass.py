@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 import rasterizer as rz
-from conftest import RENDERERS, mesh_path
+from conftest import RENDERERS, mesh_path, screen_scene
 from rasterizer import reference
 from rasterizer.pipeline import Workspace, pack_scene, render_packed
 
@@ -341,6 +341,34 @@ def test_a_map_is_the_linear_depth_of_the_reference_depth_test(ortho, winding):
     again = np.full(size * size, -1.0, np.float32)       # the workspace reused, both sides
     _shadow_map(pack_scene(scene), view_proj, size, ortho, near, far, ws, again)
     np.testing.assert_array_equal(again[inside], want[inside])
+
+
+def test_a_maps_wide_pieces_start_their_rows_at_a_left_edge_through_texel_centres():
+    """The depth-only raster tests a piece wider than 16 texels per row only from the
+    first to the last column its edges may cover (``tile_raster._cover_span``). Two
+    quads sharing the vertical edge x = 20.5 (the centres of column 20), each split into
+    two wide triangles: the column belongs to the right quad's piece whose rows start
+    exactly there (an integer bound, which rounding must not lose). The map is the
+    reference depth test's linear depth at every texel."""
+    from rasterizer.pipeline import _shadow_map
+    size = 64
+    scene = screen_scene([[(0.5, 2.5), (20.5, 2.5), (20.5, 50.5)],
+                          [(20.5, 2.5), (60.25, 2.5), (60.25, 50.5)],
+                          [(20.5, 50.5), (20.5, 2.5), (60.25, 50.5)],
+                          [(0.5, 2.5), (20.5, 50.5), (0.5, 50.5)]], size, size)
+    cam = scene.camera
+    near, far = cam.near, cam.far
+    view_proj = cam.view_projection(size, size)
+    buf = reference._Buffers(size, size)
+    for k, obj in enumerate(scene.objects):
+        reference.rasterize_object(obj, k, view_proj, size, size, buf)
+    with np.errstate(invalid="ignore"):
+        linear = 2 * near * far / (far + near - buf.z * (far - near))
+    want = np.where(np.isinf(buf.z), np.inf, linear).astype(np.float32)
+    out = np.full(size * size, -1.0, np.float32)
+    _shadow_map(pack_scene(scene), view_proj, size, False, near, far, Workspace(), out)
+    np.testing.assert_array_equal(out.reshape(size, size), want)
+    assert (buf.object_id[3:50, 20] == 2).all() and np.isfinite(want[3:50, 19:22]).all()
 
 
 def test_a_map_writes_only_the_tiles_around_what_it_draws():

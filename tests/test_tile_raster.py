@@ -153,10 +153,11 @@ def test_edge_functions_beyond_float64s_exact_range_match_the_reference():
 def test_wide_pieces_cover_what_the_reference_covers_with_edges_on_pixel_centres():
     # Pieces wider than 16 pixels are tested per row only from the first to the last
     # column their edges may cover (``tile_raster._cover_span``, from rounded
-    # reciprocals). A fan of triangles around (32.5, 30.5), its spokes through pixel
-    # centres (vertical, horizontal and diagonal edges, and steep and shallow ones), with
-    # a horizontal edge on a row of centres: each pixel of the fan is covered exactly
-    # once, and the ids and depth are the reference's.
+    # reciprocals), in the colour render and the depth-only one. A fan of triangles
+    # around (32.5, 30.5), its spokes through pixel centres (vertical, horizontal and
+    # diagonal edges, and steep and shallow ones), with a horizontal edge on a row of
+    # centres: each pixel of the fan is covered exactly once, and the ids, depth and the
+    # depth-only z/w are the reference's.
     W, H = 64, 60
     c = (32.5, 30.5)
     rim = [(2.5, 0.5), (32.5, 0.5), (62.5, 0.5), (62.5, 17.5), (62.5, 30.5), (63.0, 59.5),
@@ -177,3 +178,33 @@ def test_wide_pieces_cover_what_the_reference_covers_with_edges_on_pixel_centres
     assert np.array_equal(sum(a.astype(int) for a in alone), (fast.object_id >= 0).astype(int))
     assert (fast.object_id >= 0).sum() > 0.8 * W * H
     assert len(np.unique(fast.object_id[fast.object_id >= 0])) == len(triangles)
+    buf = reference._Buffers(W, H)
+    for k, obj in enumerate(scene.objects):
+        reference.rasterize_object(obj, k, scene.camera.view_projection(W, H), W, H, buf)
+    np.testing.assert_array_equal(depth_of(scene, W, H, 1)[:, :, 0], buf.z)
+    np.testing.assert_array_equal(np.isfinite(buf.z), fast.object_id >= 0)
+
+
+def test_a_wide_piece_starts_its_rows_at_a_left_edge_through_pixel_centres():
+    # Two pieces wider than 16 pixels sharing the vertical edge x = 20.5 (the centres of
+    # column 20): the top-left rule gives the column to the piece on its right, whose
+    # rows then start exactly at the edge (``_cover_span``'s bound is an integer there,
+    # the case rounding must not lose). Colour and depth-only: column 20 is drawn by
+    # that piece (object 2), as the reference draws it.
+    W, H = 64, 56
+    left = [(0.5, 2.5), (20.5, 2.5), (20.5, 50.5)]
+    right = [(20.5, 2.5), (60.25, 2.5), (60.25, 50.5)]
+    scene = screen_scene([left, right, [(20.5, 50.5), (20.5, 2.5), (60.25, 50.5)],
+                          [(0.5, 2.5), (20.5, 50.5), (0.5, 50.5)]], W, H, cull="none")
+    fast = rz.render(scene, W, H, outputs=("object_id",))
+    ref = reference.render(scene, W, H, outputs=("object_id",))
+    np.testing.assert_array_equal(fast.object_id, ref.object_id)
+    ids = fast.object_id
+    assert (ids[3:50, 20] == 2).all()
+    assert np.isin(ids[3:50, 19], [0, 3]).all()
+    buf = reference._Buffers(W, H)
+    for k, obj in enumerate(scene.objects):
+        reference.rasterize_object(obj, k, scene.camera.view_projection(W, H), W, H, buf)
+    z = depth_of(scene, W, H, 1)[:, :, 0]
+    np.testing.assert_array_equal(z, buf.z)
+    assert np.isfinite(z[3:50, 19:22]).all()
