@@ -188,13 +188,13 @@ def clear_tile(tile, tiles_x, used, targets, wants, scratch, tid):
     b0 = _background_value(bg[0], targets.srgb)
     b1 = _background_value(bg[1], targets.srgb)
     b2 = _background_value(bg[2], targets.srgb)
-    three = np.uint64(3)
+    one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
     n = np.uint64(ux1 - ux0 + 1)
     for i in range(uy0, uy1 + 1):
         row = np.uint64((i - y0) * TILE_SIZE + (ux0 - x0))
-        for c in range(n):
+        for c in range(n):          # (unsigned offsets: ``k + 1`` got a wraparound check)
             k = three * (row + c)
-            color[k], color[k + 1], color[k + 2] = b0, b1, b2
+            color[k], color[k + one], color[k + two] = b0, b1, b2
         if wants.depth:
             for c in range(n):
                 depth[row + c] = 0.0

@@ -127,7 +127,8 @@ def _gather_samples(tv, used, want_coverage):
                     frag[n], frag[cap + n] = k, centre
                     frag[2 * cap + n] = tv.samples | CENTRE
                     n += np.uint64(1)
-                    color[three * k] = color[three * k + 1] = color[three * k + 2] = 0.0
+                    color[three * k] = color[three * k + np.uint64(1)] = 0.0
+                    color[three * k + np.uint64(2)] = 0.0
                     cov = np.float32(1.0)
             else:
                 covered = 0
@@ -732,11 +733,12 @@ def _add_constant(r0, r1, cr, cg, cb, nx, ny, nz, want_normal, tv):
         info = tv.frag[cap2 + idx]
         share = np.float64(info & _COUNT) * inv
         p = three * np.uint64(tv.frag[idx])
+        one, two = np.uint64(1), np.uint64(2)
         tv.color[p] += np.float32(share * cr)
-        tv.color[p + 1] += np.float32(share * cg)
-        tv.color[p + 2] += np.float32(share * cb)
+        tv.color[p + one] += np.float32(share * cg)
+        tv.color[p + two] += np.float32(share * cb)
         if want_normal and info & CENTRE:
-            tv.normal[p], tv.normal[p + 1], tv.normal[p + 2] = nx, ny, nz
+            tv.normal[p], tv.normal[p + one], tv.normal[p + two] = nx, ny, nz
 
 
 @kernel
@@ -760,13 +762,14 @@ def _add_batch(i0, n, packed, has_t, want_normal):
             cr = w[AR + k] + w[SR + k]
             cg = w[AG + k] + w[SG + k]
             cb = w[AB + k] + w[SB + k]
+        one, two = np.uint64(1), np.uint64(2)
         tv.color[p] += np.float32(share * _clamp(cr))
-        tv.color[p + 1] += np.float32(share * _clamp(cg))
-        tv.color[p + 2] += np.float32(share * _clamp(cb))
+        tv.color[p + one] += np.float32(share * _clamp(cg))
+        tv.color[p + two] += np.float32(share * _clamp(cb))
         if want_normal and info & CENTRE:
             tv.normal[p] = w[NX + k]
-            tv.normal[p + 1] = w[NY + k]
-            tv.normal[p + 2] = w[NZ + k]
+            tv.normal[p + one] = w[NY + k]
+            tv.normal[p + two] = w[NZ + k]
 
 
 call_add_batch = address_caller(_add_batch)
