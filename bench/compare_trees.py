@@ -75,7 +75,8 @@ def _shadow_case(trees, case, mesh, width_or_kind, frames):
         sp, lights = mods["rasterizer.shadow_pass"], mods["shading.lights"]
         scene = sc.mesh_scene(sc.load_mesh(mesh), "phong", 1920, 1080)
         packed, ws = pl.pack_scene(scene), pl.Workspace()
-        world = pl._transform(packed, scene.camera.view_projection(1920, 1080), ws)[0].copy()
+        world = pl._transform(packed, scene.camera.view_projection(1920, 1080), 1920, 1080,
+                              ws)[0].copy()
         light = (lights.DirectionalLight((0.3, -1, 0.2), shadows=True)
                  if width_or_kind == "directional"
                  else lights.PointLight(scene.camera.eye + (0.0, 1.0, 0.0), shadows=True))

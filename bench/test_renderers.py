@@ -183,7 +183,8 @@ def test_shadow_pass_alpha_mask(interleaved):
         one = rz.Scene(scene.camera, scene.lights, scene.ambient,
                        [rz.Object(obj.mesh, material, shading="phong")])
         packed, ws = pack_scene(one), Workspace()
-        world = _transform(packed, one.camera.view_projection(1920, 1080), ws)[0].copy()
+        world = _transform(packed, one.camera.view_projection(1920, 1080), 1920, 1080,
+                           ws)[0].copy()
         fns[peer] = (lambda p=packed, w=world, s=ws:
                      shadow_pass.build_shadow_maps(p, [light], w, _shadow_map, s))
     interleaved("shadow map head directional 2048", fns, rounds=9)
@@ -213,7 +214,7 @@ def test_shadow_pass(interleaved):
     from shading.lights import DirectionalLight, PointLight
     scene = mesh_scene(_mesh_or_skip("bunny"), "phong", 1920, 1080)
     packed, ws = pack_scene(scene), Workspace()
-    world, _, _ = _transform(packed, scene.camera.view_projection(1920, 1080), ws)
+    world = _transform(packed, scene.camera.view_projection(1920, 1080), 1920, 1080, ws)[0]
     world = world.copy()
 
     def maps(light):

@@ -53,7 +53,7 @@ from rasterizer.scene import Scene
 from rasterizer.shadow_pass import ShadowCache
 from rasterizer.tiles import depth_tiles, render_arguments, render_tiles, shadow_map_tiles
 from rasterizer.triangle_setup import (RASTER_RECORD, count_pieces, light_faces,
-                                       piece_offsets, project_vertices, setup_pieces)
+                                       piece_offsets, setup_pieces)
 from rasterizer.vertex_stage import (light_vertices, transform_clip, transform_tangents,
                                      transform_vertices)
 from shading.batch import BATCH, SCRATCH_ROWS
@@ -207,7 +207,7 @@ def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, 
     eye = camera.view_point         # (4,): the eye and 1, or toward it and 0 (orthographic)
 
     # 1. vertices
-    world, clip, normal = _transform(p, view_proj, ws)
+    world, clip, normal, screen = _transform(p, view_proj, width, height, ws)
     flat, gouraud = uses.flat, uses.gouraud
     # Shadow maps (rasterizer.shadow_pass), kept while no light or geometry moves; prelit
     # (flat, Gouraud) lighting leaves out the lights that have them.
@@ -233,8 +233,8 @@ def _render_stages(p, uses, camera, width, height, outputs, timings, workspace, 
 
     # 2 + 3. clipping and triangle setup (with several samples a pixel is touched by a
     # triangle that misses its centre)
-    pieces, counts = _setup(p, clip, width, height, 0 if samples == 1 else HALF_SUBPIXEL, ws,
-                            clock)
+    pieces, counts = _setup(p, clip, screen, width, height,
+                            0 if samples == 1 else HALF_SUBPIXEL, ws, clock)
     if flat:
         light_faces(p.faces, world, p.face_object, p.modes, p.materials, plain_lights,
                     p.ambient, eye, maps, map_depth, counts, prelit.face_a, prelit.face_s,
@@ -392,10 +392,10 @@ def render_depth(packed, view_proj, width, height, samples=1, workspace=None):
     view_proj = np.ascontiguousarray(view_proj, np.float64)
     ws = Workspace() if workspace is None else workspace
     with _parallel_section():
-        clip = _transform_clip(packed, view_proj, ws)
+        clip, screen = _transform_clip(packed, view_proj, width, height, ws)
         # With several samples a pixel is touched by a triangle that misses its centre.
         margin = 0 if samples == 1 else HALF_SUBPIXEL
-        pieces, _ = _setup(packed, clip, width, height, margin, ws, _Clock(None))
+        pieces, _ = _setup(packed, clip, screen, width, height, margin, ws, _Clock(None))
         tiles_x, bins = _bin(pieces, width, height, ws)
         out = np.empty((height, width, samples), np.float64)
         workers = numba.get_num_threads()
@@ -426,11 +426,11 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
         the tiles with pieces (all zero when nothing is drawn).
     """
     ws = workspace
-    clip = _transform_clip(packed, view_proj, ws)
+    clip, screen = _transform_clip(packed, view_proj, size, size, ws)
     if modes is None:
         modes = packed.modes.copy()
         modes[:, MODE_CULL] = 0
-    pieces, _ = _setup(packed, clip, size, size, 0, ws, _Clock(None), modes)
+    pieces, _ = _setup(packed, clip, screen, size, size, 0, ws, _Clock(None), modes)
     tiles_x, bins = _bin(pieces, size, size, ws)
     filled = np.flatnonzero(np.diff(bins.tile_start))
     if not len(filled):
@@ -444,13 +444,26 @@ def _shadow_map(packed, view_proj, size, ortho, near, far, workspace, out, modes
             min(size, (int(rect[3]) + 1) * TILE_SIZE), min(size, (int(rect[2]) + 1) * TILE_SIZE))
 
 
-def _transform(p, view_proj, ws):
-    """Stage 1's transforms: world positions, clip coordinates, world normals."""
+def _transform(p, view_proj, width, height, ws):
+    """Stage 1's transforms: world positions, clip coordinates, world normals, and the
+    vertices' outcodes and projections (``_screen_buffers``) for ``width`` x ``height``."""
     world, clip, normal = _vertex_buffers(p, ws)
+    screen = _screen_buffers(p, ws, "")
     if len(p.vertices):
         transform_vertices(p.vertices, p.normals, p.vertex_object, p.models,
-                           p.normal_matrices, view_proj, world, clip, normal)
-    return world, clip, normal
+                           p.normal_matrices, view_proj, (*guard_factors(width, height),
+                                                          width, height),
+                           world, clip, normal, screen)
+    return world, clip, normal, screen
+
+
+def _screen_buffers(p, ws, prefix):
+    """Stage 1's per-vertex outcodes (V,) uint8, snapped X, Y (V, 2) int64 and z/w, 1/w
+    (V, 2) float64, unfilled (``prefix``: a depth-only render's own, "depth_")."""
+    n_vert = len(p.vertices)
+    return (ws.get(prefix + "outcodes", (n_vert,), np.uint8),
+            ws.get(prefix + "snapped", (n_vert, 2), np.int64),
+            ws.get(prefix + "zw", (n_vert, 2), np.float64))
 
 
 def _vertex_buffers(p, ws):
@@ -460,31 +473,31 @@ def _vertex_buffers(p, ws):
             ws.get("normal", (n_vert, 3), np.float32))
 
 
-def _transform_clip(p, view_proj, ws):
-    """Stage 1 for a depth-only render: clip coordinates alone (in a buffer of their own:
-    a shadow map rendered inside a frame keeps the frame's)."""
+def _transform_clip(p, view_proj, width, height, ws):
+    """Stage 1 for a depth-only render: clip coordinates, outcodes and projections alone
+    (in buffers of their own: a shadow map rendered inside a frame keeps the frame's)."""
     n_vert = len(p.vertices)
     clip = ws.get("depth_clip", (n_vert, 4), np.float64)
+    screen = _screen_buffers(p, ws, "depth_")
     if n_vert:
-        transform_clip(p.vertices, p.vertex_object, p.models, view_proj, clip)
-    return clip
+        transform_clip(p.vertices, p.vertex_object, p.models, view_proj,
+                       (*guard_factors(width, height), width, height), clip, screen)
+    return clip, screen
 
 
-def _setup(p, clip, width, height, margin, ws, clock, modes=None):
+def _setup(p, clip, screen, width, height, margin, ws, clock, modes=None):
     """Stages 2 and 3: clip, then set up every screen triangle; a ``Pieces`` bundle and
-    the number of pieces of each face ((F,) int64).
+    the number of pieces of each face ((F,) int64). ``clip``, ``screen``: stage 1's
+    (``_transform``) for this image size.
     ``margin`` (1/256 pixel) widens the pixel bounding boxes (for off-centre samples);
     ``modes`` replaces the packed per-object codes (a shadow map's culling)."""
     modes = p.modes if modes is None else modes
-    n_vert, n_face = len(p.vertices), len(p.faces)
+    n_face = len(p.faces)
     gx, gy = guard_factors(width, height)
-    outcodes = ws.get("outcodes", (n_vert,), np.uint8)
-    snapped = ws.get("snapped", (n_vert, 2), np.int64)
-    zw = ws.get("zw", (n_vert, 2), np.float64)
+    outcodes, snapped, zw = screen
     counts = ws.get("counts", (n_face,), np.int64)
     clipped = ws.get("clipped", (n_face,), np.int64)
     if n_face:
-        project_vertices(clip, gx, gy, width, height, outcodes, snapped, zw)
         count_pieces(p.faces, clip, outcodes, snapped, p.face_object, modes, gx, gy, counts,
                      clipped)
     offsets = ws.get("offsets", (n_face + 1,), np.int64)

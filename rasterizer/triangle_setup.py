@@ -8,10 +8,10 @@ face's corners (in order, or with the last two swapped); only pieces of clipped 
 store barycentric coordinates in their face. Flat-shaded faces get their lighting
 computed here, once per face.
 
-Vertices are projected, snapped and classified against the clip planes once each
-(outcodes); faces then count their pieces, a prefix sum gives every face its output slot,
-and the pieces are written in parallel in submission order. Formulas mirror
-``rasterizer.reference`` (``snap``, ``rasterize_triangle``) bit for bit.
+Vertices come projected, snapped and classified against the clip planes once each
+(outcodes: ``rasterizer.vertex_stage``); faces count their pieces, a prefix sum gives
+every face its output slot, and the pieces are written in parallel in submission order.
+Formulas mirror ``rasterizer.reference`` (``snap``, ``rasterize_triangle``) bit for bit.
 """
 
 import math
@@ -20,20 +20,20 @@ import numba
 import numpy as np
 
 from shading._jit import entry_kernel, inline_kernel, kernel
-from rasterizer.clipping import MAX_CLIPPED, clip_triangle, outcode
+from rasterizer.clipping import MAX_CLIPPED, clip_triangle
 from rasterizer.conventions import HALF_SUBPIXEL, SUBPIXEL
 from rasterizer.limits import BBOX_DTYPE
 from rasterizer.scheduling import (item_bounds, item_count, next_item, run_end, run_workers,
                                    unpack)
-from rasterizer.vertex_stage import VERTEX_CHUNK
+from rasterizer.vertex_stage import snap_vertex
 from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATCH_ROWS, SG,
                            SR, VX, VY, VZ, illuminate_batch)
 from shading.illumination import face_toward
 from shading.materials import (MODE_CULL, MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED,
                                SHADING_MODES)
 
-__all__ = ["project_vertices", "count_pieces", "piece_offsets", "setup_pieces", "light_faces", "snap_vertex",
-           "CHUNK", "CORNERS", "CORNERS_SWAPPED", "RASTER_RECORD"]
+__all__ = ["count_pieces", "piece_offsets", "setup_pieces", "light_faces", "CHUNK", "CORNERS",
+           "CORNERS_SWAPPED", "RASTER_RECORD"]
 
 FLAT = SHADING_MODES["flat"]
 #: Faces per parallel work item: amortises the per-item scratch buffers.
@@ -49,60 +49,6 @@ CORNERS_SWAPPED = -2
 RASTER_RECORD = np.dtype([("x", np.int32, 3), ("y", np.int32, 3), ("bbox", BBOX_DTYPE, 4),
                           ("area", np.int64), ("z", np.float64, 3)])
 assert RASTER_RECORD.itemsize == 64
-
-
-@kernel
-def snap_vertex(x, y, z, w, width, height):
-    """Project a clip-space vertex and snap it: (X, Y, z_ndc, 1/w), X and Y in 1/256 pixel
-    from the top-left corner, y down (``rasterizer.reference.snap``)."""
-    inv_w = 1.0 / w
-    X = np.int64(math.floor((x * inv_w + 1.0) * (width * (SUBPIXEL / 2)) + 0.5))
-    Y = np.int64(math.floor((1.0 - y * inv_w) * (height * (SUBPIXEL / 2)) + 0.5))
-    return X, Y, z * inv_w, inv_w
-
-
-def project_vertices(clip, gx, gy, width, height, out_outcode, out_snapped, out_zw):
-    """Classify every vertex against the clip planes and project and snap the ones inside.
-
-    Parameters
-    ----------
-    clip : (V, 4) float64
-    gx, gy : float
-        Guard-band factors.
-    width, height : int
-    out_outcode : (V,) uint8
-        Bit p set when outside plane p (``rasterizer.clipping.outcode``).
-    out_snapped : (V, 2) int64
-        X, Y in 1/256 pixel (0 for vertices outside).
-    out_zw : (V, 2) float64
-        z/w and 1/w (0 for vertices outside).
-    """
-    run_workers(_project_worker, ((clip, np.float64(gx), np.float64(gy), np.int64(width),
-                                   np.int64(height), out_outcode, out_snapped, out_zw),),
-                numba.get_num_threads())
-
-
-@kernel
-def _project_worker(state, worker, workers, tid, packed):
-    """One thread's chunks of vertices of ``project_vertices``."""
-    clip, gx, gy, width, height, out_outcode, out_snapped, out_zw = unpack(unpack(packed)[0])
-    n = clip.shape[0]
-    chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
-    while chunk >= 0:
-        lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
-        for v in range(lo, hi):
-            code = outcode(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], gx, gy)
-            out_outcode[v] = code
-            if code == 0:
-                X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3],
-                                          width, height)
-            else:
-                X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
-            out_snapped[v, 0] = X
-            out_snapped[v, 1] = Y
-            out_zw[v, 0] = z
-            out_zw[v, 1] = iw
-        chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
 
 
 @kernel
@@ -122,7 +68,7 @@ def count_pieces(faces, clip, outcodes, snapped, face_object, modes, gx, gy, out
     ----------
     faces : (F, 3) int32
     clip : (V, 4) float64
-    outcodes, snapped : from :func:`project_vertices`
+    outcodes, snapped : from ``rasterizer.vertex_stage.transform_vertices``
     face_object : (F,) int32
     modes : (O, 5) int32
         Column ``MODE_CULL`` as :func:`setup_pieces`.
@@ -197,7 +143,7 @@ def setup_pieces(faces, clip, outcodes, snapped, zw, face_object, modes, offsets
     ----------
     faces : (F, 3) int32
     clip : (V, 4) float64
-    outcodes, snapped, zw : from :func:`project_vertices`
+    outcodes, snapped, zw : from ``rasterizer.vertex_stage.transform_vertices``
     face_object : (F,) int32
     modes : (O, 5) int32
         Per-object codes; column ``MODE_CULL`` is 1 to cull back faces, 2 front faces.

@@ -1,9 +1,12 @@
-"""Stage 1, vertices: model -> world -> clip transforms, world normals, and per-vertex
-lighting for Gouraud objects (``shading.batch.illuminate_batch``, as flat objects' faces
-are lit in triangle setup). Parallel over vertices.
+"""Stage 1, vertices: model -> world -> clip transforms, world normals, each vertex
+classified against the clip planes and, inside them, projected and snapped to the
+1/256-pixel grid (for clipping and triangle setup), and per-vertex lighting for Gouraud
+objects (``shading.batch.illuminate_batch``, as flat objects' faces are lit in triangle
+setup). Parallel over vertices.
 
 The transforms are written term by term in float64 exactly as in
-``rasterizer.reference.transform_points``, so clip coordinates agree bit for bit.
+``rasterizer.reference.transform_points``, so clip coordinates agree bit for bit; the
+snapping is ``rasterizer.reference.snap``'s.
 """
 
 import math
@@ -11,6 +14,8 @@ import math
 import numba
 import numpy as np
 
+from rasterizer.clipping import outcode
+from rasterizer.conventions import SUBPIXEL
 from rasterizer.scheduling import (item_bounds, item_count, next_item, run_end, run_workers,
                                    unpack)
 from shading._jit import inline_kernel, kernel
@@ -19,7 +24,8 @@ from shading.batch import (AB, AG, AR, BATCH, NX, NY, NZ, PX, PY, PZ, SB, SCRATC
 from shading.illumination import face_toward
 from shading.materials import MODE_ILLUMINATION, MODE_SHADING, MODE_TWO_SIDED, SHADING_MODES
 
-__all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents"]
+__all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_tangents",
+           "snap_vertex", "VERTEX_CHUNK"]
 
 GOURAUD = SHADING_MODES["gouraud"]
 #: Vertices per parallel work item (``rasterizer.scheduling.next_item``).
@@ -45,9 +51,37 @@ def _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip):
     return wx, wy, wz
 
 
+@kernel
+def snap_vertex(x, y, z, w, width, height):
+    """Project a clip-space vertex and snap it: (X, Y, z_ndc, 1/w), X and Y in 1/256 pixel
+    from the top-left corner, y down (``rasterizer.reference.snap``)."""
+    inv_w = 1.0 / w
+    X = np.int64(math.floor((x * inv_w + 1.0) * (width * (SUBPIXEL / 2)) + 0.5))
+    Y = np.int64(math.floor((1.0 - y * inv_w) * (height * (SUBPIXEL / 2)) + 0.5))
+    return X, Y, z * inv_w, inv_w
+
+
+@inline_kernel
+def _project(v, clip, gx, gy, width, height, out_outcode, out_snapped, out_zw):
+    """Vertex v's outcode (bit p: outside clip plane p, ``rasterizer.clipping.outcode``)
+    and, inside every plane, its snapped X, Y (1/256 pixel) and its z/w and 1/w (0
+    outside)."""
+    code = outcode(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], gx, gy)
+    out_outcode[v] = code
+    if code == 0:
+        X, Y, z, iw = snap_vertex(clip[v, 0], clip[v, 1], clip[v, 2], clip[v, 3], width,
+                                  height)
+    else:
+        X, Y, z, iw = np.int64(0), np.int64(0), 0.0, 0.0
+    out_snapped[v, 0] = X
+    out_snapped[v, 1] = Y
+    out_zw[v, 0] = z
+    out_zw[v, 1] = iw
+
+
 def transform_vertices(vertices, normals, vertex_object, models, normal_matrices, view_proj,
-                       out_world, out_clip, out_normal):
-    """Transform every vertex.
+                       screen, out_world, out_clip, out_normal, out_screen):
+    """Transform, classify and project every vertex.
 
     Parameters
     ----------
@@ -58,29 +92,40 @@ def transform_vertices(vertices, normals, vertex_object, models, normal_matrices
     normal_matrices : (O, 3, 3) float64
     view_proj : (4, 4) float64
         World to clip space (OpenGL).
+    screen : (gx, gy, width, height)
+        Guard-band factors (``rasterizer.limits.guard_factors``) and the image size.
     out_world : (V, 3) float32
         World positions (for shading).
     out_clip : (V, 4) float64
         Clip coordinates (for clipping and setup).
     out_normal : (V, 3) float32
         Unit world normals (0 if the input normal was 0).
+    out_screen : (outcodes (V,) uint8, snapped (V, 2) int64, zw (V, 2) float64)
+        Per vertex: the clip planes it is outside; inside them all, X and Y in 1/256
+        pixel and z/w and 1/w (0 outside). (Here, not in triangle setup: one parallel
+        launch fewer per frame.)
     """
+    gx, gy, width, height = screen
     run_workers(_transform_worker, ((vertices, normals, vertex_object, models, normal_matrices,
-                                     view_proj, out_world, out_clip, out_normal),),
+                                     view_proj, np.float64(gx), np.float64(gy),
+                                     np.int64(width), np.int64(height), out_world, out_clip,
+                                     out_normal, *out_screen),),
                 numba.get_num_threads())
 
 
 @kernel
 def _transform_worker(state, worker, workers, tid, packed):
     """One thread's chunks of vertices of ``transform_vertices``."""
-    (vertices, normals, vertex_object, models, normal_matrices, view_proj, out_world,
-     out_clip, out_normal) = unpack(unpack(packed)[0])
+    (vertices, normals, vertex_object, models, normal_matrices, view_proj, gx, gy, width,
+     height, out_world, out_clip, out_normal, out_outcode, out_snapped,
+     out_zw) = unpack(unpack(packed)[0])
     n = vertices.shape[0]
     chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
     while chunk >= 0:
         lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
         for i in range(lo, hi):
             wx, wy, wz = _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
+            _project(i, out_clip, gx, gy, width, height, out_outcode, out_snapped, out_zw)
             out_world[i, 0] = wx
             out_world[i, 1] = wy
             out_world[i, 2] = wz
@@ -103,9 +148,10 @@ def _transform_worker(state, worker, workers, tid, packed):
         chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
 
 
-def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
-    """Clip coordinates alone, for depth-only renders (shadow maps, ``render_depth``):
-    the arithmetic of :func:`transform_vertices`, so bit for bit the same ``out_clip``.
+def transform_clip(vertices, vertex_object, models, view_proj, screen, out_clip, out_screen):
+    """Clip coordinates, outcodes and projections alone, for depth-only renders (shadow
+    maps, ``render_depth``): the arithmetic of :func:`transform_vertices`, so bit for bit
+    the same ``out_clip`` and ``out_screen``.
 
     Parameters
     ----------
@@ -113,22 +159,29 @@ def transform_clip(vertices, vertex_object, models, view_proj, out_clip):
     vertex_object : (V,) int32
     models : (O, 4, 4) float64
     view_proj : (4, 4) float64
+    screen : (gx, gy, width, height)
     out_clip : (V, 4) float64
+    out_screen : (outcodes, snapped, zw), as :func:`transform_vertices`'
     """
-    run_workers(_clip_worker, ((vertices, vertex_object, models, view_proj, out_clip),),
+    gx, gy, width, height = screen
+    run_workers(_clip_worker, ((vertices, vertex_object, models, view_proj, np.float64(gx),
+                                np.float64(gy), np.int64(width), np.int64(height), out_clip,
+                                *out_screen),),
                 numba.get_num_threads())
 
 
 @kernel
 def _clip_worker(state, worker, workers, tid, packed):
     """One thread's chunks of vertices of ``transform_clip``."""
-    vertices, vertex_object, models, view_proj, out_clip = unpack(unpack(packed)[0])
+    (vertices, vertex_object, models, view_proj, gx, gy, width, height, out_clip, out_outcode,
+     out_snapped, out_zw) = unpack(unpack(packed)[0])
     n = vertices.shape[0]
     chunk, seg = next_item(state, worker, worker, item_count(n, VERTEX_CHUNK), workers)
     while chunk >= 0:
         lo, hi = item_bounds(chunk, n, VERTEX_CHUNK)
         for i in range(lo, hi):
             _world_and_clip(i, vertices, vertex_object, models, view_proj, out_clip)
+            _project(i, out_clip, gx, gy, width, height, out_outcode, out_snapped, out_zw)
         chunk, seg = next_item(state, worker, seg, item_count(n, VERTEX_CHUNK), workers)
 
 

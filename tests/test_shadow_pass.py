@@ -427,7 +427,7 @@ def test_closed_meshes_draw_their_front_faces_unless_the_light_may_see_inside():
             rz.Object(sphere, transform=projective, cull="back")]
     scene = rz.Scene(rz.Camera.look_at((0, 0, 5), (0, 0, 0)), objects=objs)
     packed = pack_scene(scene)
-    world, _, _ = _transform(packed, scene.camera.view_projection(8, 8), Workspace())
+    world = _transform(packed, scene.camera.view_projection(8, 8), 8, 8, Workspace())[0]
 
     def codes(light, reach=0.1):
         return list(shadow_modes(packed, world, light, reach)[:, MODE_CULL])
