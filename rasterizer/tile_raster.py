@@ -121,7 +121,9 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
             if w > np.uint64(_SPAN_MIN):
                 # a wide box: each row from the first to the last column its edges may
-                # cover (``_cover_span``), not across the whole box
+                # cover (``_cover_span``), not across the whole box. (A loop of its own:
+                # one loop with the bounds optional per row made the narrow boxes of the
+                # bunny and dragon 25-35% slower, raster pass alone.)
                 factors = (_span_factors(fsteps[0]), _span_factors(fsteps[1]),
                            _span_factors(fsteps[2]))
                 last = np.float64(w - np.uint64(1))
