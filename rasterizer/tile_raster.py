@@ -121,31 +121,10 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             fbiases = (np.float64(biases[0]), np.float64(biases[1]), np.float64(biases[2]))
             if w > np.uint64(_SPAN_MIN):
                 # a wide box: each row from the first to the last column its edges may
-                # cover (``_cover_span``), not across the whole box. (A loop of its own:
-                # one loop with the bounds optional per row made the narrow boxes of the
-                # bunny and dragon 25-35% slower, raster pass alone.)
-                factors = (_span_factors(fsteps[0]), _span_factors(fsteps[1]),
-                           _span_factors(fsteps[2]))
-                last = np.float64(w - np.uint64(1))
-                for i in range(ci1 - ci0 + 1):
-                    e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
-                    flo, fhi = _cover_span((e0, e1, e2), fbiases, factors, last)
-                    if flo <= fhi:
-                        lo = np.uint64(np.int64(flo))           # (flo >= 0: floor)
-                        hi = np.uint64(np.int64(np.ceil(fhi)))
-                        c = np.float64(np.int64(flo))
-                        e0, e1, e2 = e0 + c * fsteps[0], e1 + c * fsteps[1], e2 + c * fsteps[2]
-                        for j in range(lo, hi + np.uint64(1), np.uint64(4)):
-                            _test_row_four_float(zbuf, vis, base + j, hi + np.uint64(1) - j,
-                                                 (e0, e1, e2), fbiases, fsteps, plane,
-                                                 np.int32(slot))
-                            e0 += 4.0 * fsteps[0]
-                            e1 += 4.0 * fsteps[1]
-                            e2 += 4.0 * fsteps[2]
-                    base += np.uint64(TILE_SIZE)
-                    r0 += b[0] * SUBPIXEL
-                    r1 += b[1] * SUBPIXEL
-                    r2 += b[2] * SUBPIXEL
+                # cover, not across the whole box (``_raster_wide``)
+                _raster_wide(zbuf, vis, base, w, np.uint64(ci1 - ci0 + 1), (r0, r1, r2),
+                             (b[0] * SUBPIXEL, b[1] * SUBPIXEL, b[2] * SUBPIXEL), fsteps,
+                             fbiases, plane, np.int32(slot))
                 continue
             for i in range(ci1 - ci0 + 1):
                 e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
@@ -172,6 +151,40 @@ def _raster_centres(start, n, bins, pieces, masks, box, offsets, zbuf, vis):
             r0 += b[0] * SUBPIXEL
             r1 += b[1] * SUBPIXEL
             r2 += b[2] * SUBPIXEL
+
+
+@kernel
+def _raster_wide(zbuf, vis, base, w, rows, first, row_steps, steps, biases, plane, slot):
+    """``_raster_centres``' float64 loop for one piece whose box is wider than
+    ``_SPAN_MIN``: each of its ``rows`` rows (``w`` columns from tile pixel ``base``; edge
+    functions ``first`` at the box's first pixel, exact int64, changing by ``row_steps``
+    per row and by ``steps`` per column) from the first to the last column its edges may
+    cover (``_cover_span``). Out of line (called per wide piece, its arrays counted once
+    per call): inlined, this loop was compiled again into every variant of the raster
+    pass, ~2 s more for ``rasterizer warmup``. (A loop of its own, not bounds made
+    optional in the narrow boxes' loop: that made the bunny's and dragon's narrow boxes
+    25-35% slower, raster pass alone.)"""
+    factors = (_span_factors(steps[0]), _span_factors(steps[1]), _span_factors(steps[2]))
+    last = np.float64(w - np.uint64(1))
+    r0, r1, r2 = first
+    for i in range(rows):
+        e0, e1, e2 = np.float64(r0), np.float64(r1), np.float64(r2)
+        flo, fhi = _cover_span((e0, e1, e2), biases, factors, last)
+        if flo <= fhi:
+            lo = np.uint64(np.int64(flo))           # (flo >= 0: floor)
+            hi = np.uint64(np.int64(np.ceil(fhi)))
+            c = np.float64(np.int64(flo))
+            e0, e1, e2 = e0 + c * steps[0], e1 + c * steps[1], e2 + c * steps[2]
+            for j in range(lo, hi + np.uint64(1), np.uint64(4)):
+                _test_row_four_float(zbuf, vis, base + j, hi + np.uint64(1) - j,
+                                     (e0, e1, e2), biases, steps, plane, slot)
+                e0 += 4.0 * steps[0]
+                e1 += 4.0 * steps[1]
+                e2 += 4.0 * steps[2]
+        base += np.uint64(TILE_SIZE)
+        r0 += row_steps[0]
+        r1 += row_steps[1]
+        r2 += row_steps[2]
 
 
 #: Boxes at most this many pixels wide are tested across whole rows; wider ones from
