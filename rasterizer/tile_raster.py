@@ -639,6 +639,43 @@ def raster_depth_tile(tile, bins, pieces, masks, tiles_x, width, height, offsets
 
 
 @kernel
+def _depths_wide(zbuf, base, w, rows, first, row_steps, steps, biases, plane):
+    """``_raster_depths``' float64 loop for one piece whose box is wider than
+    ``_SPAN_MIN`` (``rows`` rows of ``w`` columns from tile pixel ``base``; ``first``: the
+    edge functions at its first pixel, exact int64, changing by ``row_steps`` per row and
+    ``steps`` per column; ``biases``: their top-left biases; ``plane``: z0, z1, z2,
+    1 / area): each row from its first to its last column the piece may cover
+    (``_cover_span``), in whole steps of ROW_PAD, the same tests and values. Out of line
+    and apart from the narrow boxes' loop, as ``_raster_wide`` (bounds made optional in
+    that loop slowed the bunny's shadow maps by 5-15%)."""
+    s0, s1, s2 = steps
+    bias0, bias1, bias2 = biases
+    z0, z1, z2, inv_area = plane
+    factors = (_span_factors(s0), _span_factors(s1), _span_factors(s2))
+    fb = (np.float64(bias0), np.float64(bias1), np.float64(bias2))
+    last = np.float64(w - np.uint64(1))
+    r0, r1, r2 = first
+    for i in range(rows):
+        row = base + np.uint64(i) * np.uint64(TILE_SIZE)
+        f0, f1, f2 = np.float64(r0), np.float64(r1), np.float64(r2)
+        flo, fhi = _cover_span((f0, f1, f2), fb, factors, last)
+        if flo <= fhi:
+            lo = np.uint64(np.int64(flo))           # (flo >= 0: floor)
+            end = np.uint64(np.int64(np.ceil(fhi))) + np.uint64(1)
+            n = (end - lo + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
+            for j in range(lo, lo + n):
+                fj = np.float64(np.int32(j))
+                e0, e1, e2 = f0 + fj * s0, f1 + fj * s1, f2 + fj * s2
+                z = (e0 * z0 + e1 * z1 + e2 * z2) * inv_area
+                inside = (e0 + bias0 >= 0.0) & (e1 + bias1 >= 0.0) & (e2 + bias2 >= 0.0)
+                old = zbuf[row + j]
+                zbuf[row + j] = z if (inside and j < end and z < old) else old + 0.0
+        r0 += row_steps[0]
+        r1 += row_steps[1]
+        r2 += row_steps[2]
+
+
+@kernel
 def _raster_depths(start, n, bins, pieces, masks, box, offsets, zbuf):
     """``_raster_centres`` for depth alone: bin entries start .. start + n - 1 in order
     (one call per tile, the per-piece code written out, as there). A box wider than
@@ -677,29 +714,22 @@ def _raster_depths(start, n, bins, pieces, masks, box, offsets, zbuf):
             # as below in float64, exactly (``_test_row_four_float``); the old value plus
             # 0.0 where the piece loses, so that the select is not made a masked store
             s0, s1, s2 = np.float64(step[0]), np.float64(step[1]), np.float64(step[2])
-            # a wide box: each row from its first to its last column the piece may cover
-            # (``_cover_span``, as in ``_raster_centres``), in whole steps of ROW_PAD
-            wide = w > np.uint64(_SPAN_MIN)
-            factors = (_span_factors(s0), _span_factors(s1), _span_factors(s2))
-            fb = (np.float64(bias0), np.float64(bias1), np.float64(bias2))
+            base = np.uint64((ci0 - y0) * TILE_SIZE + (cj0 - x0))
+            if w > np.uint64(_SPAN_MIN):    # a wide box: ``_depths_wide``
+                _depths_wide(zbuf, base, w, np.uint64(ci1 - ci0 + 1), first,
+                             (b[0] * SUBPIXEL, b[1] * SUBPIXEL, b[2] * SUBPIXEL),
+                             (s0, s1, s2), (bias0, bias1, bias2), (z0, z1, z2, inv_area))
+                continue
             for i in range(ci0, ci1 + 1):
                 row = np.uint64((i - y0) * TILE_SIZE + (cj0 - x0))
                 f0, f1, f2 = np.float64(first[0]), np.float64(first[1]), np.float64(first[2])
-                lo, end, n = np.uint64(0), w, steps
-                if wide:
-                    flo, fhi = _cover_span((f0, f1, f2), fb, factors, np.float64(w - np.uint64(1)))
-                    lo, end, n = np.uint64(1), np.uint64(0), np.uint64(0)
-                    if flo <= fhi:
-                        lo = np.uint64(np.int64(flo))
-                        end = np.uint64(np.int64(np.ceil(fhi))) + np.uint64(1)
-                        n = (end - lo + np.uint64(ROW_PAD - 1)) & ~np.uint64(ROW_PAD - 1)
-                for j in range(lo, lo + n):
+                for j in range(steps):
                     fj = np.float64(np.int32(j))
                     e0, e1, e2 = f0 + fj * s0, f1 + fj * s1, f2 + fj * s2
                     z = (e0 * z0 + e1 * z1 + e2 * z2) * inv_area
                     inside = (e0 + bias0 >= 0.0) & (e1 + bias1 >= 0.0) & (e2 + bias2 >= 0.0)
                     old = zbuf[row + j]
-                    zbuf[row + j] = z if (inside and j < end and z < old) else old + 0.0
+                    zbuf[row + j] = z if (inside and j < w and z < old) else old + 0.0
                 first = (first[0] + b[0] * SUBPIXEL, first[1] + b[1] * SUBPIXEL,
                          first[2] + b[2] * SUBPIXEL)
             continue
