@@ -406,8 +406,10 @@ def uv_run(f, first, n, faces, uv, grad, w):
 def texture_run(first, n, o, colors, w):
     """T *= the base colour texture's RGB (shading.textures.sample_rows) at the UV
     rows written by :func:`uv_run`."""
+    # (int64 offsets whatever the caller passes: a literal 0 from the shade pass compiled
+    # the whole sampler a second time for Literal[int](0), ~6 s of a cold textured render)
     sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(BASE_SLOT), w,
-                first, n)
+                np.int64(first), np.int64(n))
     for k in range(np.uint64(first), np.uint64(first + n)):
         w[TR + k] *= w[XR + k]
         w[TG + k] *= w[XG + k]
@@ -425,7 +427,7 @@ def normal_map_run(f, first, n, o, faces, normal, colors, w):
     scale = colors.tex_params[o, P_NORMAL_SCALE]
     tw = np.float64(tan[i0, 3])
     sample_rows(colors.texels, colors.tex_levels, colors.tex_params, o, np.int64(NORMAL_SLOT), w,
-                first, n)
+                np.int64(first), np.int64(n))
     for k in range(np.uint64(first), np.uint64(first + n)):
         b0, b1, b2 = w[B0 + k], w[B1 + k], w[B2 + k]
         tx = b0 * tan[i0, 0] + b1 * tan[i1, 0] + b2 * tan[i2, 0]
