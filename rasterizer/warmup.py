@@ -54,12 +54,15 @@ def _scene(objects):
     return rz.Scene(camera, [rz.PointLight((2, 3, 4))], 0.1, built)
 
 
-#: The variants the second process compiles (``warmup(processes=2)``), stage 5 alone
-#: (``_compile_stage5``): about half of the time, counting what each process compiles for
-#: its first variant. Measured (two processes, 62 s in all): the first 23, 12, 13, 14 s;
-#: the second 30, 11, 9, 1 s.
+#: The variants the second process compiles (``warmup(processes=2)``), in this order:
+#: stage 5 alone (``_compile_stage5``), and the depth-only render whole, after the alpha
+#: masks' raster pass it shares (compiled in the first process too, it took 8 s more
+#: there). About half of the time, counting what each process compiles for its first
+#: variant. Measured (two processes, alternating runs): 59.2-61.6 s in all, the first
+#: 24-28, 12, 19-20 s, the second 26-28, 10-11, 9, 10-11, 1.4 s; 72.2-74.5 s before the
+#: depth-only render moved here and ``shading.batch.texture_run``'s offsets were int64.
 SECOND_PROCESS = ("colors (textures, vertex and face colours)", "prelit + colors",
-                  "colors + alpha masks", "prelit + colors + alpha masks")
+                  "colors + alpha masks", "depth only", "prelit + colors + alpha masks")
 
 
 def warmup(progress=False, processes=None):
@@ -205,7 +208,8 @@ def _second():
     from shading._calls import mismatched_calls
     with compile_ahead.serial():
         for name in sys.argv[1:]:
-            print(json.dumps({"name": name, "seconds": _compile_stage5(name)}), flush=True)
+            seconds = _compile(name) if name.startswith("depth") else _compile_stage5(name)
+            print(json.dumps({"name": name, "seconds": seconds}), flush=True)
     print(json.dumps({"mismatched": mismatched_calls()}), flush=True)
 
 
