@@ -15,6 +15,7 @@ import tempfile
 import time
 
 import numpy as np
+from numba import types
 
 __all__ = ["warmup", "VARIANTS", "SECOND_PROCESS"]
 
@@ -28,6 +29,7 @@ VARIANTS = {
     "colors + alpha masks": (("phong", "mask"),),
     "prelit + colors + alpha masks": (("gouraud", "mask"),),
     "depth only": (("phong", ""),),
+    "depth only, alpha masks": (("phong", "mask"),),
     "shadow maps, multisampling": (("phong", ""), ("flat", "")),
 }
 
@@ -55,14 +57,14 @@ def _scene(objects):
 
 
 #: The variants the second process compiles (``warmup(processes=2)``), in this order:
-#: stage 5 alone (``_compile_stage5``), and the depth-only render whole, after the alpha
-#: masks' raster pass it shares (compiled in the first process too, it took 8 s more
-#: there). About half of the time, counting what each process compiles for its first
-#: variant. Measured (two processes, alternating runs): 59.2-61.6 s in all, the first
-#: 24-28, 12, 19-20 s, the second 26-28, 10-11, 9, 10-11, 1.4 s; 72.2-74.5 s before the
-#: depth-only render moved here and ``shading.batch.texture_run``'s offsets were int64.
+#: stage 5 alone (``_compile_stage5``), and the masked objects' depth-only render whole,
+#: after the masks' raster pass it shares (in the first process, which has not compiled
+#: that, it took 8 s more). About half of the time, counting what each process compiles
+#: for its first variant. Measured (two processes, alternating runs): see the README's
+#: start-up paragraph (session 26).
 SECOND_PROCESS = ("colors (textures, vertex and face colours)", "prelit + colors",
-                  "colors + alpha masks", "depth only", "prelit + colors + alpha masks")
+                  "colors + alpha masks", "depth only, alpha masks",
+                  "prelit + colors + alpha masks")
 
 
 def warmup(progress=False, processes=None):
@@ -139,9 +141,7 @@ def _compile(name):
     scene = _scene(VARIANTS[name])
     if name.startswith("depth"):
         # (a masked object's depth-only pass is a variant of its own: the Masks bundle)
-        for depth_scene in (scene, _scene((("phong", "mask"),))):
-            render_depth(pack_scene(depth_scene), depth_scene.camera.view_projection(8, 8), 8,
-                         8, 4)
+        render_depth(pack_scene(scene), scene.camera.view_projection(8, 8), 8, 8, 4)
     elif name.startswith("shadow"):
         from shading.lights import PointLight
         scene.lights = [PointLight((2, 3, 4), shadows=True, shadow_resolution=16)]
@@ -213,9 +213,24 @@ def _second():
     print(json.dumps({"mismatched": mismatched_calls()}), flush=True)
 
 
-#: What the second process leaves to the first: stage 5's write-out kernels, whose types
-#: are the same for every variant (besides stages 1-4, which it does not run).
-_FIRST_PROCESS_KERNELS = frozenset({"clear_tile", "write_tile", "write_background"})
+#: What the second process leaves to the first, which compiles them for its own variants
+#: with the same types (besides stages 1-4, which the second does not run): stage 5's
+#: write-out kernels and the illumination the shade pass calls, whose types are the same
+#: for every variant, and the raster pass without alpha masks (``_first_process_compiles``).
+#: Compiled in both, they were ~6 s of the second process's first variant (the plain
+#: variant's compile events: raster_tile 3.5 s, illuminate_batch 1.4 s, the shared
+#: group's pack_args 0.9 s).
+_FIRST_PROCESS_KERNELS = frozenset({"clear_tile", "write_tile", "write_background",
+                                    "illuminate_batch"})
+
+
+def _first_process_compiles(kernel, arg_types):
+    """Whether the first warm-up process compiles ``kernel`` for ``arg_types`` in a
+    variant of its own (``_FIRST_PROCESS_KERNELS``; ``raster_tile`` when its ``masks``
+    argument is None: the plain variant's)."""
+    name = kernel.py_func.__qualname__
+    return name in _FIRST_PROCESS_KERNELS or (name == "raster_tile"
+                                              and arg_types[3] == types.none)
 
 
 def _compile_stage5(name):
@@ -236,8 +251,8 @@ def _compile_stage5(name):
                                         check_outputs(DEFAULT_OUTPUTS), 1, False)
 
     def hook(kernel, arg_types, compile):
-        return 0 if kernel.py_func.__qualname__ in _FIRST_PROCESS_KERNELS else compile()
+        return 0 if _first_process_compiles(kernel, arg_types) else compile()
     _, calls = render_calls(args, *render_features(args), hook=hook)
-    for group in render_groups(args, calls):
-        pack_args(group)
+    _, optional = render_groups(args, calls)
+    pack_args(optional)     # (the shared group's packing has the same types in every variant)
     return time.perf_counter() - start

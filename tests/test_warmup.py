@@ -68,7 +68,7 @@ def test_after_warmup_no_variant_compiles():
         warm = subprocess.run([sys.executable, "-c", WARM], cwd=ROOT,
                               env=env, capture_output=True, text=True, timeout=900)
         assert warm.returncode == 0, warm.stderr
-        assert "compiled 8 variants in" in warm.stdout
+        assert "compiled 9 variants in" in warm.stdout
         assert "mismatched: []" in warm.stdout
         check = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, env=env,
                                capture_output=True, text=True, timeout=900)
