@@ -20,7 +20,8 @@ from numba import types
 __all__ = ["warmup", "VARIANTS", "SECOND_PROCESS"]
 
 #: The compiled variants of stage 5 (which optional bundles a scene needs), and the
-#: depth-only render: the objects of a tiny scene that needs each.
+#: depth-only render (with and without alpha masks): the objects of a tiny scene that
+#: needs each.
 VARIANTS = {
     "plain (phong, unlit)": (("phong", ""), ("unlit", "")),
     "prelit (flat, gouraud)": (("flat", ""), ("gouraud", "")),
