@@ -28,8 +28,10 @@ __all__ = ["transform_vertices", "transform_clip", "light_vertices", "transform_
            "snap_vertex", "VERTEX_CHUNK"]
 
 GOURAUD = SHADING_MODES["gouraud"]
-#: Vertices per parallel work item (``rasterizer.scheduling.next_item``).
-VERTEX_CHUNK = 4096
+#: Vertices per parallel work item (``rasterizer.scheduling.next_item``). Small enough
+#: that a mesh of a few thousand vertices keeps both threads busy: at 4096 the teddy's
+#: 1598 vertices were one item (one thread transformed them while the other waited).
+VERTEX_CHUNK = 1024
 
 
 @inline_kernel
